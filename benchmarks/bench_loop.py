@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from controller_fmu.bsiqv import Law
-from controller_fmu.common import gain_preset
+from controller_fmu.laws import gain_preset
 from orchestrator.build import build_fmus
 from orchestrator.inprocess import simulate_inprocess
 from orchestrator.scenario import Scenario, build_cosimulation

@@ -14,8 +14,8 @@ from pathlib import Path
 
 from orchestrator.build import TARGETS, build_one
 from orchestrator.fmu import Fmu
+from plant_fmu.initial_state import PAPER_INITIAL_STATE
 from plant_fmu.model import VesselDynamics, saturate
-from plant_fmu.scenario import PAPER_INITIAL_STATE
 from plant_fmu.vehicles import load_vehicle
 
 

@@ -12,7 +12,7 @@ numerical reasons".  Nothing else.
 
 **This module is not the law of ref. [4].**  Neither [4] nor Herman's descriptions of it
 (Electronics 2024, 13, 1820; Appl. Sci. 2020, 10, 8292) nor the thesis could be obtained
-(control_laws.md §6, A20); the public description of the same family that was found --
+(docs/design.md §6, A20); the public description of the same family that was found --
 Y. Liao, M. Zhang, L. Wan, Y. Li, "Trajectory tracking control for underactuated unmanned
 surface vehicles with dynamic uncertainties", J. Cent. South Univ. 2016, 23, 370-378 -- was
 readable only as far as its abstract ("backstepping adaptive sliding mode controller ...
@@ -55,7 +55,7 @@ Backstepping virtual velocities (option ``guidance``).
   v_dot from the design model instead biases the loop by the unmodelled sway force f_dv
   (a 0.65 m steady lateral error on the twin).  Frozen v works on both.  At a standstill
   reference (u_r = 0) alpha = alpha_dot = alpha_ddot = 0 (no rotation commanded).
-* ``guidance = 0``: the placeholder of control_laws.md §6, the Lyapunov design with
+* ``guidance = 0``: the placeholder of docs/design.md §6, the Lyapunov design with
   V = (x_e^2 + y_e^2)/2 + (1 - cos psi_e)/k2, r_d = r_r - k2 u_r y_e - k3 sin psi_e (k2 then
   in 1/m^2), kept for comparison; it leaves the lateral error weakly controlled.
 
@@ -178,7 +178,7 @@ class Law:
     }
     OPTIONS = {
         "guidance": (1, "virtual yaw rate: 1 sway-compensated approach angle (reconstruction, default); "
-                        "0 Lyapunov placeholder r_d = r_r - k2 u_r y_e - k3 sin(psi_e) (control_laws.md 6)"),
+                        "0 Lyapunov placeholder r_d = r_r - k2 u_r y_e - k3 sin(psi_e) (docs/design.md 6)"),
         "accel_filter_ms": (50, "accelerations in sigma: >0 dirty derivative of the measured velocities with "
                                 "this time constant in ms (default 50 = backward difference at h = 0.05 s); "
                                 "0 design-model accelerations"),

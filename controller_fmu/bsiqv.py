@@ -2,7 +2,7 @@
 
 The law of P. Herman, "Tracking Control for Asymmetric Underactuated Sea Vehicles
 in Slow Horizontal Movement", *Sensors* 2025, 25, 4205, §4 (eqs. 24-51, Remark 2),
-with the signs recovered in ``shared/spec/control_laws.md`` (§§1-4) and the
+with the signs recovered in ``docs/design.md`` (§§1-4) and the
 ambiguity resolutions of its §7 (A-numbers below).
 
 Structure
@@ -34,13 +34,13 @@ with the gain functions Lambda1, Lambda2 of eqs. (50)-(51) and the adaptive
 estimates dw1_hat/dt = |S1|/mu1, dw2c_hat/dt = |S2|/mu2 (eq. 46).
 
 Sampled implementation (per :mod:`controller_fmu.common`): :meth:`Law.step`
-computes the command from the sample at t_k (algorithm of control_laws.md §4.3,
+computes the command from the sample at t_k (algorithm of docs/design.md §4.3,
 steps 1-6) and advances the controller state [int zeta1e, int zeta3e, w1_hat,
 w2c_hat] by explicit Euler over h (step 7).
 
-Ambiguity resolutions (control_laws.md §7)
+Ambiguity resolutions (docs/design.md §7)
 ------------------------------------------
-A1  All lost minus signs as recovered in control_laws.md §§3-4.
+A1  All lost minus signs as recovered in docs/design.md §§3-4.
 A2  Standard rotation J1 = [[cos, -sin], [sin, cos]]; J1_dot = J1 S(r), S(r) = [[0, -r], [r, 0]].
 A3  c23 = m11 u + s23 m13 r in H_hat1..3 with the constructor's ``s23`` (default +1, Fossen);
     the same value must be used in the plant.
@@ -48,7 +48,7 @@ A4  Drag coefficients are positive magnitudes; the nominal d_hat_ij are the addi
     Appendix A at the measured |u|, |v|, |r| (inlined; identical to plant_fmu.model.iqv_forces).
 A7  Option ``delta_sign``: +1 (default, literal reading) Delta = [delta, 0], Pi22 = -delta;
     -1 (alternative) Delta = [-delta, 0], Pi22 = +delta.  With +1 the vehicle is expected to
-    end up travelling stern-first (control_laws.md §4.4); this is reported, not "fixed".
+    end up travelling stern-first (docs/design.md §4.4); this is reported, not "fixed".
 A8  The printed "J1_dot^-1 eta1d" is read as J1^T eta1d_dot (w above): -w in sigma_dot, +w in (33).
 A9  Typos of (41)/(49): zeta3e (not zeta1e), tau_S3 (second "tau_S1"), w2c_hat (not "w2_hat").
 A10 Option ``lambda2_literal``: 0 (default) uses (m_bar11 + m_bar22)|uv| and |Phi13|, |Phi23| in every
@@ -263,7 +263,7 @@ class Law:
         return (0.0, 0.0, 0.0, 0.0)
 
     def _evaluate(self, meas: Sequence[float], ref: Sequence[float], state: Sequence[float]) -> tuple[float, ...]:
-        """Steps 1-6 of control_laws.md §4.3 on one sample; returns the values of :data:`TERM_NAMES`."""
+        """Steps 1-6 of docs/design.md §4.3 on one sample; returns the values of :data:`TERM_NAMES`."""
         (g1, g2, k, beta1, beta2, rho1, rho2,
          Delta1, inv_Pi22,
          Phi13, Phi23, N1, inv_N2, N3,

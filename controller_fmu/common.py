@@ -1,7 +1,7 @@
 """What the three tracking controllers (BS-IQV, GISMC, ADSMC) share.
 
 Every control law is a class with the same shape, so that a reader who knows
-one can read the others and the FMU wrapper (:mod:`controller_fmu.slave`)
+one can read the others and the FMU wrapper (:mod:`controller_fmu.controller_slave`)
 serves all three:
 
 ``GAINS``     gain names (FMU parameters, paper symbols), with ``GAIN_UNITS``/``GAIN_DOC``
@@ -24,13 +24,9 @@ numbers.  The hot path uses floats, not numpy arrays.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Any, NamedTuple
-
-DATA_DIR = Path(__file__).resolve().parent / "data"
 
 MEAS_NAMES = ("x", "y", "psi", "u", "v", "r")
 MEAS_UNITS = ("m", "m", "rad", "m/s", "m/s", "rad/s")
@@ -64,30 +60,6 @@ def body_errors(meas: Any, ref: Any) -> tuple[float, float]:
     c, s = math.cos(meas[2]), math.sin(meas[2])
     ex, ey = meas[0] - ref[0], meas[1] - ref[1]
     return c * ex + s * ey, -s * ex + c * ey
-
-
-def paper_results(path: Path | None = None) -> dict[str, Any]:
-    """The paper's Tables 2-5, gains and limits as data (``controller_fmu/data/paper_results.json``).
-
-    ``path`` overrides the location (an FMU reads its copy through its resources folder).
-    """
-    with open(path or DATA_DIR / "paper_results.json", encoding="utf-8") as fh:
-        return json.load(fh)
-
-
-def gain_preset(controller: str, vehicle: str, trajectory: str,
-                results: Mapping[str, Any] | None = None) -> dict[str, float]:
-    """The paper's gains for a controller, vehicle data file name and trajectory ('linear'/'complex').
-
-    Keys in the data are either per vehicle (``ropos_c1/linear``) or per
-    family (``ropos/linear``); the vehicle's ``_sym`` twin uses its parent's gains.
-    """
-    gains = (results or paper_results())["gains"][controller]
-    base = vehicle.removesuffix("_sym")
-    for key in (f"{base}/{trajectory}", f"{base.split('_')[0]}/{trajectory}"):
-        if key in gains:
-            return {k: float(v) for k, v in gains[key].items()}
-    raise KeyError(f"no {controller} gain preset for {vehicle}/{trajectory} (have {', '.join(gains)})")
 
 
 def check_gains(names: tuple[str, ...], gains: Mapping[str, float], law: str) -> dict[str, float]:

@@ -3,16 +3,16 @@
 The baseline "GISMC" of P. Herman, "Tracking Control for Asymmetric Underactuated Sea
 Vehicles in Slow Horizontal Movement", *Sensors* 2025, 25, 4205, §7.2: the design of
 Y. Jiang, C. Guo, H. Yu (CCDC 2018, paper ref. [5]; extended in Int. J. Adv. Robot. Syst.
-2018, ref. [36]) as described in ``shared/spec/control_laws.md`` §5.  Sources behind that
+2018, ref. [36]) as described in ``docs/design.md`` §5.  Sources behind that
 description: the public MATLAB/Simulink code ``MaciPaci/Simulation-of-Underactuated-AUV-
 Control-Algorithms`` (folder "Control algorithm - Jiang", very probably the software of the
 paper's ref. [51]; read as a reference, not copied), the abstract of [36], and an
-independent re-simulation (control_laws.md §5.4).  The law deliberately uses the
+independent re-simulation (docs/design.md §5.4).  The law deliberately uses the
 *diagonal* design model -- m11, m22, m33 and the diagonal drag d11, d33 of the nominal
 vehicle; m13, m23 and the off-diagonal drag are ignored -- which is the point of the
 paper's comparison: GISMC has no term for the shifted centre of mass.
 
-Design model (control_laws.md §5.1, drag as positive magnitudes, A4)::
+Design model (docs/design.md §5.1, drag as positive magnitudes, A4)::
 
     m11 u_dot = m22 v r - d11(nu) u + tau_u,    d11 = X_u + X_uu |u| + X_ru |r|
     m22 v_dot = -m11 u r - d22(nu) v
@@ -53,7 +53,7 @@ Control = equivalent control on the design model + switching part::
 
 so that, for the design model, S1_dot = -n1 sw(S1)/m11 and S2_dot = -n2 sw(S2)/m33, and
 on S = 0: u_e_dot = -lambda1 u_e, r_e_dot = -lambda2 r_e.  Switching gains, "Herman's
-extended version" of control_laws.md §5.2 (an inference from the gain list and [36]):
+extended version" of docs/design.md §5.2 (an inference from the gain list and [36]):
 the terms of the code's n1, n2 scaled by the relative model inaccuracy W, plus a
 reaching margin per unit inertia, plus an adaptive estimate of the disturbance bound::
 
@@ -124,7 +124,7 @@ TERM_NAMES = (
 
 
 class Law:
-    """GISMC baseline tracking controller (Jiang-Guo-Yu design, control_laws.md §5), sampled.
+    """GISMC baseline tracking controller (Jiang-Guo-Yu design, docs/design.md §5), sampled.
 
     Parameters
     ----------

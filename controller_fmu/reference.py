@@ -3,7 +3,7 @@
 ``linear``:  p_d(t) = [0.2 t, 0.2 t]                                           (eq. 56, T = 80 s)
 ``complex``: p_d(t) = [0.2 t, 2 sin(0.02 t) + 0.7 cos(0.03 t) - 0.3 sin(0.1 t)]  (eq. 57, T = 120 s)
 
-The last operator of eq. (57) is a "-" lost in the text extraction (control_laws.md §2.3).
+The last operator of eq. (57) is a "-" lost in the text extraction (docs/design.md §2.3).
 A user offset (x_off, y_off) and a time shift t_start (the path is p_d(t - t_start)) are
 applied on top; both are zero in the paper.
 """

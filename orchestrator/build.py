@@ -7,7 +7,7 @@ Each FMU is self-contained and safe to load beside any other FMU in one process:
   ``iqvlib_<hash>``, where ``<hash>`` is a digest of their sources, the data
   files and the PythonFMU version; a host that has iqv-cosim installed does
   not leak its own copy into the FMU, and an FMU rebuilt from changed sources
-  gets new module names (``shared/notes/fmi_hands_on.md``, gotcha 1);
+  gets new module names (``docs/design.md``, trap F1);
 * the FMU's script module is ``iqv_<target>_<hash>`` and its class is unique
   per target (PythonFMU finds it with the regex ``class X(Fmi2Slave):``, so
   the script imports our base class under the name ``Fmi2Slave``);
@@ -24,7 +24,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import hashlib
+import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -35,8 +37,12 @@ from collections.abc import Iterable
 from pathlib import Path
 from xml.etree import ElementTree
 
+from controller_fmu.laws import law_names, law_summary, law_title
+from plant_fmu.vehicles import load_vehicle, vehicle_names
+
+from . import __version__ as PACKAGE_VERSION
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
-PACKAGE_VERSION = "0.1.0"
 
 
 def fmu_dir() -> Path:
@@ -49,9 +55,17 @@ def fmu_dir() -> Path:
     return Path.cwd() / "fmus"
 
 
+#: the kinds of FMU we build (written into each FMU's identity)
+KINDS = ("plant", "controller", "reference", "disturbance")
+
+
 @dataclasses.dataclass(frozen=True)
 class Target:
-    """One FMU to build: ``<name>.fmu`` with class ``class_name`` deriving from ``base``."""
+    """One FMU to build: ``<name>.fmu`` with class ``class_name`` deriving from ``base``.
+
+    ``kind`` and ``subject`` (the vehicle data file or the law) are the FMU's identity, written
+    into its model description at build time and read back at run time (:mod:`orchestrator.identity`).
+    """
 
     name: str
     class_name: str
@@ -59,34 +73,31 @@ class Target:
     attrs: tuple[tuple[str, str], ...]  # class attributes of the generated subclass (repr'd)
     packages: tuple[str, ...]
     doc: str
+    kind: str
+    subject: str
 
 
-def _plant(name: str, cls: str) -> Target:
-    return Target(name, cls, "plant_fmu.slave:VesselPlant", (("VEHICLE", name),), ("plant_fmu",),
-                  f"vessel plant, vehicle data file plant_fmu/data/{name}.json")
+def _camel(name: str) -> str:
+    return "".join(part[:1].upper() + part[1:].lower() for part in re.split(r"[^0-9A-Za-z]+", name) if part)
 
 
-TARGETS: dict[str, Target] = {t.name: t for t in (
-    _plant("cranger", "CrangerPlant"),
-    _plant("ropos_c1", "RoposC1Plant"),
-    _plant("ropos_c2", "RoposC2Plant"),
-    _plant("cranger_sym", "CrangerSymPlant"),
-    _plant("ropos_c1_sym", "RoposC1SymPlant"),
-    _plant("ropos_c2_sym", "RoposC2SymPlant"),
-)}
+def _targets() -> dict[str, Target]:
+    """Every FMU we build, derived from the data: one plant per vehicle data file, one controller per
+    law of ``controller_fmu/data/gains.json``, and the two sources."""
+    both = ("plant_fmu", "controller_fmu")
+    out = [Target(v, f"{_camel(v)}Plant", "plant_fmu.plant_slave:VesselPlant", (("VEHICLE", v),), ("plant_fmu",),
+                  f"vessel plant: {load_vehicle(v).title}", "plant", v) for v in vehicle_names()]
+    out += [Target(law, f"{_camel(law_title(law))}Controller", "controller_fmu.controller_slave:ControllerSlave",
+                   (("LAW", law),), both, law_summary(law), "controller", law) for law in law_names()]
+    out += [Target("reference", "PaperReference", "controller_fmu.reference_slave:ReferenceSource", (), both,
+                   "desired trajectories of Herman 2025, eqs. 56-57", "reference", "paper"),
+            Target("disturbance", "PaperDisturbance", "plant_fmu.disturbance_slave:DisturbanceSource", (),
+                   ("plant_fmu",), "time-varying disturbance of Herman 2025, Sec. 5.4", "disturbance", "paper")]
+    return {t.name: t for t in out}
 
 
-def register(target: Target) -> None:
-    """Add a build target (used by the controller and source packages)."""
-    TARGETS[target.name] = target
-
-
-def load_targets() -> None:
-    """Register the controller, reference and disturbance targets (they live in controller_fmu.targets)."""
-    try:
-        from controller_fmu import targets  # noqa: F401  (registers its targets on import)
-    except ImportError:
-        pass
+#: name -> build target, for every FMU of the package
+TARGETS: dict[str, Target] = _targets()
 
 
 def _package_files(pkg: str) -> list[Path]:
@@ -164,7 +175,9 @@ def build_one(target: Target, dest_dir: Path, force: bool = False) -> tuple[Path
         script = stage / f"iqv_{target.name}_{digest}.py"
         script.write_text(_script(target, lib))
         out = Path(tmp) / f"{target.name}.fmu"
-        cmd = [sys.executable, "-m", "orchestrator.build_worker", str(script), str(out), str(bundle), version]
+        identity = {"kind": target.kind, "name": target.subject, "build": digest, "version": PACKAGE_VERSION}
+        cmd = [sys.executable, "-m", "orchestrator.build_worker", str(script), str(out), str(bundle), version,
+               json.dumps(identity)]
         env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO_ROOT), str(stage)]))
         res = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=tmp)
         if res.returncode != 0:
@@ -180,7 +193,6 @@ def build_one(target: Target, dest_dir: Path, force: bool = False) -> tuple[Path
 def build_fmus(names: Iterable[str] | None = None, dest_dir: Path | None = None,
                force: bool = False, verbose: bool = False) -> list[Path]:
     """Build the named FMUs (default: all) and return their paths."""
-    load_targets()
     dest_dir = Path(dest_dir) if dest_dir else fmu_dir()
     names = list(names) if names else list(TARGETS)
     unknown = [n for n in names if n not in TARGETS]
@@ -201,7 +213,6 @@ def ensure_fmu(name: str, dest_dir: Path | None = None) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    load_targets()
     ap = argparse.ArgumentParser(prog="iqv-build", description="Build the iqv-cosim FMUs into fmus/.")
     ap.add_argument("names", nargs="*", help=f"targets (default all): {', '.join(TARGETS)}")
     ap.add_argument("--dest", type=Path, default=None, help="output folder (default: fmus/)")

@@ -1,12 +1,13 @@
 """Subprocess half of ``iqv-build``: run PythonFMU's builder, then add units to the model description.
 
-Usage: ``python -m orchestrator.build_worker SCRIPT OUT.fmu BUNDLE_DIR VERSION``.
+Usage: ``python -m orchestrator.build_worker SCRIPT OUT.fmu BUNDLE_DIR VERSION IDENTITY_JSON``.
 Runs in its own process because PythonFMU imports and instantiates the slave
-class, which must not leave modules behind in the caller (gotcha 1).
+class, which must not leave modules behind in the caller (docs/design.md, trap F1).
 """
 
 from __future__ import annotations
 
+import json
 import sys
 import zipfile
 from pathlib import Path
@@ -16,8 +17,12 @@ from pythonfmu.builder import FmuBuilder, get_model_class
 
 
 def add_units(xml: bytes, units: dict[str, str], unit_defs: dict[str, dict[str, int]],
-              version: str) -> bytes:
-    """Return ``xml`` with a unit on every Real, UnitDefinitions, and ``version`` set.
+              version: str, identity: dict[str, str] | None = None) -> bytes:
+    """Return ``xml`` with a unit on every Real, UnitDefinitions, ``version`` set and the identity.
+
+    The identity (kind, name, build hash, package version) goes into ``VendorAnnotations`` as
+    ``<Tool name="iqv-cosim"><Identity .../></Tool>`` and into ``generationTool``; see
+    :mod:`orchestrator.identity`, which reads it back.
 
     Raises ``ValueError`` if a Real variable has no declared unit or any variable
     lacks a description, so that no FMU leaves the build without them.
@@ -42,29 +47,34 @@ def add_units(xml: bytes, units: dict[str, str], unit_defs: dict[str, dict[str, 
         ET.SubElement(unit, "BaseUnit", {k: str(v) for k, v in unit_defs[u].items()})
     cosim = root.find("CoSimulation")
     root.insert(list(root).index(cosim) + 1, ud)
+    if identity:
+        root.set("generationTool", f"iqv-cosim {identity['version']} with {root.get('generationTool', 'PythonFMU')}")
+        va = ET.Element("VendorAnnotations")
+        ET.SubElement(ET.SubElement(va, "Tool", name="iqv-cosim"), "Identity", identity)
+        root.insert(list(root).index(root.find("ModelVariables")), va)
     ET.indent(root, space="  ")
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
 
-def main(script: str, out: str, bundle: str, version: str) -> None:
+def main(script: str, out: str, bundle: str, version: str, identity: str) -> None:
     script_path = Path(script)
     built = FmuBuilder.build_FMU(script_path, dest=out, project_files=[Path(bundle)],
                                  canGetAndSetFMUstate="true", canSerializeFMUstate="true")
     cls = get_model_class(script_path)
     inst = cls(instance_name="unitProbe")
-    from plant_fmu.fmi import UNITS  # noqa: PLC0415  (the repository copy; same table as the bundle)
+    from plant_fmu.slave_base import UNITS  # noqa: PLC0415  (the repository copy; same table as the bundle)
 
     tmp = Path(str(built) + ".tmp")
     with zipfile.ZipFile(built) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
         for item in zin.infolist():
             data = zin.read(item.filename)
             if item.filename == "modelDescription.xml":
-                data = add_units(data, inst.units, UNITS, version)
+                data = add_units(data, inst.units, UNITS, version, json.loads(identity))
             zout.writestr(item, data)
     tmp.replace(built)
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 5:
+    if len(sys.argv) != 6:
         sys.exit(__doc__)
     main(*sys.argv[1:])

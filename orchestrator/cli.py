@@ -22,7 +22,7 @@ from pathlib import Path
 
 from controller_fmu.reference import FINAL_TIME, TRAJECTORIES
 
-from .fmu import FmuError
+from .errors import IqvError, ScenarioError
 from .mapping import number
 from .master import ORDERINGS
 from .scenario import Scenario
@@ -79,9 +79,9 @@ def _x0(text: str) -> tuple[float, ...]:
     try:
         vals = tuple(number(v) for v in text.split(","))
     except (ValueError, SyntaxError, ArithmeticError, RecursionError):
-        raise FmuError(f"--x0 {text!r}: expected six numbers x,y,psi,u,v,r (pi allowed, e.g. pi/4)") from None
+        raise ScenarioError(f"--x0 {text!r}: expected six numbers x,y,psi,u,v,r (pi allowed, e.g. pi/4)") from None
     if len(vals) != 6 or not all(map(math.isfinite, vals)):
-        raise FmuError(f"--x0 {text!r}: expected six finite numbers x,y,psi,u,v,r, got {len(vals)}")
+        raise ScenarioError(f"--x0 {text!r}: expected six finite numbers x,y,psi,u,v,r, got {len(vals)}")
     return vals
 
 
@@ -134,15 +134,12 @@ def print_summary(metrics: dict, paper: dict | None) -> None:
 
 def paper_row(info: dict, sc: Scenario) -> dict | None:
     """The paper's Table 2-4 row for this case, if the run is one of the paper's cases."""
-    from controller_fmu.common import paper_results
+    from .paper_data import paper_row as row
 
     vehicle, law = info.get("vehicle"), info.get("law")
     if vehicle is None or law is None or vehicle.endswith("_sym"):
         return None
-    for row in paper_results()["runs"]:
-        if (row["vehicle"], row["controller"], row["trajectory"]) == (vehicle, law, sc.trajectory):
-            return row
-    return None
+    return row(vehicle, law, sc.trajectory)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -174,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         out = args.out or Path("runs") / f"{Path(sc.plant).stem}-{Path(sc.controller).stem}-{sc.trajectory}-{stamp}"
         outcome = run_scenario(sc, out, plots=not args.no_plots, overwrite=args.overwrite,
                                progress=Progress(not args.quiet), command=command)
-    except FmuError as exc:
+    except IqvError as exc:
         print(f"iqv-cosim: error: {exc}", file=sys.stderr)
         return 1
     except (OSError, ValueError, TypeError, ArithmeticError) as exc:  # a last line of defence: still one line

@@ -10,7 +10,7 @@ master needs and FMPy leaves to the caller:
   the FMU's own reason (``FmuError``);
 * a fatal status is remembered and ``close`` then neither terminates nor frees
   the instance (freeing a PythonFMU instance after fmi2Fatal crashes the host:
-  ``shared/notes/fmi_hands_on.md``, gotcha 6);
+  ``docs/design.md``, trap F6);
 * a fast path for the master loop (:meth:`Fmu.real_getter`,
   :meth:`Fmu.real_setter`) with preallocated ctypes buffers.
 """
@@ -18,6 +18,7 @@ master needs and FMPy leaves to the caller:
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import difflib
 import math
 import shutil
@@ -40,18 +41,31 @@ from fmpy.fmi2 import (
     fmi2ValueReference,
 )
 
+from .errors import FmuError
+from .identity import FmuIdentity, read_identity
+
+__all__ = ["Fmu", "FmuDescription", "FmuError", "describe_fmu", "exit_process", "inspect_fmu"]
+
 STATUS_LABELS = ("ok", "warning", "discard", "error", "fatal", "pending")
 
 
-class FmuError(RuntimeError):
-    """An FMU problem, with a one-line message naming the FMU (``str(exc)``)."""
+@dataclasses.dataclass(frozen=True)
+class FmuDescription:
+    """An FMU's model description, read once: FMPy's ``ModelDescription``, our identity, variables by name."""
+
+    path: Path
+    md: Any
+    identity: FmuIdentity | None
+    variables: dict[str, Any]
 
 
 def inspect_fmu(path: str | Path) -> Any:
-    """Read and check an FMU's model description; raise :class:`FmuError` with one clear line.
+    """Read and check an FMU's model description; returns FMPy's ``ModelDescription`` (see :func:`describe_fmu`)."""
+    return describe_fmu(path).md
 
-    Returns FMPy's ``ModelDescription``.
-    """
+
+def describe_fmu(path: str | Path) -> FmuDescription:
+    """Read and check an FMU's model description; raise :class:`FmuError` with one clear line."""
     path = Path(path)
     if not path.is_file():
         raise FmuError(f"{path}: no such FMU file")
@@ -78,9 +92,10 @@ def inspect_fmu(path: str | Path) -> Any:
         raise FmuError(f"{path}: no linux64 binary binaries/linux64/{ident}.so "
                        f"(platforms in the FMU: {', '.join(have) or 'none'})")
     try:
-        return read_model_description(str(path), validate=False)
+        md = read_model_description(str(path), validate=False)
     except Exception as exc:  # noqa: BLE001  (FMPy raises plain Exceptions)
         raise FmuError(f"{path}: invalid model description: {str(exc).splitlines()[0]}") from None
+    return FmuDescription(path, md, read_identity(root), {v.name: v for v in md.modelVariables})
 
 
 # FMPy's native logger proxy (which formats printf-style messages) keeps ONE Python callback for
@@ -129,14 +144,17 @@ class Fmu:
         Instance name (default: the file stem); used in every message.
     echo : callable, optional
         Called with each log line of the FMU (default: collected only).
+    description : FmuDescription, optional
+        The FMU's description if already read (:func:`describe_fmu`); read here otherwise.
     """
 
     def __init__(self, path: str | Path, name: str | None = None,
-                 echo: Callable[[str], None] | None = None) -> None:
+                 echo: Callable[[str], None] | None = None, description: FmuDescription | None = None) -> None:
         self.path = Path(path)
         self.name = name or self.path.stem
-        self.md = inspect_fmu(self.path)
-        self.variables = {v.name: v for v in self.md.modelVariables}
+        self.description = description if description is not None else describe_fmu(self.path)
+        self.md = self.description.md
+        self.variables = self.description.variables
         self.log: list[tuple[int, str]] = []
         self.echo = echo
         self.fatal = False

@@ -26,9 +26,9 @@ from typing import Any
 import numpy as np
 
 from controller_fmu.reference import reference
-from plant_fmu.environment import paper_disturbance
+from plant_fmu.disturbance import paper_disturbance
+from plant_fmu.initial_state import PAPER_INITIAL_STATE
 from plant_fmu.model import VesselDynamics, saturate
-from plant_fmu.scenario import PAPER_INITIAL_STATE
 
 PLANT_COLUMNS = ("x", "y", "psi", "u", "v", "r", "tau_u_applied", "tau_r_applied", "zeta1", "zeta2", "zeta3",
                  "delta_zeta1", "delta_zeta2", "K", "K1", "K2", "K3")

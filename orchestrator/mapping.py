@@ -21,7 +21,7 @@ import ast
 import math
 from pathlib import Path
 
-from .fmu import FmuError
+from .errors import ScenarioError
 
 Aliases = dict[str, dict[str, tuple[str, float, float]]]
 
@@ -63,10 +63,10 @@ def parse_mapping(text: str, where: str = "<mapping>") -> Aliases:
             if len(parts) > 3:
                 raise ValueError
         except (ValueError, IndexError, SyntaxError):
-            raise FmuError(f"{where}, line {no}: cannot read {raw.strip()!r} "
+            raise ScenarioError(f"{where}, line {no}: cannot read {raw.strip()!r} "
                            "(expected 'component.our_name = their_name [factor [offset]]')") from None
         if ours in out.get(comp, {}):
-            raise FmuError(f"{where}, line {no}: {comp}.{ours} is mapped twice")
+            raise ScenarioError(f"{where}, line {no}: {comp}.{ours} is mapped twice")
         out.setdefault(comp, {})[ours] = (theirs, factor, offset)
     return out
 
@@ -75,5 +75,5 @@ def load_mapping(path: str | Path) -> Aliases:
     """Read a mapping file."""
     p = Path(path)
     if not p.is_file():
-        raise FmuError(f"mapping file {p}: no such file")
+        raise ScenarioError(f"mapping file {p}: no such file")
     return parse_mapping(p.read_text(), str(p))

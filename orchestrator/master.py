@@ -46,15 +46,12 @@ from typing import Any
 
 import numpy as np
 
-from .fmu import Fmu, FmuError
+from .errors import FmuError, IqvError, PlanError
+from .fmu import Fmu
 
 ORDERINGS = ("gauss-seidel", "jacobi")
 #: every step's outputs are kept in memory: 2e6 rows (a 27-hour run at 0.05 s) of ~60 columns is ~1 GB
 MAX_STEPS = 2_000_000
-
-
-class ConnectionError_(FmuError):
-    """An impossible or ambiguous connection plan (raised before anything runs)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -158,7 +155,7 @@ class CoSimulation:
         try:
             for name, path in components.items():
                 self.fmus[name] = Fmu(path, name=name, echo=echo)
-        except FmuError:
+        except IqvError:
             self.close()
             raise
         self.order = list(order or components)
@@ -168,7 +165,7 @@ class CoSimulation:
             self._check_names()
             self.connections = list(connections) if connections is not None else self.match_by_name()
             self.check_connections()
-        except FmuError:
+        except IqvError:
             self.close()
             raise
         if record_after is None:
@@ -178,26 +175,26 @@ class CoSimulation:
     # -- planning ----------------------------------------------------------------
     def _check_names(self) -> None:
         if sorted(self.order) != sorted(self.fmus):
-            raise ConnectionError_(f"order {self.order} must list each component once: {list(self.fmus)}")
+            raise PlanError(f"order {self.order} must list each component once: {list(self.fmus)}")
         for comp, values in self.parameters.items():
             if comp not in self.fmus:
-                raise ConnectionError_(f"parameters given for unknown component '{comp}' "
+                raise PlanError(f"parameters given for unknown component '{comp}' "
                                        f"(components: {', '.join(self.fmus)})")
             for var in values:
                 v = self.fmus[comp].variable(var)
                 if v.causality not in ("parameter", "input") or v.variability == "constant":
-                    raise ConnectionError_(f"{comp}.{var} is {_a(v.causality)} ({v.variability}); "
+                    raise PlanError(f"{comp}.{var} is {_a(v.causality)} ({v.variability}); "
                                            "only parameters and inputs can be set")
 
     def _check_aliases(self) -> None:
         for comp, table in self.aliases.items():
             if comp not in self.fmus:
-                raise ConnectionError_(f"mapping given for unknown component '{comp}' "
+                raise PlanError(f"mapping given for unknown component '{comp}' "
                                        f"(components: {', '.join(self.fmus)})")
             for ours, (theirs, factor, offset) in table.items():
                 self.fmus[comp].variable(theirs)
                 if not (math.isfinite(factor) and math.isfinite(offset)) or factor == 0.0:
-                    raise ConnectionError_(f"mapping {comp}.{ours} = {theirs}: factor must be finite and "
+                    raise PlanError(f"mapping {comp}.{ours} = {theirs}: factor must be finite and "
                                            f"non-zero, offset finite")
 
     def our_names(self, comp: str, causality: str) -> dict[str, str]:
@@ -236,7 +233,7 @@ class CoSimulation:
             for ours, real in self.our_names(name, "input").items():
                 src = [s for s in outputs.get(ours, []) if s[0] != name]
                 if len(src) > 1:
-                    raise ConnectionError_(f"input {name}.{ours} matches outputs of several components "
+                    raise PlanError(f"input {name}.{ours} matches outputs of several components "
                                            f"({', '.join(s for s, _ in src)}); declare the connection explicitly")
                 if src:
                     (sc, sv), (fs, os_), (fd, od) = src[0], self._transform(src[0][0], src[0][1]), \
@@ -246,28 +243,28 @@ class CoSimulation:
         return conns
 
     def check_connections(self) -> None:
-        """Raise :class:`ConnectionError_` with one line for the first impossible connection."""
+        """Raise :class:`PlanError` with one line for the first impossible connection."""
         fed: dict[tuple[str, str], Connection] = {}
         for c in self.connections:
             for comp in (c.src, c.dst):
                 if comp not in self.fmus:
-                    raise ConnectionError_(f"connection {c}: no component named '{comp}' "
+                    raise PlanError(f"connection {c}: no component named '{comp}' "
                                            f"(components: {', '.join(self.fmus)})")
             if c.src == c.dst:
-                raise ConnectionError_(f"connection {c}: a component cannot feed itself")
+                raise PlanError(f"connection {c}: a component cannot feed itself")
             sv, dv = self.fmus[c.src].variable(c.src_var), self.fmus[c.dst].variable(c.dst_var)
             if sv.causality != "output":
-                raise ConnectionError_(f"connection {c}: {c.src}.{c.src_var} is {_a(sv.causality)}, not an output")
+                raise PlanError(f"connection {c}: {c.src}.{c.src_var} is {_a(sv.causality)}, not an output")
             if dv.causality != "input":
-                raise ConnectionError_(f"connection {c}: {c.dst}.{c.dst_var} is {_a(dv.causality)}, not an input")
+                raise PlanError(f"connection {c}: {c.dst}.{c.dst_var} is {_a(dv.causality)}, not an input")
             if sv.type != "Real" or dv.type != "Real":
-                raise ConnectionError_(f"connection {c}: only Real-to-Real connections are supported "
+                raise PlanError(f"connection {c}: only Real-to-Real connections are supported "
                                        f"({sv.type} -> {dv.type})")
             if not (math.isfinite(c.gain) and math.isfinite(c.offset)):
-                raise ConnectionError_(f"connection {c}: gain and offset must be finite")
+                raise PlanError(f"connection {c}: gain and offset must be finite")
             key = (c.dst, c.dst_var)
             if key in fed:
-                raise ConnectionError_(f"input {c.dst}.{c.dst_var} is connected twice ({fed[key]} and {c})")
+                raise PlanError(f"input {c.dst}.{c.dst_var} is connected twice ({fed[key]} and {c})")
             fed[key] = c
         self.unconnected = [f"{n}.{v}" for n, f in self.fmus.items() for v in f.names("input")
                             if (n, v) not in fed]

@@ -1,4 +1,4 @@
-"""Performance indices of a tracking run (Herman 2025, §5.4 and Appendix B; control_laws.md §2.4).
+"""Performance indices of a tracking run (Herman 2025, §5.4 and Appendix B; docs/design.md §2.4).
 
 All functions take sampled signals on a uniform time grid ``t`` (t_0 .. t_N).
 

@@ -4,7 +4,7 @@
 (c) velocities, (d) applied force and torque with the thrust limits, (e) kinetic
 energy K, K1..K3, (f) quasi-velocity errors Delta zeta1, Delta zeta2.  Axes: x
 horizontal, y vertical (the paper's "left-handed" remark concerns only how its
-figures are drawn; control_laws.md §2.1).
+figures are drawn; docs/design.md §2.1).
 """
 
 from __future__ import annotations

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from .build import fmu_version
-from .fmu import FmuError
+from .errors import IqvError, ScenarioError
 from .master import CoSimulation, SimulationResult
 from .metrics import tracking_metrics
 from .scenario import Scenario, build_cosimulation
@@ -92,14 +92,15 @@ def versions() -> dict[str, str]:
 def prepare_out_dir(out_dir: Path, overwrite: bool) -> bool:
     """Make sure ``out_dir`` can take a run; returns True if this call created it."""
     if out_dir.exists() and not out_dir.is_dir():
-        raise FmuError(f"output folder {out_dir} is a file; choose another --out")
+        raise ScenarioError(f"output folder {out_dir} is a file; choose another --out")
     if out_dir.exists() and any(out_dir.iterdir()) and not overwrite:
-        raise FmuError(f"output folder {out_dir} exists and is not empty; choose another --out or pass --overwrite")
+        raise ScenarioError(f"output folder {out_dir} exists and is not empty; "
+                            "choose another --out or pass --overwrite")
     created = not out_dir.exists()
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise FmuError(f"cannot create output folder {out_dir}: {exc.strerror or exc}") from None
+        raise ScenarioError(f"cannot create output folder {out_dir}: {exc.strerror or exc}") from None
     (out_dir / "INCOMPLETE").unlink(missing_ok=True)
     return created
 
@@ -117,7 +118,7 @@ def run_scenario(sc: Scenario, out_dir: Path | None = None, plots: bool = True, 
     created = prepare_out_dir(out_dir, overwrite) if out_dir is not None else False
     try:
         cosim, info = build_cosimulation(sc, echo=echo)
-    except FmuError:
+    except IqvError:
         _remove_if_empty(out_dir, created)
         raise
     info["scenario"] = dataclasses.asdict(sc)
@@ -140,7 +141,7 @@ def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | N
     created = prepare_out_dir(out_dir, overwrite) if out_dir is not None else False
     try:
         cosim = CoSimulation(spec.components, spec.connections, spec.parameters)
-    except FmuError:
+    except IqvError:
         _remove_if_empty(out_dir, created)
         raise
     parts = roles(cosim)
@@ -161,7 +162,7 @@ def _run(cosim: CoSimulation, info: dict[str, Any], t0: float, t_final: float, h
     try:
         parts = roles(cosim)
         result = cosim.run(t_final, h, t0=t0, ordering=ordering, progress=progress)
-    except FmuError:
+    except IqvError:
         _remove_if_empty(out_dir, created)
         raise
     finally:

@@ -22,13 +22,14 @@ import math
 from pathlib import Path
 from typing import Any
 
-from controller_fmu.common import gain_preset
+from controller_fmu.laws import gain_preset
 from controller_fmu.reference import FINAL_TIME, TRAJECTORIES
-from plant_fmu.scenario import PAPER_INITIAL_STATE
+from plant_fmu.initial_state import PAPER_INITIAL_STATE
 from plant_fmu.vehicles import DRAG_NAMES, INERTIA_NAMES, MODEL_PARAMETER_NAMES, load_vehicle, vehicle_names
 
 from .build import ensure_fmu, fmu_dir
-from .fmu import FmuError, inspect_fmu
+from .errors import FmuError, ScenarioError
+from .fmu import inspect_fmu
 from .mapping import load_mapping, parse_mapping
 from .master import CoSimulation
 
@@ -67,13 +68,13 @@ class Scenario:
         try:
             data = json.loads(Path(path).read_text())
         except (OSError, json.JSONDecodeError) as exc:
-            raise FmuError(f"scenario file {path}: {exc}") from None
+            raise ScenarioError(f"scenario file {path}: {exc}") from None
         if not isinstance(data, dict):
-            raise FmuError(f"scenario file {path}: expected a JSON object with scenario fields")
+            raise ScenarioError(f"scenario file {path}: expected a JSON object with scenario fields")
         fields = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - fields)
         if unknown:
-            raise FmuError(f"scenario file {path}: unknown key(s) {', '.join(unknown)}")
+            raise ScenarioError(f"scenario file {path}: unknown key(s) {', '.join(unknown)}")
         if isinstance(data.get("x0"), list):
             data["x0"] = tuple(data["x0"])
         data.update({k: v for k, v in overrides.items() if v is not None})
@@ -82,29 +83,29 @@ class Scenario:
         return sc
 
     def check(self, where: str = "scenario") -> None:
-        """Raise :class:`FmuError` naming the first field of the wrong type or out of range."""
+        """Raise :class:`ScenarioError` naming the first field of the wrong type or out of range."""
         num = (int, float)
         for name in ("plant", "controller", "reference", "disturbance", "trajectory", "ordering"):
             if not isinstance(getattr(self, name), str):
-                raise FmuError(f"{where}: {name} must be a string, not {getattr(self, name)!r}")
+                raise ScenarioError(f"{where}: {name} must be a string, not {getattr(self, name)!r}")
         for name in ("vehicle", "controller_law", "mapping"):
             if getattr(self, name) is not None and not isinstance(getattr(self, name), str):
-                raise FmuError(f"{where}: {name} must be a string, not {getattr(self, name)!r}")
+                raise ScenarioError(f"{where}: {name} must be a string, not {getattr(self, name)!r}")
         for name in ("h", "model_error") + (("t_final",) if self.t_final is not None else ()):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, num) or not math.isfinite(v):
-                raise FmuError(f"{where}: {name} must be a finite number, not {v!r}")
+                raise ScenarioError(f"{where}: {name} must be a finite number, not {v!r}")
         if self.t_final is not None and self.t_final <= 0:
-            raise FmuError(f"{where}: t_final must be > 0, not {self.t_final!r}")
+            raise ScenarioError(f"{where}: t_final must be > 0, not {self.t_final!r}")
         if not isinstance(self.disturbance_on, bool):
-            raise FmuError(f"{where}: disturbance_on must be true or false, not {self.disturbance_on!r}")
+            raise ScenarioError(f"{where}: disturbance_on must be true or false, not {self.disturbance_on!r}")
         if not (isinstance(self.x0, tuple) and len(self.x0) == 6 and
                 all(isinstance(v, num) and not isinstance(v, bool) and math.isfinite(v) for v in self.x0)):
-            raise FmuError(f"{where}: x0 must be six finite numbers x, y, psi, u, v, r; got {self.x0!r}")
+            raise ScenarioError(f"{where}: x0 must be six finite numbers x, y, psi, u, v, r; got {self.x0!r}")
         for name in ("sets", "alias_lines"):
             v = getattr(self, name)
             if not (isinstance(v, list) and all(isinstance(e, str) for e in v)):
-                raise FmuError(f"{where}: {name} must be a list of strings like \"controller.k=1.2\", not {v!r}")
+                raise ScenarioError(f"{where}: {name} must be a list of strings like \"controller.k=1.2\", not {v!r}")
 
 
 def resolve_fmu(name: str, build_missing: bool = True) -> Path:
@@ -115,13 +116,12 @@ def resolve_fmu(name: str, build_missing: bool = True) -> Path:
     (``cranger.fmu``, ``bsiqv.fmu``, ...) is built first if it is missing or
     stale.  Other bare names are looked up in ``fmus/``.
     """
-    from .build import TARGETS, load_targets
+    from .build import TARGETS
 
     p = Path(name)
     in_fmu_dir = p.parent == Path(".") or p.parent.resolve() == fmu_dir().resolve()
     if p.is_file() and not in_fmu_dir:
         return p
-    load_targets()
     stem = p.name.removesuffix(".fmu")
     if in_fmu_dir and stem in TARGETS and build_missing:
         return ensure_fmu(stem)
@@ -145,24 +145,24 @@ def parse_sets(sets: list[str], components: dict[str, Any]) -> dict[str, dict[st
     out: dict[str, dict[str, float]] = {}
     for item in sets:
         if "=" not in item:
-            raise FmuError(f"--set {item!r}: expected name=value")
+            raise ScenarioError(f"--set {item!r}: expected name=value")
         key, val = item.split("=", 1)
         try:
             value = float(val)
         except ValueError:
-            raise FmuError(f"--set {item!r}: value {val!r} is not a number") from None
+            raise ScenarioError(f"--set {item!r}: value {val!r} is not a number") from None
         if "." in key and key.split(".", 1)[0] in components:
             comp, var = key.split(".", 1)
             if var not in components[comp].variables:
-                raise FmuError(f"--set {item!r}: component '{comp}' has no variable '{var}'")
+                raise ScenarioError(f"--set {item!r}: component '{comp}' has no variable '{var}'")
         else:
             owners = [c for c, md in components.items() if key in md.variables
                       and md.variables[key].causality in ("parameter", "input")]
             if not owners:
-                raise FmuError(f"--set {item!r}: no component has a parameter or input named '{key}' "
+                raise ScenarioError(f"--set {item!r}: no component has a parameter or input named '{key}' "
                                f"(components: {', '.join(components)})")
             if len(owners) > 1:
-                raise FmuError(f"--set {item!r}: '{key}' exists in {', '.join(owners)}; "
+                raise ScenarioError(f"--set {item!r}: '{key}' exists in {', '.join(owners)}; "
                                f"write e.g. {owners[0]}.{key}={val}")
             comp, var = owners[0], key
         out.setdefault(comp, {})[var] = value
@@ -179,7 +179,7 @@ class _Description:
         self.aliases = aliases or {}
         for ours, (theirs, _f, _o) in self.aliases.items():
             if theirs not in real:
-                raise FmuError(f"mapping {ours} = {theirs}: {path.name} has no variable '{theirs}'")
+                raise ScenarioError(f"mapping {ours} = {theirs}: {path.name} has no variable '{theirs}'")
         self.variables = dict(real)
         self.variables.update({ours: real[theirs] for ours, (theirs, _f, _o) in self.aliases.items()})
 
@@ -205,9 +205,9 @@ def plan(sc: Scenario, build_missing: bool = True) -> tuple[dict[str, Path], dic
     """
     sc.check()
     if sc.trajectory not in TRAJECTORIES:
-        raise FmuError(f"trajectory must be one of {', '.join(TRAJECTORIES)}, not {sc.trajectory!r}")
+        raise ScenarioError(f"trajectory must be one of {', '.join(TRAJECTORIES)}, not {sc.trajectory!r}")
     if sc.model_error <= -1.0:
-        raise FmuError(f"model error {sc.model_error!r} must be a fraction > -1 (e.g. 0.2 for +20 %)")
+        raise ScenarioError(f"model error {sc.model_error!r} must be a fraction > -1 (e.g. 0.2 for +20 %)")
     paths = {"controller": resolve_fmu(sc.controller, build_missing), "plant": resolve_fmu(sc.plant, build_missing),
              "reference": resolve_fmu(sc.reference, build_missing),
              "disturbance": resolve_fmu(sc.disturbance, build_missing)}
@@ -217,7 +217,7 @@ def plan(sc: Scenario, build_missing: bool = True) -> tuple[dict[str, Path], dic
             aliases.setdefault(comp, {})[ours] = entry
     unknown = sorted(set(aliases) - set(ROLES))
     if unknown:
-        raise FmuError(f"mapping {sc.mapping}: unknown component(s) {', '.join(unknown)} (use {', '.join(ROLES)})")
+        raise ScenarioError(f"mapping {sc.mapping}: unknown component(s) {', '.join(unknown)} (use {', '.join(ROLES)})")
     desc = {role: _Description(p, aliases.get(role)) for role, p in paths.items()}
     plant, ctrl = desc["plant"], desc["controller"]
     if not plant.has(("tau_u", "tau_r"), "input") or not plant.has(("x", "y", "psi", "u", "v", "r"), "output"):
@@ -236,7 +236,7 @@ def plan(sc: Scenario, build_missing: bool = True) -> tuple[dict[str, Path], dic
         params["plant"].update(dict(zip(STATE0_NAMES, sc.x0)))
     user = parse_sets(sc.sets, desc)
     if "trajectory" in user.get("reference", {}):
-        raise FmuError("set the path with --trajectory (linear/complex), not reference.trajectory: the gain "
+        raise ScenarioError("set the path with --trajectory (linear/complex), not reference.trajectory: the gain "
                        "preset, the final time and the paper comparison follow --trajectory")
     # the controller's nominal model: the plant's parameters as the run uses them, optionally perturbed
     fmu_model = plant.starts(MODEL_PARAMETER_NAMES)
@@ -259,7 +259,7 @@ def plan(sc: Scenario, build_missing: bool = True) -> tuple[dict[str, Path], dic
         try:
             gains = gain_preset(law, vehicle, sc.trajectory)
         except KeyError as exc:
-            raise FmuError(str(exc.args[0])) from None
+            raise ScenarioError(str(exc.args[0])) from None
         params["controller"].update({k: v for k, v in gains.items() if k in ctrl.variables})
         info["gain_preset"] = f"{law} / {vehicle} / {sc.trajectory}"
     else:

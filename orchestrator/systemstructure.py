@@ -22,7 +22,8 @@ from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree as ET
 
-from .fmu import FmuError, inspect_fmu
+from .errors import ScenarioError
+from .fmu import inspect_fmu
 from .master import Connection
 
 OSP_NS = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
@@ -63,7 +64,7 @@ def _folder(folder: str | Path) -> Path:
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise FmuError(f"cannot write into {folder}: {exc.strerror or exc}") from None
+        raise ScenarioError(f"cannot write into {folder}: {exc.strerror or exc}") from None
     return folder
 
 
@@ -88,7 +89,7 @@ def write_osp(spec: SystemSpec, folder: str | Path) -> Path:
     folder = _folder(folder)
     for c in spec.connections:
         if (c.gain, c.offset) != (1.0, 0.0):
-            raise FmuError(f"connection {c}: OspSystemStructure.xml has no linear transformation; write SSD")
+            raise ScenarioError(f"connection {c}: OspSystemStructure.xml has no linear transformation; write SSD")
     types = _types(spec)
     root = ET.Element("OspSystemStructure", {"xmlns": OSP_NS, "version": "0.1"})
     ET.SubElement(root, "StartTime").text = repr(spec.t0)
@@ -193,20 +194,20 @@ def _value(e: ET.Element, where: str) -> float:
             return _float(c.get("value"), f"{where} value")
         if kind == "Boolean":
             return 1.0 if c.get("value", "").lower() in ("true", "1") else 0.0
-    raise FmuError(f"{where}: only Real, Integer and Boolean values are supported")
+    raise ScenarioError(f"{where}: only Real, Integer and Boolean values are supported")
 
 
 def _float(text: str | None, where: str) -> float:
     try:
         return float(text)  # type: ignore[arg-type]
     except (TypeError, ValueError):
-        raise FmuError(f"{where}: {text!r} is not a number") from None
+        raise ScenarioError(f"{where}: {text!r} is not a number") from None
 
 
 def _attr(e: ET.Element, name: str, where: str) -> str:
     val = e.get(name)
     if not val:
-        raise FmuError(f"{where}: <{_local(e.tag)}> has no {name} attribute")
+        raise ScenarioError(f"{where}: <{_local(e.tag)}> has no {name} attribute")
     return val
 
 
@@ -219,18 +220,18 @@ def read_system(path: str | Path) -> SystemSpec:
                 path = path / cand
                 break
     if not path.is_file():
-        raise FmuError(f"{path}: no such system-structure file")
+        raise ScenarioError(f"{path}: no such system-structure file")
     try:
         root = ET.parse(path).getroot()
     except ET.ParseError as exc:
-        raise FmuError(f"{path}: not XML ({exc})") from None
+        raise ScenarioError(f"{path}: not XML ({exc})") from None
     base = path.parent
     kind = _local(root.tag)
     if kind == "OspSystemStructure":
         return _read_osp(root, base, path)
     if kind == "SystemStructureDescription":
         return _read_ssd(root, base, path)
-    raise FmuError(f"{path}: root element <{kind}> is neither OspSystemStructure nor SystemStructureDescription")
+    raise ScenarioError(f"{path}: root element <{kind}> is neither OspSystemStructure nor SystemStructureDescription")
 
 
 def _read_osp(root: ET.Element, base: Path, path: Path) -> SystemSpec:
@@ -247,12 +248,13 @@ def _read_osp(root: ET.Element, base: Path, path: Path) -> SystemSpec:
     for vc in _grandchildren(root, "Connections", "VariableConnection"):
         ends = _children(vc, "Variable")
         if len(ends) != 2:
-            raise FmuError(f"{path}: a VariableConnection needs exactly two <Variable> elements, found {len(ends)}")
+            raise ScenarioError(f"{path}: a VariableConnection needs exactly two <Variable> elements, "
+                                f"found {len(ends)}")
         a, b = ends
         conns.append(Connection(_attr(a, "simulator", str(path)), _attr(a, "name", str(path)),
                                 _attr(b, "simulator", str(path)), _attr(b, "name", str(path))))
     if cs is not None and [c for c in cs if _local(c.tag) != "VariableConnection"]:
-        raise FmuError(f"{path}: only VariableConnection elements are supported")
+        raise ScenarioError(f"{path}: only VariableConnection elements are supported")
     h = _float(h_el.text, f"{path}: BaseStepSize") if h_el is not None else 0.05
     t0 = _float(t0_el.text, f"{path}: StartTime") if t0_el is not None else 0.0
     return SystemSpec(comps, conns, params, h, t0, None, path.stem)
@@ -261,7 +263,7 @@ def _read_osp(root: ET.Element, base: Path, path: Path) -> SystemSpec:
 def _read_ssd(root: ET.Element, base: Path, path: Path) -> SystemSpec:
     system = _child(root, "System")
     if system is None:
-        raise FmuError(f"{path}: no <ssd:System>")
+        raise ScenarioError(f"{path}: no <ssd:System>")
     comps: dict[str, Path] = {}
     params: dict[str, dict[str, float]] = {}
     for comp in _grandchildren(system, "Elements", "Component"):
@@ -269,7 +271,7 @@ def _read_ssd(root: ET.Element, base: Path, path: Path) -> SystemSpec:
         comps[name] = (base / _attr(comp, "source", f"{path}: component {name}")).resolve()
         for pb in _grandchildren(comp, "ParameterBindings", "ParameterBinding"):
             if pb.get("source"):
-                raise FmuError(f"{path}: external parameter files ({pb.get('source')}) are not supported; "
+                raise ScenarioError(f"{path}: external parameter files ({pb.get('source')}) are not supported; "
                                "inline the values")
             pv = _child(pb, "ParameterValues")
             ps = _child(pv, "ParameterSet") if pv is not None else None

@@ -4,7 +4,7 @@ Pure functions in the style of Fossen's MSS: each takes a parameter set ``p``
 (:class:`plant_fmu.vehicles.VehicleParams` or anything with the same
 attributes) and, where needed, the body velocity ``nu = [u, v, r]`` and returns
 a matrix, vector or scalar.  Equation numbers are those of the paper;
-signs follow ``shared/spec/control_laws.md`` (the paper's text lost its minus
+signs follow ``docs/design.md`` (the paper's text lost its minus
 signs).
 
 Equations (paper eqs. 1-2)::

@@ -2,13 +2,13 @@
 
 The data files in ``plant_fmu/data/`` are the single source of truth for every
 vehicle parameter (Herman 2025, Table 1, Sections 5.2-5.3 and Appendix A, with
-the signs and the Table 1 column split of ``shared/spec/control_laws.md`` §2.2).
+the signs and the Table 1 column split recorded in ``docs/design.md``, D2).
 Nothing else in the package types these numbers in.
 
 Drag-coefficient naming
 -----------------------
 All drag coefficients are *positive magnitudes* and the plant term is
-``-D(nu) nu`` (control_laws.md §2.1, ambiguity A4).  A one-letter suffix is the
+``-D(nu) nu`` (``docs/design.md``, D4).  A one-letter suffix is the
 linear coefficient (``X_u`` multiplies ``u`` in d11); a two-letter suffix
 ``ab`` is the paper's ``X_{|a|b}``: the velocity ``b`` modulated by ``|a|``.
 So::
@@ -43,11 +43,11 @@ DRAG_NAMES = (
 #: Thrust limits |tau_u| <= tau_u_max [N], |tau_r| <= tau_r_max [N m] (paper §5).
 LIMIT_NAMES = ("tau_u_max", "tau_r_max")
 #: Every numeric model parameter, in FMU registration order.
-MODEL_PARAMETER_NAMES = ("m",) + INERTIA_NAMES + DRAG_NAMES + LIMIT_NAMES
+MODEL_PARAMETER_NAMES = INERTIA_NAMES + DRAG_NAMES + LIMIT_NAMES
 
-#: SI unit of every parameter (FMI unit strings; see plant_fmu.fmi.UNITS).
+#: SI unit of every parameter (FMI unit strings; see plant_fmu.slave_base.UNITS).
 PARAMETER_UNITS: dict[str, str] = {
-    "m": "kg", "m11": "kg", "m22": "kg", "m33": "kg.m2", "m13": "kg.m", "m23": "kg.m",
+    "m11": "kg", "m22": "kg", "m33": "kg.m2", "m13": "kg.m", "m23": "kg.m",
     "X_u": "kg/s", "X_uu": "kg/m", "X_ru": "kg", "X_r": "kg.m/s", "X_rr": "kg.m", "X_ur": "kg",
     "Y_v": "kg/s", "Y_vv": "kg/m", "Y_rv": "kg", "Y_r": "kg.m/s", "Y_vr": "kg", "Y_rr": "kg.m",
     "N_u": "kg.m/s", "N_uu": "kg", "N_vu": "kg", "N_ru": "kg.m",
@@ -57,7 +57,6 @@ PARAMETER_UNITS: dict[str, str] = {
 }
 
 PARAMETER_DESCRIPTIONS: dict[str, str] = {
-    "m": "rigid-body mass (documentation only; the model uses m11..m33)",
     "m11": "M(1,1) = m - X_udot, surge inertia incl. added mass",
     "m22": "M(2,2) = m - Y_vdot, sway inertia incl. added mass",
     "m33": "M(3,3) = J_z - N_rdot, yaw inertia incl. added mass",
@@ -84,7 +83,6 @@ class VehicleParams:
     """
 
     name: str
-    m: float
     m11: float
     m22: float
     m33: float
@@ -116,10 +114,11 @@ class VehicleParams:
     N_ur: float
     tau_u_max: float
     tau_r_max: float
-    u_max: float | None = None
-    v_max: float | None = None
+    #: key of the gain presets in ``controller_fmu/data/gains.json`` (e.g. ``"ropos"`` for both ROPOS cases)
     gain_preset: str = ""
+    #: human-readable name, used in FMU descriptions and reports
     title: str = ""
+    #: where the numbers come from
     source: str = ""
 
     def __post_init__(self) -> None:
@@ -146,7 +145,7 @@ def validate(p: Any) -> None:
     """Check a parameter set; raise :class:`ParameterError` naming the culprit.
 
     Checks: every model parameter finite; thrust limits > 0; drag coefficients
-    >= 0 (they are magnitudes, control_laws.md A4); M symmetric positive
+    >= 0 (they are magnitudes, docs/design.md D4); M symmetric positive
     definite (M is symmetric by construction, so this is m11 > 0, m22 > 0 and
     det M > 0 via its Schur complement N3 = m33 - m13^2/m11 - m23^2/m22 > 0).
     """

@@ -11,7 +11,7 @@ from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 PROBES = Path(__file__).resolve().parent / "probes"
-PAPER = json.loads((REPO / "controller_fmu" / "data" / "paper_results.json").read_text())
+PAPER = json.loads((REPO / "orchestrator" / "data" / "paper_results.json").read_text())
 
 
 def probe(script: str, *args: Any, timeout: float = 600) -> Any:

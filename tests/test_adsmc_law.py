@@ -15,12 +15,12 @@ import numpy as np
 import pytest
 
 from controller_fmu import adsmc
-from controller_fmu.common import gain_preset
+from controller_fmu.laws import gain_preset
 from controller_fmu.reference import reference
 from orchestrator.inprocess import simulate_inprocess
-from plant_fmu.environment import paper_disturbance
-from plant_fmu.fmi import UNITS
+from plant_fmu.disturbance import paper_disturbance
 from plant_fmu.model import VesselDynamics
+from plant_fmu.slave_base import UNITS
 from plant_fmu.vehicles import load_vehicle
 
 CR = load_vehicle("cranger")

@@ -78,7 +78,7 @@ def test_swapping_the_controller_needs_only_the_controller_option(fmus, tmp_path
 def test_baseline_fmu_run_equals_the_in_process_run(fmus, controller):
     import importlib
 
-    from controller_fmu.common import gain_preset
+    from controller_fmu.laws import gain_preset
     from orchestrator.inprocess import simulate_inprocess
     from plant_fmu.vehicles import load_vehicle
 

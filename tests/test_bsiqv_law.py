@@ -15,11 +15,11 @@ import pytest
 from helpers import PAPER
 
 from controller_fmu.bsiqv import Law
-from controller_fmu.common import gain_preset
+from controller_fmu.laws import gain_preset
 from controller_fmu.reference import reference
 from orchestrator.inprocess import simulate_inprocess
 from plant_fmu import model
-from plant_fmu.fmi import UNITS
+from plant_fmu.slave_base import UNITS
 from plant_fmu.vehicles import load_vehicle
 
 # C-Ranger from the paper (Table 1 / §5.2), typed here on purpose as the independent truth
@@ -99,7 +99,7 @@ def test_iqv_constants_cranger_by_hand_and_as_printed():
     assert law.Phi23 == pytest.approx(-0.0876552, abs=1e-7)
     assert law.N3 == pytest.approx(25.970343, abs=1e-6)
     assert (law.Phi13, law.Phi23, law.N3) == pytest.approx((CR_PHI13, CR_PHI23, CR_N3), rel=1e-12)
-    # the values printed in control_laws.md §2.2 / the paper
+    # the values printed in docs/design.md §2.2 / the paper
     assert law.Phi13 == pytest.approx(-0.04383, abs=5e-6)
     assert law.Phi23 == pytest.approx(-0.08765, abs=1e-5)
     assert law.N3 == pytest.approx(25.970, abs=5e-4)
@@ -185,7 +185,7 @@ def test_saturation_order_tau_u_first_then_tau_r_from_the_saturated_tau_u():
 # ---------------------------------------------------------------------------------------------
 
 def zeta_d_by_hand(x, ref, k, Delta1, Phi13):
-    """Eq. (33), explicit form of control_laws.md §4.1 (Pi22 = -Delta1)."""
+    """Eq. (33), explicit form of docs/design.md §4.1 (Pi22 = -Delta1)."""
     c, s = math.cos(x[2]), math.sin(x[2])
     ex, ey = x[0] - ref[0], x[1] - ref[1]
     sigma1, sigma2 = c * ex + s * ey - Delta1, -s * ex + c * ey
@@ -368,7 +368,7 @@ def test_anti_windup_freezes_the_saturated_channels_only():
 # ---------------------------------------------------------------------------------------------
 
 def indices(d: dict[str, np.ndarray]) -> dict[str, float]:
-    """control_laws.md §2.4: time means over [0, T] (trapezoid), MIAC = mean |applied tau| of rows 1..N."""
+    """docs/design.md §2.4: time means over [0, T] (trapezoid), MIAC = mean |applied tau| of rows 1..N."""
     t = d["time"]
     T = t[-1] - t[0]
 

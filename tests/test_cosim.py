@@ -8,10 +8,10 @@ from helpers import PAPER, probe
 
 from controller_fmu import reference as ref_mod
 from controller_fmu.bsiqv import Law as BsIqv
-from controller_fmu.common import gain_preset
+from controller_fmu.laws import gain_preset
 from orchestrator.inprocess import simulate_inprocess
 from orchestrator.metrics import tracking_metrics
-from plant_fmu.environment import paper_disturbance
+from plant_fmu.disturbance import paper_disturbance
 from plant_fmu.vehicles import load_vehicle
 
 COMPARED = ["x", "y", "psi", "u", "v", "r", "tau_u_applied", "tau_r_applied", "K", "K1", "delta_zeta1",

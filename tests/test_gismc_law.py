@@ -1,7 +1,7 @@
 """GISMC baseline law (controller_fmu/gismc.py) against hand-derived values, its sliding dynamics and closed loops.
 
 Independent truths used here: plain formulas written out below (body errors, wrap, u_d, r_d, the
-equivalent and switching control of control_laws.md §5.2), central finite differences along the
+equivalent and switching control of docs/design.md §5.2), central finite differences along the
 error kinematics (for the analytic u_d_dot, r_d_dot) and along the diagonal design model (for
 S_dot = -n sw(S)/m), and closed-loop runs on the plant of plant_fmu (a different code path).
 """
@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 
 from controller_fmu import gismc
-from controller_fmu.common import gain_preset
+from controller_fmu.laws import gain_preset
 from controller_fmu.reference import reference
 from orchestrator.inprocess import simulate_inprocess
-from plant_fmu.environment import paper_disturbance
-from plant_fmu.fmi import UNITS
+from plant_fmu.disturbance import paper_disturbance
 from plant_fmu.model import VesselDynamics
+from plant_fmu.slave_base import UNITS
 from plant_fmu.vehicles import load_vehicle
 
 CR = load_vehicle("cranger")
@@ -40,7 +40,7 @@ def diagonal_twin(p):
 
 
 def hand_law(p, g, meas, ref, state, W=0.2):
-    """control_laws.md §5.2 written out once more, term by term (tanh switching)."""
+    """docs/design.md §5.2 written out once more, term by term (tanh switching)."""
     x, y, psi, u, v, r = meas
     x_d, y_d, xd, yd, xdd, ydd = ref
     int_ue, int_re, ue0, re0, _latched, w1, w2 = state

@@ -95,13 +95,13 @@ def test_mapping_lines_and_their_errors():
     m = parse_mapping("plant.psi = position[3] pi/180\nplant.x = pos[2] -1 0.5  # comment\n")
     assert m == {"plant": {"psi": ("position[3]", np.pi / 180, 0.0), "x": ("pos[2]", -1.0, 0.5)}}
     assert number("-3*pi/4") == -0.75 * np.pi
-    from orchestrator.fmu import FmuError
+    from orchestrator.errors import ScenarioError
 
-    with pytest.raises(FmuError, match="line 2: cannot read"):
+    with pytest.raises(ScenarioError, match="line 2: cannot read"):
         parse_mapping("plant.x = a\nplant y = b\n", "m.txt")
-    with pytest.raises(FmuError, match="mapped twice"):
+    with pytest.raises(ScenarioError, match="mapped twice"):
         parse_mapping("plant.x = a\nplant.x = b\n")
-    with pytest.raises(FmuError, match="cannot read"):
+    with pytest.raises(ScenarioError, match="cannot read"):
         parse_mapping("plant.x = a __import__('os')\n")
 
 

@@ -13,7 +13,7 @@ from helpers import assert_valid_with_units, probe
 from scipy.integrate import solve_ivp
 
 from plant_fmu import model
-from plant_fmu.scenario import PAPER_INITIAL_STATE
+from plant_fmu.initial_state import PAPER_INITIAL_STATE
 from plant_fmu.vehicles import load_vehicle
 
 PLANTS = ["cranger", "ropos_c1", "ropos_c2", "cranger_sym", "ropos_c1_sym", "ropos_c2_sym"]

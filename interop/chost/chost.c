@@ -20,14 +20,14 @@
  * host must be started with LD_PRELOAD=<libpython3.X.so> of a Python that has the FMU's
  * dependencies (numpy) -- run.py does that.
  *
- * Exit without dlclose: the hands-on notes (shared/notes/fmi_hands_on.md sec. 7) saw a C host that
+ * Exit without dlclose: as measured (docs/design.md, trap F12), a C host that
  * dlclose()d two PythonFMU libraries abort at exit with pyenv's libpython ("free(): corrupted unsorted
  * chunks").  PythonFMU finalises the interpreter it started (Py_Finalize) from a static destructor of
  * its library, so unloading the library early is the risky step.  This host therefore calls
  * fmi2Terminate and fmi2FreeInstance, flushes its output and returns from main with the library still
  * loaded; the library's destructors then run once, at process exit.  (--dlclose exists to try the
  * other way; with one FMU it did not crash here.)  After an fmi2Fatal the instance is not freed
- * either (freeing a PythonFMU instance after a Python exception crashes, gotcha 6).
+ * either (freeing a PythonFMU instance after a Python exception crashes, trap F6).
  */
 #define _POSIX_C_SOURCE 200809L
 

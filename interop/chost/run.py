@@ -4,7 +4,7 @@
 :func:`run_fmu` returns them parsed.
 
 A PythonFMU binary does not link libpython: every ``Py_*`` symbol is resolved
-from the host process (``shared/notes/fmi_hands_on.md`` §7).  A non-Python host
+from the host process (``docs/design.md``, trap F11).  A non-Python host
 therefore needs
 
 * ``LD_PRELOAD=<libpython3.X.so>`` of a Python with the FMU's dependencies;

@@ -36,7 +36,7 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from plant_fmu.scenario import PAPER_INITIAL_STATE
+from plant_fmu.initial_state import PAPER_INITIAL_STATE
 from plant_fmu.vehicles import (
     MODEL_PARAMETER_NAMES,
     PARAMETER_DESCRIPTIONS,

@@ -2,7 +2,7 @@
  * vessel3dof.c -- a native FMI 2.0 co-simulation FMU of a 3-DOF horizontal vessel model.
  *
  * Written as an independent, third-party-style implementation of the model used by iqv-cosim
- * (Herman 2025, eqs. 1-2 and Appendix A; signs per shared/spec/control_laws.md section 2),
+ * (Herman 2025, eqs. 1-2 and Appendix A; signs per docs/design.md section 2),
  * for interoperability and cross-checking.  It shares no code with the Python plant.
  *
  *   eta_dot = J(psi) nu,                 eta = [x, y, psi]   (north, east, heading)
@@ -26,7 +26,7 @@
  *   inputs      force[1] [N] surge thrust, force[2] [N] IGNORED (no sway actuator; a warning is logged
  *               once if it is non-zero), force[3] [N.m] yaw moment, disturbance[1..3] [N, N, N.m]
  *   parameters  initialPosition[1..3] [m, m, deg], initialVelocity[1..3] [m/s, m/s, deg/s],
- *               the model parameters under the iqv-cosim names (m, m11 .. m23, X_u .. N_ur,
+ *               the model parameters under the iqv-cosim names (m11 .. m23, X_u .. N_ur,
  *               tau_u_max, tau_r_max), Integer n_substeps (RK4 substeps per step) and s23 (+1/-1).
  *   Internally the state is kept in SI units (rad, rad/s); the heading is not wrapped.
  *
@@ -78,39 +78,38 @@ enum RealRef {
     VR_INIT_U = 17,      /* initialVelocity[1] [m/s]         parameter */
     VR_INIT_V = 18,      /* initialVelocity[2] [m/s]         parameter */
     VR_INIT_R = 19,      /* initialVelocity[3] [deg/s]       parameter */
-    VR_M = 20,           /* model parameters (iqv-cosim names), all parameters from here on */
-    VR_M11 = 21,
-    VR_M22 = 22,
-    VR_M33 = 23,
-    VR_M13 = 24,
-    VR_M23 = 25,
-    VR_X_U = 26,
-    VR_X_UU = 27,
-    VR_X_RU = 28,
-    VR_X_R = 29,
-    VR_X_RR = 30,
-    VR_X_UR = 31,
-    VR_Y_V = 32,
-    VR_Y_VV = 33,
-    VR_Y_RV = 34,
-    VR_Y_R = 35,
-    VR_Y_VR = 36,
-    VR_Y_RR = 37,
-    VR_N_U = 38,
-    VR_N_UU = 39,
-    VR_N_VU = 40,
-    VR_N_RU = 41,
-    VR_N_V = 42,
-    VR_N_VV = 43,
-    VR_N_RV = 44,
-    VR_N_UV = 45,
-    VR_N_R = 46,
-    VR_N_VR = 47,
-    VR_N_RR = 48,
-    VR_N_UR = 49,
-    VR_TAU_U_MAX = 50,
-    VR_TAU_R_MAX = 51,
-    NUM_REALS = 52
+    VR_M11 = 20,         /* model parameters (iqv-cosim names), all parameters from here on */
+    VR_M22 = 21,
+    VR_M33 = 22,
+    VR_M13 = 23,
+    VR_M23 = 24,
+    VR_X_U = 25,
+    VR_X_UU = 26,
+    VR_X_RU = 27,
+    VR_X_R = 28,
+    VR_X_RR = 29,
+    VR_X_UR = 30,
+    VR_Y_V = 31,
+    VR_Y_VV = 32,
+    VR_Y_RV = 33,
+    VR_Y_R = 34,
+    VR_Y_VR = 35,
+    VR_Y_RR = 36,
+    VR_N_U = 37,
+    VR_N_UU = 38,
+    VR_N_VU = 39,
+    VR_N_RU = 40,
+    VR_N_V = 41,
+    VR_N_VV = 42,
+    VR_N_RV = 43,
+    VR_N_UV = 44,
+    VR_N_R = 45,
+    VR_N_VR = 46,
+    VR_N_RR = 47,
+    VR_N_UR = 48,
+    VR_TAU_U_MAX = 49,
+    VR_TAU_R_MAX = 50,
+    NUM_REALS = 51
 };
 
 enum IntegerRef {
@@ -140,7 +139,6 @@ static const char *const REAL_NAME[NUM_REALS] = {
     [VR_INIT_U] = "initialVelocity[1]",
     [VR_INIT_V] = "initialVelocity[2]",
     [VR_INIT_R] = "initialVelocity[3]",
-    [VR_M] = "m",
     [VR_M11] = "m11",
     [VR_M22] = "m22",
     [VR_M33] = "m33",

@@ -10,6 +10,7 @@ import sys
 
 import numpy as np
 
+from orchestrator.errors import IqvError
 from orchestrator.fmu import Fmu, FmuError
 from orchestrator.master import Connection, CoSimulation
 from orchestrator.run import plant_view
@@ -38,7 +39,7 @@ def plan_error(components: dict, connections: list | None = None, parameters: di
     conns = [Connection(*c) for c in connections] if connections is not None else None
     try:
         cosim = CoSimulation(components, connections=conns, parameters=parameters)
-    except FmuError as exc:
+    except IqvError as exc:
         return {"message": str(exc)}
     out = {"message": "", "connections": [str(c) for c in cosim.connections], "unconnected": cosim.unconnected}
     cosim.close()

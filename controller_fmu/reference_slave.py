@@ -14,9 +14,9 @@ from .common import REF_DOC, REF_NAMES, REF_UNITS
 from .reference import TRAJECTORIES, reference
 
 try:  # inside an FMU the packages are siblings under a private root package
-    from ..plant_fmu.fmi import OUTPUT, PARAMETER, IqvSlave
+    from ..plant_fmu.slave_base import OUTPUT, PARAMETER, IqvSlave
 except ImportError:  # installed as top-level packages
-    from plant_fmu.fmi import OUTPUT, PARAMETER, IqvSlave
+    from plant_fmu.slave_base import OUTPUT, PARAMETER, IqvSlave
 
 
 class ReferenceSource(IqvSlave):

@@ -12,8 +12,8 @@ from typing import Any
 
 from pythonfmu.default_experiment import DefaultExperiment
 
-from .environment import paper_disturbance
-from .fmi import OUTPUT, PARAMETER, IqvSlave
+from .disturbance import paper_disturbance
+from .slave_base import OUTPUT, PARAMETER, IqvSlave
 
 
 class DisturbanceSource(IqvSlave):

@@ -28,9 +28,9 @@ from typing import Any
 
 from pythonfmu.default_experiment import DefaultExperiment
 
-from .fmi import INPUT, OUTPUT, PARAMETER, IqvSlave
+from .initial_state import PAPER_INITIAL_STATE
 from .model import VesselDynamics, saturate
-from .scenario import PAPER_INITIAL_STATE
+from .slave_base import INPUT, OUTPUT, PARAMETER, IqvSlave
 from .vehicles import (
     MODEL_PARAMETER_NAMES,
     PARAMETER_DESCRIPTIONS,

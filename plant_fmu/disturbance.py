@@ -4,7 +4,7 @@
     f_v(t) = 5 sin(0.02 t) - 1.5 cos(0.01 t) [N]
     f_r(t) = 5 sin(0.02 t) + cos(0.04 t)     [N m]
 
-Signs per control_laws.md §2.3 and ambiguity A5 (f_u = +15 N pushes forward: solid;
+Signs per docs/design.md §2.3 and ambiguity A5 (f_u = +15 N pushes forward: solid;
 the leading signs of f_v and f_r are weakly supported).  The same f_d acts on both vehicles.
 """
 

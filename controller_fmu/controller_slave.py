@@ -24,15 +24,15 @@ restores the initial state (and the parameters' start values).
 
 from __future__ import annotations
 
-import importlib
 from typing import Any
 
 from pythonfmu.default_experiment import DefaultExperiment
 
-from .common import MEAS_NAMES, MEAS_UNITS, REF_DOC, REF_NAMES, REF_UNITS, gain_preset, paper_results
+from .common import MEAS_NAMES, MEAS_UNITS, REF_DOC, REF_NAMES, REF_UNITS
+from .laws import gain_preset, law_class
 
 try:  # inside an FMU the packages are siblings under a private root package
-    from ..plant_fmu.fmi import INPUT, OUTPUT, PARAMETER, IqvSlave
+    from ..plant_fmu.slave_base import INPUT, OUTPUT, PARAMETER, IqvSlave
     from ..plant_fmu.vehicles import (
         MODEL_PARAMETER_NAMES,
         PARAMETER_DESCRIPTIONS,
@@ -42,7 +42,7 @@ try:  # inside an FMU the packages are siblings under a private root package
         vehicle_from_dict,
     )
 except ImportError:  # installed as top-level packages
-    from plant_fmu.fmi import INPUT, OUTPUT, PARAMETER, IqvSlave
+    from plant_fmu.slave_base import INPUT, OUTPUT, PARAMETER, IqvSlave
     from plant_fmu.vehicles import (
         MODEL_PARAMETER_NAMES,
         PARAMETER_DESCRIPTIONS,
@@ -68,14 +68,12 @@ class ControllerSlave(IqvSlave):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        module = importlib.import_module(f"{__package__}.{self.LAW}")
-        self.law_class = module.Law
+        self.law_class = law_class(self.LAW)
         L = self.law_class
         self.description = f"{L.TITLE} tracking controller (iqv-cosim)"
         nominal = load_vehicle(self.resource_path("plant_fmu", "data", f"{self.DEFAULT_VEHICLE}.json"))
         self.nominal_base = nominal
-        results = paper_results(self.resource_path("controller_fmu", "data", "paper_results.json"))
-        gains = gain_preset(self.LAW, self.DEFAULT_VEHICLE, self.DEFAULT_TRAJECTORY, results)
+        gains = gain_preset(self.LAW, self.DEFAULT_VEHICLE, self.DEFAULT_TRAJECTORY, self.resource_path())
         for n in L.GAINS:
             setattr(self, n, gains[n])
         for n, (default, _doc) in L.OPTIONS.items():

@@ -1,16 +1,16 @@
 """Shared PythonFMU scaffolding for every iqv-cosim FMU (plant, controllers, sources).
 
-What PythonFMU 0.7.0 does not do and we need (``shared/notes/fmi_hands_on.md``):
+What PythonFMU 0.7.0 does not do and we need (``docs/design.md``, section 8):
 
 * units: PythonFMU has no unit API, so :meth:`IqvSlave.declare` records a unit
   per variable and the build step (``orchestrator.build``) writes them into
   ``modelDescription.xml`` together with ``UnitDefinitions`` (:data:`UNITS`);
 * errors: a Python exception in any callback becomes ``fmi2Fatal`` and freeing
-  such an instance can crash the host (gotcha 6).  So slaves never raise for
+  such an instance can crash the host (docs/design.md, trap F6).  So slaves never raise for
   bad input: :meth:`IqvSlave.fail` logs the reason with status ``error``,
   latches it, and ``do_step`` returns ``False`` (``fmi2Discard``), which
   masters report and can terminate and free safely;
-* FMU state: PythonFMU serialises registered variables only (gotcha 4); names
+* FMU state: PythonFMU serialises registered variables only (docs/design.md, trap F4); names
   listed in ``hidden_state`` are added, and :meth:`IqvSlave.rebuild` re-derives
   caches after a restore.
 """
@@ -106,7 +106,7 @@ class IqvSlave(Fmi2Slave):
 
         Parameters are ``fixed``; inputs and outputs are ``continuous`` Reals
         (``discrete`` for Integers), and outputs are ``initial="exact"`` so that
-        ``fmpy validate`` needs no InitialUnknowns (hands-on notes §3).
+        ``fmpy validate`` needs no InitialUnknowns (docs/design.md, trap F3).
         """
         if causality == PARAMETER:
             variability = Fmi2Variability.fixed
@@ -118,7 +118,7 @@ class IqvSlave(Fmi2Slave):
                                    initial=initial, description=description))
         if not integer:
             if unit not in UNITS:
-                raise KeyError(f"unit {unit!r} of {name} is not in plant_fmu.fmi.UNITS")
+                raise KeyError(f"unit {unit!r} of {name} is not in plant_fmu.slave_base.UNITS")
             self.units[name] = unit
 
     # -- errors ----------------------------------------------------------
@@ -175,7 +175,7 @@ class IqvSlave(Fmi2Slave):
             self.guard("initialisation", self._initialise)
 
     def _initialise(self) -> None:
-        # outputs are needed in Initialization Mode by some masters (gotcha 7)
+        # outputs are needed in Initialization Mode by some masters (docs/design.md, trap F7)
         self.failure = ""
         self.rebuild()
         if not self.failure:

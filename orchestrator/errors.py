@@ -1,0 +1,25 @@
+"""The errors of iqv-cosim's host side; every one carries a single line that says what is wrong.
+
+* :class:`IqvError` -- the base; the command-line tools print ``str(exc)`` as one line and exit 1.
+* :class:`FmuError` -- an FMU file or instance: unusable, missing variable, an error status.
+* :class:`PlanError` -- an impossible or ambiguous co-simulation plan (connections, parameters).
+* :class:`ScenarioError` -- a bad scenario file, system file, mapping or command-line value.
+"""
+
+from __future__ import annotations
+
+
+class IqvError(Exception):
+    """Base of every error that iqv-cosim reports to its user as one line."""
+
+
+class FmuError(IqvError):
+    """An FMU problem, with a one-line message naming the FMU (``str(exc)``)."""
+
+
+class PlanError(IqvError):
+    """An impossible or ambiguous connection or parameter plan (raised before anything runs)."""
+
+
+class ScenarioError(IqvError):
+    """A bad scenario, system file, mapping or command-line value (raised before anything runs)."""

@@ -1,0 +1,35 @@
+"""What an FMU says it is: the identity that ``iqv-build`` writes into each of our FMUs.
+
+Our model descriptions carry ``<VendorAnnotations><Tool name="iqv-cosim"><Identity kind="plant"
+name="cranger" build="<hash>" version="0.1.0"/></Tool></VendorAnnotations>``: the kind (plant,
+controller, reference, disturbance), the vehicle data file or the law, the build hash of the sources
+and the package version.  The scenario layer reads it instead of guessing from numbers or names; a
+third-party FMU has none and works through variable names and mappings.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+from xml.etree.ElementTree import Element
+
+
+@dataclasses.dataclass(frozen=True)
+class FmuIdentity:
+    """The identity of one of our FMUs."""
+
+    kind: str       #: plant, controller, reference or disturbance
+    name: str       #: vehicle data file (plants), law (controllers), "paper" (sources)
+    build: str      #: hash of everything that went into the FMU
+    version: str    #: iqv-cosim version that built it
+
+
+def read_identity(root: Element) -> FmuIdentity | None:
+    """The identity in a parsed ``modelDescription.xml`` (its root element), or None for a foreign FMU."""
+    for tool in root.iterfind("VendorAnnotations/Tool"):
+        if tool.get("name") == "iqv-cosim":
+            ident = tool.find("Identity")
+            if ident is not None:
+                fields: dict[str, Any] = {f.name: ident.get(f.name, "") for f in dataclasses.fields(FmuIdentity)}
+                return FmuIdentity(**fields)
+    return None
