@@ -171,7 +171,7 @@ def build_one(target: Target, dest_dir: Path, force: bool = False) -> tuple[Path
         (bundle / "__init__.py").write_text(f'"""Private copy of iqv-cosim {version} for one FMU."""\n')
         for pkg in target.packages:
             shutil.copytree(REPO_ROOT / pkg, bundle / pkg,
-                            ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+                            ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "native"))
         script = stage / f"iqv_{target.name}_{digest}.py"
         script.write_text(_script(target, lib))
         out = Path(tmp) / f"{target.name}.fmu"

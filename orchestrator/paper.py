@@ -171,7 +171,7 @@ def _worker(arg: str) -> int:
     c = spec["case"]
     case = Case(**{**c, "sets": tuple(c["sets"]), "x0": tuple(c["x0"]) if c["x0"] else None})
     result = run_case(case, spec["out_root"], spec["plots"])
-    from .run import jsonable
+    from .outputs import jsonable
 
     Path(spec["result"]).write_text(json.dumps(jsonable(result), allow_nan=False))
     return 0
@@ -192,8 +192,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.case:
         return _worker(args.case)  # entry() ends the worker process with exit_process
+    from .outputs import jsonable
     from .report import write_report
-    from .run import jsonable
 
     args.out.mkdir(parents=True, exist_ok=True)
     store = args.out / "results.json"
@@ -211,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
         cases = main_cases() + ([] if args.main_only else evidence_cases())
         results = run_suite(cases, args.out, args.jobs,
                             lambda c: not args.no_plots and c.tag in ("main", "sym"))
-        from .run import versions
+        from .outputs import versions
 
         payload = {"results": results, "manifest": {
             "command": ["iqv-paper", *(argv if argv is not None else sys.argv[1:])],

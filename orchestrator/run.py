@@ -1,37 +1,19 @@
-"""Run a scenario end to end and write its outputs (the library behind ``iqv-cosim``).
-
-Output folder contents:
-
-``timeseries.csv``  every recorded variable (``component.variable``) at every t_k
-``metrics.json``    the indices of :mod:`orchestrator.metrics`, ``complete`` and ``error``
-``manifest.json``   package versions, the exact command, FMUs (with build hashes),
-                    parameters, step size, ordering, start and end time of the run
-``fig_*.png``       the paper's panels (a)-(f) and ``overview.png``
-``INCOMPLETE``      only when the run stopped early: the reason (the files above then
-                    hold the rows up to the failure)
-
-An existing, non-empty output folder is never overwritten unless asked.
-"""
+"""Run a scenario end to end (the library behind ``iqv-cosim``); the run folder is :mod:`orchestrator.outputs`."""
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import datetime
-import json
-import math
-import platform
-import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .build import fmu_version
-from .errors import IqvError, ScenarioError
+from .errors import IqvError
 from .master import CoSimulation, SimulationResult
 from .metrics import tracking_metrics
+from .outputs import prepare_out_dir, remove_if_empty, write_outputs
 from .scenario import Scenario, build_cosimulation
 
 
@@ -77,40 +59,6 @@ def plant_view(result: SimulationResult, parts: dict[str, str] | None = None) ->
     return data
 
 
-def versions() -> dict[str, str]:
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = {"python": platform.python_version()}
-    for pkg in ("iqv-cosim", "fmpy", "pythonfmu", "numpy", "scipy", "matplotlib", "libcosimpy"):
-        try:
-            out[pkg] = version(pkg)
-        except PackageNotFoundError:
-            out[pkg] = "not installed"
-    return out
-
-
-def prepare_out_dir(out_dir: Path, overwrite: bool) -> bool:
-    """Make sure ``out_dir`` can take a run; returns True if this call created it."""
-    if out_dir.exists() and not out_dir.is_dir():
-        raise ScenarioError(f"output folder {out_dir} is a file; choose another --out")
-    if out_dir.exists() and any(out_dir.iterdir()) and not overwrite:
-        raise ScenarioError(f"output folder {out_dir} exists and is not empty; "
-                            "choose another --out or pass --overwrite")
-    created = not out_dir.exists()
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ScenarioError(f"cannot create output folder {out_dir}: {exc.strerror or exc}") from None
-    (out_dir / "INCOMPLETE").unlink(missing_ok=True)
-    return created
-
-
-def _remove_if_empty(out_dir: Path | None, created: bool) -> None:
-    """A run that failed before it started leaves no empty folder behind."""
-    if out_dir is not None and created and out_dir.is_dir() and not any(out_dir.iterdir()):
-        out_dir.rmdir()
-
-
 def run_scenario(sc: Scenario, out_dir: Path | None = None, plots: bool = True, overwrite: bool = False,
                  progress: Callable[[float, float], None] | None = None,
                  echo: Callable[[str], None] | None = None, command: list[str] | None = None) -> RunOutcome:
@@ -119,7 +67,7 @@ def run_scenario(sc: Scenario, out_dir: Path | None = None, plots: bool = True, 
     try:
         cosim, info = build_cosimulation(sc, echo=echo)
     except IqvError:
-        _remove_if_empty(out_dir, created)
+        remove_if_empty(out_dir, created)
         raise
     info["scenario"] = dataclasses.asdict(sc)
     info["title"] = f"{Path(sc.plant).stem} / {Path(sc.controller).stem} / {sc.trajectory}"
@@ -142,7 +90,7 @@ def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | N
     try:
         cosim = CoSimulation(spec.components, spec.connections, spec.parameters)
     except IqvError:
-        _remove_if_empty(out_dir, created)
+        remove_if_empty(out_dir, created)
         raise
     parts = roles(cosim)
     first = [parts[r] for r in ("controller", "plant") if r in parts]
@@ -163,7 +111,7 @@ def _run(cosim: CoSimulation, info: dict[str, Any], t0: float, t_final: float, h
         parts = roles(cosim)
         result = cosim.run(t_final, h, t0=t0, ordering=ordering, progress=progress)
     except IqvError:
-        _remove_if_empty(out_dir, created)
+        remove_if_empty(out_dir, created)
         raise
     finally:
         cosim.close()
@@ -200,49 +148,3 @@ def _limits(info: dict[str, Any], plant: str | None) -> tuple[float | None, floa
     return out[0], out[1]
 
 
-def write_outputs(o: RunOutcome, plots: bool, command: list[str] | None) -> None:
-    out = o.out_dir
-    assert out is not None
-    r = o.result
-    with open(out / "timeseries.csv", "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["time", *r.columns])
-        for t, row in zip(r.time, r.values):
-            w.writerow([repr(float(t)), *(repr(float(v)) for v in row)])
-    (out / "metrics.json").write_text(json.dumps(jsonable(o.metrics), indent=1) + "\n")
-    manifest = {
-        "command": command if command is not None else sys.argv,
-        "scenario": jsonable(o.info.get("scenario")),
-        "fmus": {k: {"path": v, "version": fmu_version(Path(v))} for k, v in o.info["paths"].items()},
-        "connections": [str(c) for c in r.connections],
-        "unconnected_inputs": r.unconnected,
-        "settings": jsonable(r.settings),
-        "derived": jsonable({k: v for k, v in o.info.items() if k not in ("paths", "scenario")}),
-        "versions": versions(),
-        "complete": r.complete,
-        "error": r.error,
-    }
-    (out / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
-    if not r.complete:
-        (out / "INCOMPLETE").write_text(f"run stopped at t = {o.metrics['t_end']} s: {r.error}\n")
-    if plots and len(r.time) >= 2 and all(k in o.data for k in ("x", "x_d", "tau_u_applied", "u")):
-        from .plots import plot_panels
-
-        title = o.info.get("title", "")
-        if not r.complete:
-            title += " (INCOMPLETE)"
-        plot_panels(o.data, out, title, o.info["limits"]["tau_u_max"], o.info["limits"]["tau_r_max"])
-
-
-def jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, (np.floating, float)):
-        return None if not math.isfinite(float(obj)) else float(obj)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, Path):
-        return str(obj)
-    return obj
