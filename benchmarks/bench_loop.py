@@ -19,7 +19,8 @@ from controller_fmu.bsiqv import Law
 from controller_fmu.laws import gain_preset
 from orchestrator.build import build_fmus
 from orchestrator.inprocess import simulate_inprocess
-from orchestrator.scenario import Scenario, build_cosimulation
+from orchestrator.plan import build_cosimulation
+from orchestrator.scenario import Scenario
 from plant_fmu.vehicles import load_vehicle
 
 

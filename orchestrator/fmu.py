@@ -341,12 +341,15 @@ class Fmu:
     def deserialize_state(self, data: bytes) -> Any:
         return self._call("fmi2DeSerializeFMUstate", self.slave.deSerializeFMUstate, data)
 
-    def reset(self) -> None:
-        """fmi2Reset, then set up the same experiment again: the instance is as if just
-        instantiated (parameters back to their start values); call :meth:`initialise` next."""
+    def reset(self, start_time: float | None = None, stop_time: float | None = None) -> None:
+        """fmi2Reset, then set up the experiment again (the same one unless times are given): the
+        instance is as if just instantiated (parameters back to their start values); call
+        :meth:`initialise` next."""
         self._call("fmi2Reset", self.slave.reset)
         self.initialised = False
         self.log.clear()
+        if start_time is not None:
+            self._experiment = (start_time, stop_time)
         self._call("fmi2SetupExperiment", self.slave.setupExperiment, None, *self._experiment)
 
     def close(self) -> None:

@@ -9,20 +9,25 @@ A mapping file has one line per variable::
     plant.tau_u = force[1]
     plant.psi0  = initialPosition[3] pi/180
 
-Factors and offsets are numbers or simple expressions in ``pi`` (no ``eval``).  The master
-(:class:`orchestrator.master.CoSimulation`, argument ``aliases``) then matches connections,
-sets parameters and records columns under our names, and puts the combined linear
-transformation on each connection (an N/E swap is two lines, a sign flip a factor of -1).
+Factors and offsets are numbers or simple expressions in ``pi`` (no ``eval``).  A
+:class:`ComponentView` presents one FMU's variables under our names; the scenario layer and the
+master (:class:`orchestrator.master.CoSimulation`, argument ``aliases``) both use it, so that
+connections are matched, parameters set and columns recorded under our names, with the combined
+linear transformation on each connection (an N/E swap is two lines, a sign flip a factor of -1).
 """
 
 from __future__ import annotations
 
 import ast
+import difflib
 import math
+from collections.abc import Iterable, Mapping
 from pathlib import Path
+from typing import Any
 
 from .errors import ScenarioError
 
+#: component -> {our name: (their name, factor, offset)} with our = factor * their + offset
 Aliases = dict[str, dict[str, tuple[str, float, float]]]
 
 
@@ -77,3 +82,89 @@ def load_mapping(path: str | Path) -> Aliases:
     if not p.is_file():
         raise ScenarioError(f"mapping file {p}: no such file")
     return parse_mapping(p.read_text(), str(p))
+
+
+def merge_aliases(*tables: Aliases) -> Aliases:
+    """Later tables win per (component, our name)."""
+    out: Aliases = {}
+    for table in tables:
+        for comp, entries in table.items():
+            out.setdefault(comp, {}).update(entries)
+    return out
+
+
+class ComponentView:
+    """One FMU's variables under our names: the aliases of one component applied to its description.
+
+    Parameters
+    ----------
+    variables : mapping their name -> FMPy ModelVariable
+        The FMU's variables (``FmuDescription.variables``).
+    aliases : mapping our name -> (their name, factor, offset), optional
+        With our = factor * their + offset.
+    where : str
+        Names the component in error messages.
+    source : str
+        Names the FMU file in error messages.
+    """
+
+    def __init__(self, variables: Mapping[str, Any], aliases: Mapping[str, tuple[str, float, float]] | None = None,
+                 where: str = "component", source: str = "the FMU") -> None:
+        self.real_variables = dict(variables)
+        self.aliases = dict(aliases or {})
+        for ours, (theirs, factor, offset) in self.aliases.items():
+            if theirs not in self.real_variables:
+                near = difflib.get_close_matches(theirs, list(self.real_variables), n=3)
+                hint = f"; did you mean {', '.join(near)}?" if near else ""
+                raise ScenarioError(f"mapping {where}.{ours} = {theirs}: {source} has no variable '{theirs}'{hint}")
+            if not (math.isfinite(factor) and math.isfinite(offset)) or factor == 0.0:
+                raise ScenarioError(f"mapping {where}.{ours} = {theirs}: factor must be finite and non-zero, "
+                                    "offset finite")
+        self._ours_of = {theirs: ours for ours, (theirs, _, _) in self.aliases.items()}
+        #: our name -> variable (aliased names and the FMU's own names that carry no alias)
+        self.variables = {self._ours_of.get(n, n): v for n, v in self.real_variables.items()}
+
+    def real(self, ours: str) -> str:
+        """The FMU's name of our variable ``ours``."""
+        return self.aliases[ours][0] if ours in self.aliases else ours
+
+    def ours(self, real: str) -> str:
+        """Our name of the FMU's variable ``real``."""
+        return self._ours_of.get(real, real)
+
+    def transform(self, real: str) -> tuple[float, float]:
+        """(factor, offset) with our = factor * real + offset for the FMU's variable ``real``."""
+        ours = self._ours_of.get(real)
+        if ours is None:
+            return 1.0, 0.0
+        _, factor, offset = self.aliases[ours]
+        return factor, offset
+
+    def names(self, causality: str) -> dict[str, str]:
+        """{our name: the FMU's name} of the variables of one causality."""
+        return {self.ours(n): n for n, v in self.real_variables.items() if v.causality == causality}
+
+    def has(self, names: Iterable[str], causality: str) -> bool:
+        """All ``names`` (ours) exist with that causality."""
+        return all(n in self.variables and self.variables[n].causality == causality for n in names)
+
+    def starts(self, names: Iterable[str]) -> dict[str, float]:
+        """Start values of our variables ``names`` that have one, in our units."""
+        out = {}
+        for n in names:
+            v = self.variables.get(n)
+            if v is not None and v.start is not None and v.type in ("Real", "Integer", "Enumeration"):
+                factor, offset = self.transform(v.name)
+                out[n] = factor * float(v.start) + offset
+        return out
+
+    def to_real(self, values: Mapping[str, float]) -> dict[str, float]:
+        """Values given under our names and units -> the FMU's names and units (their = (our - o) / f)."""
+        out = {}
+        for ours, value in values.items():
+            if ours in self.aliases:
+                theirs, factor, offset = self.aliases[ours]
+                out[theirs] = (value - offset) / factor
+            else:
+                out[ours] = value
+        return out

@@ -1,15 +1,14 @@
-"""A fixed-step co-simulation master over FMPy for any number of FMI 2.0 CS FMUs.
+"""A fixed-step co-simulation master over FMPy for any number of FMUs.
 
-Layers (FMPy style): :func:`orchestrator.fmu.inspect_fmu` reads a description,
+Layers (FMPy style): :func:`orchestrator.fmu.describe_fmu` reads a description,
 :class:`orchestrator.fmu.Fmu` instantiates and steps one FMU, and
 :class:`CoSimulation` wires several by signal name and runs them:
 
 1. load every FMU (one clear line if one is missing or unusable);
 2. connect: an explicit list of :class:`Connection` or, by default, every input
-   to the single output of the same name in another component; the plan is
-   checked before anything runs (every connected variable exists, an output
-   feeds an input, types fit, no input is fed twice) and unconnected inputs are
-   reported (:attr:`CoSimulation.unconnected`);
+   to the single output of the same name in another component
+   (:mod:`orchestrator.connections`); the plan is checked before anything runs and
+   unconnected inputs are reported (:attr:`CoSimulation.unconnected`);
 3. instantiate, set parameters, initialise (exchanging the initial outputs);
 4. step at h with t_k = t0 + k h, in one of two orderings:
 
@@ -30,9 +29,16 @@ Layers (FMPy style): :func:`orchestrator.fmu.inspect_fmu` reads a description,
 
 5. terminate and free every instance, also on error (never after fmi2Fatal).
 
-A failure at any step (an error status, a NaN or infinite output) stops the run
-with one line naming the component, variable and time; the rows recorded so far
-are kept in the result, which is marked incomplete.
+The data path of a step is lean (:class:`_Bus`): each component's outputs are read once, right after
+it stepped, into one float64 array that feeds both the connections and a preallocated recorder.
+
+A failure at any step (an error status, a NaN or infinite output, SIGINT/SIGTERM inside
+:func:`orchestrator.interrupt.deferred_signals`) stops the run with one line naming the component,
+variable and time; the rows recorded so far are kept in the result, which is marked incomplete.
+
+A :class:`CoSimulation` can be run again: the next :meth:`CoSimulation.run` resets every instance
+(``fmi2Reset``), sets the parameters again (change them with :meth:`CoSimulation.set_parameters`) and
+re-initialises, so that a campaign worker loads each FMU once.
 """
 
 from __future__ import annotations
@@ -46,28 +52,17 @@ from typing import Any
 
 import numpy as np
 
+from . import interrupt
+from .connections import Connection, check_connections, match_by_name
 from .errors import FmuError, IqvError, PlanError
-from .fmu import Fmu
+from .fmu import Fmu, FmuDescription
+from .mapping import ComponentView
+
+__all__ = ["ORDERINGS", "Connection", "CoSimulation", "SimulationResult"]
 
 ORDERINGS = ("gauss-seidel", "jacobi")
-#: every step's outputs are kept in memory: 2e6 rows (a 27-hour run at 0.05 s) of ~60 columns is ~1 GB
-MAX_STEPS = 2_000_000
-
-
-@dataclasses.dataclass(frozen=True)
-class Connection:
-    """``dst.dst_var := gain * src.src_var + offset`` at every exchange."""
-
-    src: str
-    src_var: str
-    dst: str
-    dst_var: str
-    gain: float = 1.0
-    offset: float = 0.0
-
-    def __str__(self) -> str:
-        lin = "" if (self.gain, self.offset) == (1.0, 0.0) else f" (x{self.gain:g} {self.offset:+g})"
-        return f"{self.src}.{self.src_var} -> {self.dst}.{self.dst_var}{lin}"
+#: the recorder is preallocated: (steps + 1) x columns x 8 bytes must stay below this [bytes]
+MAX_RECORD_BYTES = 2 * 1024 ** 3
 
 
 @dataclasses.dataclass
@@ -87,6 +82,8 @@ class SimulationResult:
     connections, unconnected : what was wired and what was left open.
     wall_time : float
         Seconds spent stepping (load, init and free excluded).
+    interrupted_by : int or None
+        The signal (SIGINT, SIGTERM) that stopped the run, if one did.
     """
 
     time: np.ndarray
@@ -98,6 +95,7 @@ class SimulationResult:
     unconnected: list[str]
     settings: dict[str, Any]
     wall_time: float = 0.0
+    interrupted_by: int | None = None
 
     def __getitem__(self, name: str) -> np.ndarray:
         """A column by ``component.variable`` (or ``time``)."""
@@ -118,6 +116,68 @@ class SimulationResult:
         return out
 
 
+class _Bus:
+    """The per-step data path: every output a run needs, read once per step into one array.
+
+    ``read[c]()`` copies component c's needed outputs (recorded or feeding a connection) into its slice
+    of :attr:`values` (one fmi2GetReal); ``write[c]()`` sets c's connected inputs from the bus (one
+    fmi2SetReal); :attr:`record_index` picks the recorded columns.
+    """
+
+    def __init__(self, fmus: Mapping[str, Fmu], connections: Sequence[Connection],
+                 record: Mapping[str, Sequence[str]]) -> None:
+        needed = {n: list(record.get(n, ())) for n in fmus}
+        for c in connections:
+            if c.src_var not in needed[c.src]:
+                needed[c.src].append(c.src_var)
+        self.index: dict[tuple[str, str], int] = {}
+        for n, names in needed.items():
+            for v in names:
+                self.index[(n, v)] = len(self.index)
+        self.values = np.zeros(len(self.index))
+        self.read = {n: self._reader(fmus[n], names) for n, names in needed.items()}
+        self.write = {n: self._writer(fmus[n], [c for c in connections if c.dst == n]) for n in fmus}
+        self.record_index = np.array([self.index[(n, v)] for n, vs in record.items() for v in vs], dtype=np.intp)
+
+    def _reader(self, fmu: Fmu, names: list[str]) -> Callable[[], None]:
+        if not names:
+            return _nothing
+        get = fmu.real_getter(names)
+        src = np.frombuffer(get(), dtype=np.float64)  # a view of the getter's own buffer
+        a = self.index[(fmu.name, names[0])] if names else 0
+        dst = self.values[a:a + len(names)]
+
+        def read() -> None:
+            get()
+            dst[:] = src
+        return read
+
+    def _writer(self, fmu: Fmu, conns: list[Connection]) -> Callable[[], None]:
+        if not conns:
+            return _nothing
+        put, buf = fmu.real_setter([c.dst_var for c in conns])
+        dst = np.frombuffer(buf, dtype=np.float64)
+        idx = np.array([self.index[(c.src, c.src_var)] for c in conns], dtype=np.intp)
+        gain = np.array([c.gain for c in conns])
+        offset = np.array([c.offset for c in conns])
+        bus = self.values
+        if np.all(gain == 1.0) and np.all(offset == 0.0):
+            def write() -> None:
+                np.take(bus, idx, out=dst)
+                put()
+        else:
+            def write() -> None:
+                np.take(bus, idx, out=dst)
+                np.multiply(dst, gain, out=dst)
+                np.add(dst, offset, out=dst)
+                put()
+        return write
+
+
+def _nothing() -> None:
+    return None
+
+
 class CoSimulation:
     """Several FMUs wired by signal name and stepped at a fixed communication step.
 
@@ -129,11 +189,11 @@ class CoSimulation:
         A third-party FMU's variables under our names, with our = factor * their + offset
         (e.g. ``psi: ("position[3]", pi/180, 0)`` for a heading in degrees).  Matching by name,
         ``parameters`` and the recorded columns use our names; connections carry the
-        combined linear transformation.
+        combined linear transformation (:class:`orchestrator.mapping.ComponentView`).
     connections : list of Connection, optional
         Default: match every input to the one output of the same name elsewhere.
     parameters : mapping name -> {variable: value}, optional
-        Values set before initialisation (parameters or input start values).
+        Values set before initialisation (parameters or input start values), under our names.
     order : list of names, optional
         Gauss-Seidel stepping order; default: the order of ``components``.
     record_after : int, optional
@@ -143,28 +203,34 @@ class CoSimulation:
         The plant's name (for the default ``record_after``).
     echo : callable, optional
         Receives every FMU log line.
+    descriptions : mapping name -> FmuDescription, optional
+        Descriptions already read (the scenario layer reads each FMU's once per run).
     """
 
     def __init__(self, components: Mapping[str, str | Path], connections: Sequence[Connection] | None = None,
                  parameters: Mapping[str, Mapping[str, float]] | None = None,
                  order: Sequence[str] | None = None, plant: str | None = None,
                  record_after: int | None = None, echo: Callable[[str], None] | None = None,
-                 aliases: Mapping[str, Mapping[str, tuple[str, float, float]]] | None = None) -> None:
+                 aliases: Mapping[str, Mapping[str, tuple[str, float, float]]] | None = None,
+                 descriptions: Mapping[str, FmuDescription] | None = None) -> None:
         self.fmus: dict[str, Fmu] = {}
-        self.aliases = {c: dict(a) for c, a in (aliases or {}).items()}
+        self.runs = 0
+        descriptions = descriptions or {}
         try:
             for name, path in components.items():
-                self.fmus[name] = Fmu(path, name=name, echo=echo)
-        except IqvError:
-            self.close()
-            raise
-        self.order = list(order or components)
-        try:
-            self._check_aliases()
-            self.parameters = {k: self._translate_values(k, v) for k, v in (parameters or {}).items()}
-            self._check_names()
-            self.connections = list(connections) if connections is not None else self.match_by_name()
-            self.check_connections()
+                self.fmus[name] = Fmu(path, name=name, echo=echo, description=descriptions.get(name))
+            self.order = list(order or components)
+            if sorted(self.order) != sorted(self.fmus):
+                raise PlanError(f"order {self.order} must list each component once: {list(self.fmus)}")
+            unknown = sorted(set(aliases or {}) - set(self.fmus))
+            if unknown:
+                raise PlanError(f"mapping given for unknown component(s) {', '.join(unknown)} "
+                                f"(components: {', '.join(self.fmus)})")
+            self.views = {n: ComponentView(f.variables, (aliases or {}).get(n), n, f.path.name)
+                          for n, f in self.fmus.items()}
+            self.set_parameters(parameters or {})
+            self.connections = list(connections) if connections is not None else match_by_name(self.views)
+            self.unconnected = check_connections(self.views, self.connections)
         except IqvError:
             self.close()
             raise
@@ -173,127 +239,62 @@ class CoSimulation:
         self.record_after = record_after
 
     # -- planning ----------------------------------------------------------------
-    def _check_names(self) -> None:
-        if sorted(self.order) != sorted(self.fmus):
-            raise PlanError(f"order {self.order} must list each component once: {list(self.fmus)}")
-        for comp, values in self.parameters.items():
-            if comp not in self.fmus:
-                raise PlanError(f"parameters given for unknown component '{comp}' "
-                                       f"(components: {', '.join(self.fmus)})")
-            for var in values:
-                v = self.fmus[comp].variable(var)
-                if v.causality not in ("parameter", "input") or v.variability == "constant":
-                    raise PlanError(f"{comp}.{var} is {_a(v.causality)} ({v.variability}); "
-                                           "only parameters and inputs can be set")
-
-    def _check_aliases(self) -> None:
-        for comp, table in self.aliases.items():
-            if comp not in self.fmus:
-                raise PlanError(f"mapping given for unknown component '{comp}' "
-                                       f"(components: {', '.join(self.fmus)})")
-            for ours, (theirs, factor, offset) in table.items():
-                self.fmus[comp].variable(theirs)
-                if not (math.isfinite(factor) and math.isfinite(offset)) or factor == 0.0:
-                    raise PlanError(f"mapping {comp}.{ours} = {theirs}: factor must be finite and "
-                                           f"non-zero, offset finite")
+    @property
+    def aliases(self) -> dict[str, dict[str, tuple[str, float, float]]]:
+        return {n: dict(v.aliases) for n, v in self.views.items() if v.aliases}
 
     def our_names(self, comp: str, causality: str) -> dict[str, str]:
         """{our name: real name} of one causality, aliases applied (unaliased names as they are)."""
-        real = self.fmus[comp].names(causality)
-        table = self.aliases.get(comp, {})
-        renamed = {theirs: ours for ours, (theirs, _, _) in table.items()}
-        return {renamed.get(n, n): n for n in real}
-
-    def _transform(self, comp: str, real: str) -> tuple[float, float]:
-        for theirs, f, o in self.aliases.get(comp, {}).values():
-            if theirs == real:
-                return f, o
-        return 1.0, 0.0
-
-    def _translate_values(self, comp: str, values: Mapping[str, float]) -> dict[str, float]:
-        """Parameter/start values given under our names -> real names and units (their = (our - o) / f)."""
-        table = self.aliases.get(comp, {})
-        out = {}
-        for name, val in values.items():
-            if name in table:
-                theirs, f, o = table[name]
-                out[theirs] = (val - o) / f
-            else:
-                out[name] = val
-        return out
+        return self.views[comp].names(causality)
 
     def match_by_name(self) -> list[Connection]:
         """Every input fed by the single output of the same name (our names) in another component."""
-        outputs: dict[str, list[tuple[str, str]]] = {}
-        for name in self.fmus:
-            for ours, real in self.our_names(name, "output").items():
-                outputs.setdefault(ours, []).append((name, real))
-        conns = []
-        for name in self.fmus:
-            for ours, real in self.our_names(name, "input").items():
-                src = [s for s in outputs.get(ours, []) if s[0] != name]
-                if len(src) > 1:
-                    raise PlanError(f"input {name}.{ours} matches outputs of several components "
-                                           f"({', '.join(s for s, _ in src)}); declare the connection explicitly")
-                if src:
-                    (sc, sv), (fs, os_), (fd, od) = src[0], self._transform(src[0][0], src[0][1]), \
-                        self._transform(name, real)
-                    # dst_real = (our - od) / fd with our = fs * src_real + os
-                    conns.append(Connection(sc, sv, name, real, fs / fd, (os_ - od) / fd))
-        return conns
+        return match_by_name(self.views)
 
-    def check_connections(self) -> None:
-        """Raise :class:`PlanError` with one line for the first impossible connection."""
-        fed: dict[tuple[str, str], Connection] = {}
-        for c in self.connections:
-            for comp in (c.src, c.dst):
-                if comp not in self.fmus:
-                    raise PlanError(f"connection {c}: no component named '{comp}' "
-                                           f"(components: {', '.join(self.fmus)})")
-            if c.src == c.dst:
-                raise PlanError(f"connection {c}: a component cannot feed itself")
-            sv, dv = self.fmus[c.src].variable(c.src_var), self.fmus[c.dst].variable(c.dst_var)
-            if sv.causality != "output":
-                raise PlanError(f"connection {c}: {c.src}.{c.src_var} is {_a(sv.causality)}, not an output")
-            if dv.causality != "input":
-                raise PlanError(f"connection {c}: {c.dst}.{c.dst_var} is {_a(dv.causality)}, not an input")
-            if sv.type != "Real" or dv.type != "Real":
-                raise PlanError(f"connection {c}: only Real-to-Real connections are supported "
-                                       f"({sv.type} -> {dv.type})")
-            if not (math.isfinite(c.gain) and math.isfinite(c.offset)):
-                raise PlanError(f"connection {c}: gain and offset must be finite")
-            key = (c.dst, c.dst_var)
-            if key in fed:
-                raise PlanError(f"input {c.dst}.{c.dst_var} is connected twice ({fed[key]} and {c})")
-            fed[key] = c
-        self.unconnected = [f"{n}.{v}" for n, f in self.fmus.items() for v in f.names("input")
-                            if (n, v) not in fed]
+    def set_parameters(self, parameters: Mapping[str, Mapping[str, float]]) -> None:
+        """Replace the values set before initialisation (under our names); checked here, used by the next run."""
+        for comp, values in parameters.items():
+            if comp not in self.fmus:
+                raise PlanError(f"parameters given for unknown component '{comp}' "
+                                f"(components: {', '.join(self.fmus)})")
+            for var in values:
+                v = self.views[comp].variables.get(var)
+                if v is None:
+                    self.fmus[comp].variable(var)  # raises with "did you mean"
+                if v.causality not in ("parameter", "input") or v.variability == "constant":
+                    raise PlanError(f"{comp}.{var} is {_a(v.causality)} ({v.variability}); "
+                                    "only parameters and inputs can be set")
+        self.parameters = {k: self.views[k].to_real(v) for k, v in parameters.items()}
 
     # -- running -----------------------------------------------------------------
-    def _build_exchange(self) -> dict[str, Callable[[], None]]:
-        """Per destination component: a function that reads its sources and sets its inputs."""
-        exchange = {}
-        for dst in self.fmus:
-            conns = [c for c in self.connections if c.dst == dst]
-            if not conns:
-                exchange[dst] = lambda: None
-                continue
-            put, buf = self.fmus[dst].real_setter([c.dst_var for c in conns])
-            groups = []
-            for src in dict.fromkeys(c.src for c in conns):
-                mine = [(i, c) for i, c in enumerate(conns) if c.src == src]
-                get = self.fmus[src].real_getter([c.src_var for _, c in mine])
-                maps = tuple((j, i, c.gain, c.offset) for j, (i, c) in enumerate(mine))
-                groups.append((get, maps))
+    def _check_run(self, t_final: float, h: float, t0: float, ordering: str) -> int:
+        if ordering not in ORDERINGS:
+            raise PlanError(f"ordering must be one of {', '.join(ORDERINGS)}, not {ordering!r}")
+        if not (h > 0 and math.isfinite(h)):
+            raise PlanError(f"step size h = {h!r} must be a positive number")
+        if not (math.isfinite(t_final) and math.isfinite(t0)):
+            raise PlanError(f"start and final time must be finite numbers (t0 = {t0!r}, t_final = {t_final!r})")
+        n_steps = int(round((t_final - t0) / h))
+        if n_steps < 1 or abs(t0 + n_steps * h - t_final) > 1e-9 * max(1.0, abs(t_final)):
+            raise PlanError(f"t_final - t0 = {t_final - t0:g} s must be a positive multiple of h = {h:g} s")
+        return n_steps
 
-            def run(groups: list = groups, put: Callable[[], None] = put, buf: Any = buf) -> None:
-                for get, maps in groups:
-                    vals = get()
-                    for j, i, g, o in maps:
-                        buf[i] = g * vals[j] + o
-                put()
-            exchange[dst] = run
-        return exchange
+    def _record_plan(self, record: Mapping[str, Sequence[str]] | None) -> dict[str, list[str]]:
+        if record is None:
+            return {n: f.names("output") for n, f in self.fmus.items()}
+        out = {n: list(vs) for n, vs in record.items()}
+        for n, vs in out.items():
+            if n not in self.fmus:
+                raise PlanError(f"cannot record from unknown component '{n}'")
+            for v in vs:
+                if self.fmus[n].variable(v).type != "Real":
+                    raise PlanError(f"cannot record {n}.{v}: only Real variables are recorded")
+        return out
+
+    def record_bytes(self, n_steps: int, record: Mapping[str, Sequence[str]] | None = None) -> int:
+        """Memory of the preallocated recorder for ``n_steps`` steps [bytes]: (n_steps + 1) rows of float64."""
+        plan = self._record_plan(record)
+        return (n_steps + 1) * (1 + sum(len(v) for v in plan.values())) * 8
 
     def run(self, t_final: float, h: float = 0.05, t0: float = 0.0, ordering: str = "gauss-seidel",
             record: Mapping[str, Sequence[str]] | None = None,
@@ -301,95 +302,100 @@ class CoSimulation:
         """Initialise and step to ``t_final``; always returns a result (``complete`` says if it got there).
 
         ``record`` maps component -> variables to record (default: all outputs).
-        Setup errors (bad step size, unknown variables, failing initialisation)
-        raise :class:`FmuError`; failures while stepping end the run early.
+        Setup errors (bad step size, unknown variables, a recorder beyond :data:`MAX_RECORD_BYTES`,
+        failing initialisation) raise an :class:`~orchestrator.errors.IqvError`; failures while
+        stepping end the run early.  ``progress(t, t_final)`` is called every 64 steps and at the end.
         """
-        if ordering not in ORDERINGS:
-            raise FmuError(f"ordering must be one of {', '.join(ORDERINGS)}, not {ordering!r}")
-        if not (h > 0 and math.isfinite(h)):
-            raise FmuError(f"step size h = {h!r} must be a positive number")
-        if not (math.isfinite(t_final) and math.isfinite(t0)):
-            raise FmuError(f"start and final time must be finite numbers (t0 = {t0!r}, t_final = {t_final!r})")
-        n_steps = int(round((t_final - t0) / h))
-        if n_steps > MAX_STEPS:
-            raise FmuError(f"(t_final - t0) / h = {n_steps:.3g} steps is more than the {MAX_STEPS:,} this master "
-                           "records in memory; use a larger step or a shorter run")
-        if n_steps < 1 or abs(t0 + n_steps * h - t_final) > 1e-9 * max(1.0, abs(t_final)):
-            raise FmuError(f"t_final - t0 = {t_final - t0:g} s must be a positive multiple of h = {h:g} s")
-        if record is None:
-            record = {n: f.names("output") for n, f in self.fmus.items()}
-        else:
-            record = {n: list(vs) for n, vs in record.items()}
-            for n, vs in record.items():
-                if n not in self.fmus:
-                    raise FmuError(f"cannot record from unknown component '{n}'")
-                for v in vs:
-                    self.fmus[n].variable(v)
-        columns = [f"{n}.{v}" for n, vs in record.items() for v in vs]
+        n_steps = self._check_run(t_final, h, t0, ordering)
+        plan = self._record_plan(record)
+        columns = [f"{n}.{v}" for n, vs in plan.items() for v in vs]
+        need = (n_steps + 1) * (len(columns) + 1) * 8
+        if need > MAX_RECORD_BYTES:
+            raise PlanError(f"the run would record {n_steps + 1:,} rows x {len(columns) + 1} columns = "
+                            f"{need / 2**30:.2f} GiB, more than the {MAX_RECORD_BYTES / 2**30:.0f} GiB this master "
+                            "keeps in memory; use a larger step, a shorter run or record fewer variables")
         settings = {"t0": t0, "t_final": t_final, "h": h, "ordering": ordering, "order": self.order,
                     "record_after": self.record_after, "parameters": self.parameters}
-        rows: list[list[float]] = []
-        times: list[float] = []
-        error = None
-
-        def snapshot(t: float) -> None:
-            row: list[float] = []
-            for get, _ in getters:
-                row.extend(get())
-            for i, val in enumerate(row):
-                if not math.isfinite(val):
-                    raise FmuError(f"{columns[i]} = {val} at t = {t:.6g} s (non-finite output)")
-            rows.append(row)
-            times.append(t)
-
+        if self.runs:
+            for f in self.fmus.values():
+                f.reset(t0, t_final)
+        self.runs += 1
         self._initialise(t0, t_final)
-        getters = [(self.fmus[n].real_getter(vs), len(vs)) for n, vs in record.items() if vs]
-        exchange = self._build_exchange()
-        fmus = [self.fmus[n] for n in self.order]
-        ex_in_order = [exchange[n] for n in self.order]
-        n_pre = self.record_after
-        gauss_seidel = ordering == "gauss-seidel"
-        for ex in ex_in_order:  # inputs consistent with the initial outputs
-            ex()
+        bus = _Bus(self.fmus, self.connections, plan)
+        rows = np.empty((n_steps + 1, len(columns)))
+        times = t0 + h * np.arange(n_steps + 1)
         wall0 = _time.perf_counter()
-        t = t0
+        k, error, signum = self._step_loop(bus, rows, n_steps, t0, h, ordering == "gauss-seidel", progress)
+        wall = _time.perf_counter() - wall0
+        values = rows[:k]
+        bad = ~np.isfinite(values)
+        if bad.any():  # the loop stops at the first non-finite row; name the first bad value
+            row, col = np.argwhere(bad)[0]
+            error = f"{columns[col]} = {values[row, col]} at t = {times[row]:.6g} s (non-finite output)"
+            values = values[:row]
+            k = row
+        columns, values = self._alias_columns(columns, values)
+        return SimulationResult(times[:k], columns, values, error is None, error, list(self.connections),
+                                list(self.unconnected), settings, wall, signum)
+
+    def _step_loop(self, bus: _Bus, rows: np.ndarray, n_steps: int, t0: float, h: float, gauss_seidel: bool,
+                   progress: Callable[[float, float], None] | None) -> tuple[int, str | None, int | None]:
+        """Step ``n_steps`` times, recording rows; returns (rows recorded, error, signal).
+
+        A non-finite recorded value ends the loop too (without an error here: :meth:`run` finds and
+        names it in the rows).
+        """
+        steps = [(bus.write[n], self.fmus[n].do_step, bus.read[n]) for n in self.order]
+        for _, _, read in steps:
+            read()
+        pre, post = steps[:self.record_after], steps[self.record_after:]
+        values, index, finite = bus.values, bus.record_index, np.isfinite
+        pending = interrupt.PENDING
+        t_final = t0 + n_steps * h
+        recorded = 0
         try:
             for k in range(n_steps):
                 t = t0 + k * h
                 if gauss_seidel:
-                    for i, (f, ex) in enumerate(zip(fmus, ex_in_order)):
-                        if i == n_pre:
-                            snapshot(t)
-                        ex()
-                        f.do_step(t, h)
-                    if n_pre >= len(fmus):
-                        snapshot(t)
+                    for write, step, read in pre:
+                        write()
+                        step(t, h)
+                        read()
+                    np.take(values, index, out=rows[k])
+                    recorded = k + 1
+                    for write, step, read in post:
+                        write()
+                        step(t, h)
+                        read()
                 else:
-                    for ex in ex_in_order:
-                        ex()
-                    snapshot(t)
-                    for f in fmus:
-                        f.do_step(t, h)
-                if progress is not None:
+                    np.take(values, index, out=rows[k])
+                    recorded = k + 1
+                    for write, _, _ in steps:
+                        write()
+                    for _, step, read in steps:
+                        step(t, h)
+                        read()
+                if not finite(rows[k]).all():
+                    return recorded, None, None
+                if pending:
+                    return recorded, f"interrupted by {interrupt.describe(pending[0])} at t = {t + h:.6g} s", pending[0]
+                if progress is not None and not k & 63:
                     progress(t + h, t_final)
-            t = t0 + n_steps * h
             if not gauss_seidel:
-                for ex in ex_in_order:
-                    ex()
-            snapshot(t)
+                for write, _, _ in steps:
+                    write()
+            np.take(values, index, out=rows[n_steps])
+            if progress is not None:
+                progress(t_final, t_final)
         except FmuError as exc:
-            error = str(exc)
-        wall = _time.perf_counter() - wall0
-        values = np.array(rows) if rows else np.zeros((0, len(columns)))
-        columns, values = self._alias_columns(columns, values)
-        return SimulationResult(np.array(times), columns, values, error is None, error,
-                                list(self.connections), list(self.unconnected), settings, wall)
+            return recorded, str(exc), None
+        return n_steps + 1, None, None
 
     def _alias_columns(self, columns: list[str], values: np.ndarray) -> tuple[list[str], np.ndarray]:
         """Append ``comp.our`` = factor * ``comp.their`` + offset for every aliased recorded output."""
         extra_names, extra = [], []
-        for comp, table in self.aliases.items():
-            for ours, (theirs, f, o) in table.items():
+        for comp, view in self.views.items():
+            for ours, (theirs, f, o) in view.aliases.items():
                 col = f"{comp}.{theirs}"
                 if col in columns and f"{comp}.{ours}" not in columns:
                     extra_names.append(f"{comp}.{ours}")
@@ -400,14 +406,17 @@ class CoSimulation:
 
     def _initialise(self, t0: float, t_final: float) -> None:
         for name in self.order:
-            self.fmus[name].instantiate(t0, t_final)
+            if not self.fmus[name].instantiated:
+                self.fmus[name].instantiate(t0, t_final)
         for name, values in self.parameters.items():
             self.fmus[name].set(values)
         for name in self.order:
             self.fmus[name].enter_initialization()
-        exchange = self._build_exchange()
-        for name in self.order:
-            exchange[name]()
+        for name in self.order:  # each input from its source's current (initial) output
+            conns = [c for c in self.connections if c.dst == name]
+            if conns:
+                vals = {c.dst_var: c.gain * self.fmus[c.src].get([c.src_var])[0] + c.offset for c in conns}
+                self.fmus[name].set(vals)
         for name in self.order:
             self.fmus[name].exit_initialization()
 

@@ -25,7 +25,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .build import fmu_version
 from .errors import ScenarioError
 
 if TYPE_CHECKING:
@@ -79,7 +78,7 @@ def write_outputs(o: RunOutcome, plots: bool, command: list[str] | None) -> None
     manifest = {
         "command": command if command is not None else sys.argv,
         "scenario": jsonable(o.info.get("scenario")),
-        "fmus": {k: {"path": v, "version": fmu_version(Path(v))} for k, v in o.info["paths"].items()},
+        "fmus": {k: {"path": v, "version": o.info.get("builds", {}).get(k)} for k, v in o.info["paths"].items()},
         "connections": [str(c) for c in r.connections],
         "unconnected_inputs": r.unconnected,
         "settings": jsonable(r.settings),

@@ -14,7 +14,8 @@ from .errors import IqvError
 from .master import CoSimulation, SimulationResult
 from .metrics import tracking_metrics
 from .outputs import prepare_out_dir, remove_if_empty, write_outputs
-from .scenario import Scenario, build_cosimulation
+from .plan import plan_scenario
+from .scenario import Scenario
 
 
 @dataclasses.dataclass
@@ -65,10 +66,12 @@ def run_scenario(sc: Scenario, out_dir: Path | None = None, plots: bool = True, 
     """Build, run and (if ``out_dir``) write one scenario; see the module docstring."""
     created = prepare_out_dir(out_dir, overwrite) if out_dir is not None else False
     try:
-        cosim, info = build_cosimulation(sc, echo=echo)
+        plan = plan_scenario(sc)
+        cosim = plan.cosimulation(echo)
     except IqvError:
         remove_if_empty(out_dir, created)
         raise
+    info = plan.info()
     info["scenario"] = dataclasses.asdict(sc)
     info["title"] = f"{Path(sc.plant).stem} / {Path(sc.controller).stem} / {sc.trajectory}"
     return _run(cosim, info, 0.0, sc.final_time, sc.h, sc.ordering, out_dir, created, plots, progress, command)
@@ -98,7 +101,8 @@ def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | N
     cosim.record_after = cosim.order.index(parts["plant"]) if "plant" in parts else 0
     t_end = t_final if t_final is not None else (spec.t_final if spec.t_final is not None else spec.t0 + 80.0)
     info = {"paths": {n: str(p) for n, p in spec.components.items()}, "parameters": spec.parameters,
-            "system_file": str(path), "roles": parts, "title": f"{Path(path).name}"}
+            "system_file": str(path), "roles": parts, "title": f"{Path(path).name}",
+            "builds": {n: f.md.version for n, f in cosim.fmus.items()}, "limits": _limits(cosim, parts)}
     return _run(cosim, info, spec.t0, t_end, h if h is not None else spec.h, ordering, out_dir, created, plots,
                 progress, command)
 
@@ -117,8 +121,7 @@ def _run(cosim: CoSimulation, info: dict[str, Any], t0: float, t_final: float, h
         cosim.close()
     data = plant_view(result, parts)
     info["roles"] = parts
-    limits = _limits(info, parts.get("plant"))
-    info["limits"] = {"tau_u_max": limits[0], "tau_r_max": limits[1]}
+    limits = info["limits"]["tau_u_max"], info["limits"]["tau_r_max"]
     metrics: dict[str, Any] = {"complete": result.complete, "error": result.error,
                                "t_end": float(result.time[-1]) if len(result.time) else None}
     if len(result.time) >= 2 and all(k in data for k in ("x", "y", "psi", "x_d", "y_d", "tau_u_applied",
@@ -133,18 +136,15 @@ def _run(cosim: CoSimulation, info: dict[str, Any], t0: float, t_final: float, h
     return outcome
 
 
-def _limits(info: dict[str, Any], plant: str | None) -> tuple[float | None, float | None]:
-    """The plant's thrust limits: as set for the run, else the FMU's start values (None if unknown)."""
-    from .fmu import inspect_fmu
-
-    if plant is None:
-        return None, None
-    starts = {v.name: v.start for v in inspect_fmu(info["paths"][plant]).modelVariables}
-    params = info["parameters"].get(plant, {})
-    out = []
-    for n in ("tau_u_max", "tau_r_max"):
-        val = params.get(n, starts.get(n))
-        out.append(float(val) if val is not None else None)
-    return out[0], out[1]
-
-
+def _limits(cosim: CoSimulation, parts: dict[str, str]) -> dict[str, float | None]:
+    """The plant's thrust limits as the run sets them (else the FMU's start values; None if unknown)."""
+    if "plant" not in parts:
+        return {"tau_u_max": None, "tau_r_max": None}
+    view = cosim.views[parts["plant"]]
+    values = view.starts(("tau_u_max", "tau_r_max"))
+    for name in ("tau_u_max", "tau_r_max"):
+        real = view.real(name)
+        if real in cosim.parameters.get(parts["plant"], {}):
+            factor, offset = view.transform(real)
+            values[name] = factor * cosim.parameters[parts["plant"]][real] + offset
+    return {n: values.get(n) for n in ("tau_u_max", "tau_r_max")}

@@ -48,7 +48,7 @@ class SystemSpec:
 
 def spec_from_scenario(sc: Any) -> SystemSpec:
     """The :class:`SystemSpec` of a :class:`~orchestrator.scenario.Scenario` (connections by name)."""
-    from .scenario import build_cosimulation
+    from .plan import build_cosimulation
 
     cosim, info = build_cosimulation(sc)
     try:

@@ -126,7 +126,7 @@ def test_scenario_file_and_command_line_override(fmus, tmp_path):
 
 @pytest.mark.parametrize("args, words", [
     (["--t-final", "inf"], "t_final must be a finite number, not inf"),
-    (["--t-final", "1e9", "--step", "1e-6"], "more than the 2,000,000 this master records"),
+    (["--t-final", "1e9", "--step", "1e-6"], "GiB this master keeps in memory"),
     (["--set", "plant.n_substeps=4294967301"], "n_substeps is a 32-bit Integer"),
     (["--set", "reference.trajectory=1"], "set the path with --trajectory"),
 ])

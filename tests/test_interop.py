@@ -148,4 +148,4 @@ def test_aliases_on_the_command_line_carry_a_unit_conversion(fmus, tmp_path):
     man = json.loads((out / "manifest.json").read_text())
     assert "plant.x -> controller.x" in man["connections"]
     res = run_cli("-m", "orchestrator.cli", "--alias", "plant.psi = nope", "--out", str(tmp_path / "b"))
-    assert res.returncode == 1 and "mapping psi = nope: cranger.fmu has no variable 'nope'" in res.stderr
+    assert res.returncode == 1 and "mapping plant.psi = nope: cranger.fmu has no variable 'nope'" in res.stderr

@@ -8,7 +8,8 @@ import sys
 import numpy as np
 
 from orchestrator.libcosim_run import run_libcosim
-from orchestrator.scenario import Scenario, build_cosimulation
+from orchestrator.plan import build_cosimulation
+from orchestrator.scenario import Scenario
 from orchestrator.systemstructure import spec_from_scenario, write_osp, write_ssd
 
 COLS = {"plant": ["x", "y", "psi", "u", "r", "tau_u_applied", "tau_r_applied"],

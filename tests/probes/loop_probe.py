@@ -13,8 +13,9 @@ import numpy as np
 from orchestrator.errors import IqvError
 from orchestrator.fmu import Fmu, FmuError
 from orchestrator.master import Connection, CoSimulation
+from orchestrator.plan import build_cosimulation
 from orchestrator.run import plant_view
-from orchestrator.scenario import Scenario, build_cosimulation
+from orchestrator.scenario import Scenario
 
 
 def scenario_run(scenario: dict, columns: list[str] | None = None, stride: int = 1) -> dict:
