@@ -14,7 +14,7 @@ from .errors import IqvError
 from .master import CoSimulation, SimulationResult
 from .metrics import tracking_metrics
 from .outputs import prepare_out_dir, remove_if_empty, write_outputs
-from .plan import plan_scenario
+from .plan import Plan, plan_scenario
 from .scenario import Scenario
 
 
@@ -110,17 +110,30 @@ def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | N
 def _run(cosim: CoSimulation, info: dict[str, Any], t0: float, t_final: float, h: float, ordering: str,
          out_dir: Path | None, created: bool, plots: bool, progress: Callable[[float, float], None] | None,
          command: list[str] | None) -> RunOutcome:
-    started = datetime.datetime.now(datetime.timezone.utc)
     try:
-        parts = roles(cosim)
-        result = cosim.run(t_final, h, t0=t0, ordering=ordering, progress=progress)
+        outcome = simulate(cosim, info, t0, t_final, h, ordering, progress)
     except IqvError:
         remove_if_empty(out_dir, created)
         raise
     finally:
         cosim.close()
+    outcome.out_dir = out_dir
+    if out_dir is not None:
+        write_outputs(outcome, plots, command)
+    return outcome
+
+
+def simulate(cosim: CoSimulation, info: dict[str, Any], t0: float, t_final: float, h: float,
+             ordering: str = "gauss-seidel", progress: Callable[[float, float], None] | None = None) -> RunOutcome:
+    """Run ``cosim`` once (it stays open: a warm worker runs it again) and compute the metrics.
+
+    ``info`` is what the plan derived (:meth:`orchestrator.plan.Plan.info`); it needs ``limits``.
+    """
+    started = datetime.datetime.now(datetime.timezone.utc)
+    parts = roles(cosim)
+    result = cosim.run(t_final, h, t0=t0, ordering=ordering, progress=progress)
     data = plant_view(result, parts)
-    info["roles"] = parts
+    info = dict(info, roles=parts)
     limits = info["limits"]["tau_u_max"], info["limits"]["tau_r_max"]
     metrics: dict[str, Any] = {"complete": result.complete, "error": result.error,
                                "t_end": float(result.time[-1]) if len(result.time) else None}
@@ -130,10 +143,24 @@ def _run(cosim: CoSimulation, info: dict[str, Any], t0: float, t_final: float, h
     info.update(started=started.isoformat(timespec="seconds"),
                 finished=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                 wall_time_s=result.wall_time)
-    outcome = RunOutcome(result, data, metrics, info, out_dir)
-    if out_dir is not None:
-        write_outputs(outcome, plots, command)
-    return outcome
+    return RunOutcome(result, data, metrics, info, None)
+
+
+def run_plan(plan: Plan, cosim: CoSimulation | None = None, echo: Callable[[str], None] | None = None,
+             progress: Callable[[float, float], None] | None = None) -> RunOutcome:
+    """Run a plan without writing anything; with ``cosim`` (a warm instance of the same FMUs) reuse it.
+
+    A reused :class:`CoSimulation` gets the plan's parameters and is reset by its next run
+    (``fmi2Reset``); it is left open for the next case.  Without ``cosim`` one is made and closed.
+    """
+    sc = plan.scenario
+    info = plan.info()
+    info["scenario"] = dataclasses.asdict(sc)
+    if cosim is not None:
+        cosim.set_parameters(plan.parameters)
+        return simulate(cosim, info, 0.0, sc.final_time, sc.h, sc.ordering, progress)
+    with plan.cosimulation(echo) as own:
+        return simulate(own, info, 0.0, sc.final_time, sc.h, sc.ordering, progress)
 
 
 def _limits(cosim: CoSimulation, parts: dict[str, str]) -> dict[str, float | None]:
