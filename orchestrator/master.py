@@ -135,16 +135,16 @@ class _Bus:
             for v in names:
                 self.index[(n, v)] = len(self.index)
         self.values = np.zeros(len(self.index))
-        self.read = {n: self._reader(fmus[n], names) for n, names in needed.items()}
+        self.read = {n: self._reader(n, fmus[n], names) for n, names in needed.items()}
         self.write = {n: self._writer(fmus[n], [c for c in connections if c.dst == n]) for n in fmus}
         self.record_index = np.array([self.index[(n, v)] for n, vs in record.items() for v in vs], dtype=np.intp)
 
-    def _reader(self, fmu: Fmu, names: list[str]) -> Callable[[], None]:
+    def _reader(self, comp: str, fmu: Fmu, names: list[str]) -> Callable[[], None]:
         if not names:
             return _nothing
         get = fmu.real_getter(names)
         src = np.frombuffer(get(), dtype=np.float64)  # a view of the getter's own buffer
-        a = self.index[(fmu.name, names[0])] if names else 0
+        a = self.index[(comp, names[0])]
         dst = self.values[a:a + len(names)]
 
         def read() -> None:
