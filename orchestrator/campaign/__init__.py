@@ -1,0 +1,1 @@
+"""Campaigns: parameter sweeps and Monte-Carlo studies of the closed loop on Dask (``iqv-sweep``)."""
