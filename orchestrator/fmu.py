@@ -181,7 +181,9 @@ class Fmu:
         return ""
 
     def _fail(self, what: str, exc: BaseException) -> FmuError:
-        status = getattr(exc, "status", None)
+        return self._status_error(what, getattr(exc, "status", None))
+
+    def _status_error(self, what: str, status: int | None) -> FmuError:
         if status == 4:
             self.fatal = True
         label = STATUS_LABELS[status] if isinstance(status, int) and 0 <= status < 6 else "failed"
@@ -229,6 +231,9 @@ class Fmu:
             reason = self.last_error() or str(exc)
             raise FmuError(f"{self.name} ({self.path.name}): instantiation failed: {reason}") from None
         self.instantiated = True
+        # the fast paths call the C functions directly (FMPy's argtypes, without its Python wrapper)
+        self._component = self.slave.component
+        self._fmi2DoStep = self.slave.dll.fmi2DoStep
         self._experiment = (start_time, stop_time)
         self._call("fmi2SetupExperiment", self.slave.setupExperiment, None, start_time, stop_time)
 
@@ -284,13 +289,12 @@ class Fmu:
         n = len(vrs)
         vr = (fmi2ValueReference * n)(*vrs)
         buf = (fmi2Real * n)()
-        fn, comp = self.slave.fmi2GetReal, self.slave.component
+        fn, comp = self.slave.dll.fmi2GetReal, self._component
 
         def get() -> ctypes.Array:
-            try:
-                fn(comp, vr, n, buf)
-            except FMICallException as exc:
-                raise self._fail("fmi2GetReal", exc) from None
+            status = fn(comp, vr, n, buf)
+            if status > 1:
+                raise self._status_error("fmi2GetReal", status)
             return buf
         return get
 
@@ -300,13 +304,12 @@ class Fmu:
         n = len(vrs)
         vr = (fmi2ValueReference * n)(*vrs)
         buf = (fmi2Real * n)()
-        fn, comp = self.slave.fmi2SetReal, self.slave.component
+        fn, comp = self.slave.dll.fmi2SetReal, self._component
 
         def put() -> None:
-            try:
-                fn(comp, vr, n, buf)
-            except FMICallException as exc:
-                raise self._fail("fmi2SetReal", exc) from None
+            status = fn(comp, vr, n, buf)
+            if status > 1:
+                raise self._status_error("fmi2SetReal", status)
         return put, buf
 
     def _real_vr(self, name: str) -> int:
@@ -321,10 +324,9 @@ class Fmu:
         """One communication step from ``t`` to ``t + h``; an error status raises :class:`FmuError`."""
         if self.fatal:
             raise FmuError(f"{self.name} ({self.path.name}): doStep refused: the FMU reported fmi2Fatal earlier")
-        try:
-            self.slave.fmi2DoStep(self.slave.component, t, h, 1)
-        except FMICallException as exc:
-            raise self._fail(f"fmi2DoStep at t = {t:.6g} s", exc) from None
+        status = self._fmi2DoStep(self._component, t, h, 1)
+        if status > 1:
+            raise self._status_error(f"fmi2DoStep at t = {t:.6g} s", status)
 
     def get_state(self) -> Any:
         return self._call("fmi2GetFMUstate", self.slave.getFMUstate)

@@ -86,6 +86,8 @@ class IqvSlave(Fmi2Slave):
         self.units: dict[str, str] = {}
         self.failure = ""
         self.in_initialization = False
+        #: value reference -> attribute name, per FMI type (the fast accessors below use them)
+        self._names: dict[type, dict[int, str]] = {Real: {}, Integer: {}}
 
     def resource_path(self, *parts: str) -> Path:
         """A file of the vendored library: in this instance's ``resources/`` when running in an
@@ -114,6 +116,7 @@ class IqvSlave(Fmi2Slave):
             variability = Fmi2Variability.discrete if integer else Fmi2Variability.continuous
         initial = Fmi2Initial.exact if causality == OUTPUT else None
         cls = Integer if integer else Real
+        self._names[cls][len(self.vars)] = name  # the value reference register_variable gives it
         self.register_variable(cls(name, causality=causality, variability=variability,
                                    initial=initial, description=description))
         if not integer:
@@ -152,10 +155,15 @@ class IqvSlave(Fmi2Slave):
         return True
 
     def guard(self, what: str, fn: Any, *args: Any, default: Any = None) -> Any:
-        """Call ``fn(*args)``; turn any exception into :meth:`fail` (an exception would be fmi2Fatal)."""
+        """Call ``fn(*args)``; turn any exception into :meth:`fail` (an exception would be fmi2Fatal).
+
+        ``KeyboardInterrupt`` included: a Ctrl-C that lands inside a callback ends this call with an
+        error status the host can handle, instead of an fmi2Fatal after which the instance cannot be
+        freed (docs/design.md, trap F6).
+        """
         try:
             return fn(*args)
-        except Exception as exc:  # noqa: BLE001  (nothing may escape into the C++ wrapper)
+        except BaseException as exc:  # noqa: BLE001  (nothing may escape into the C++ wrapper)
             self.fail(f"{what}: {type(exc).__name__}: {exc}")
             return default
 
@@ -167,8 +175,53 @@ class IqvSlave(Fmi2Slave):
         self.in_initialization = False
         self.guard("initialisation", self._initialise)
 
+    # -- variable access: one dict lookup per value, every failure latched, never an exception ----
+    def _get(self, cls: type, what: str, vrs: list[int]) -> list[Any]:
+        names, values = self._names[cls], self.__dict__
+        try:
+            return [values[names[vr]] for vr in vrs]
+        except BaseException:  # noqa: BLE001
+            bad = [vr for vr in vrs if vr not in names]
+            self.fail(f"{what}: value reference(s) {bad} are not {cls.__name__} variables of this FMU" if bad
+                      else f"{what}: cannot read {[names[vr] for vr in vrs]}")
+            return [0] * len(vrs)
+
+    def _set(self, cls: type, what: str, vrs: list[int], values: list[Any]) -> None:
+        names, attrs = self._names[cls], self.__dict__
+        try:
+            for vr, value in zip(vrs, values):
+                attrs[names[vr]] = value
+        except BaseException:  # noqa: BLE001
+            bad = [vr for vr in vrs if vr not in names]
+            self.fail(f"{what}: value reference(s) {bad} are not {cls.__name__} variables of this FMU")
+
+    def get_real(self, vrs: list[int]) -> list[float]:
+        return self._get(Real, "fmi2GetReal", vrs)
+
+    def get_integer(self, vrs: list[int]) -> list[int]:
+        return self._get(Integer, "fmi2GetInteger", vrs)
+
+    def get_boolean(self, vrs: list[int]) -> list[bool]:
+        self.fail(f"fmi2GetBoolean: this FMU has no Boolean variables (value references {list(vrs)})")
+        return [False] * len(vrs)
+
+    def get_string(self, vrs: list[int]) -> list[str]:
+        self.fail(f"fmi2GetString: this FMU has no String variables (value references {list(vrs)})")
+        return [""] * len(vrs)
+
+    def set_integer(self, vrs: list[int], values: list[int]) -> None:
+        self._set(Integer, "fmi2SetInteger", vrs, values)
+        if self.in_initialization:
+            self.guard("initialisation", self._initialise)
+
+    def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
+        self.fail(f"fmi2SetBoolean: this FMU has no Boolean variables (value references {list(vrs)})")
+
+    def set_string(self, vrs: list[int], values: list[str]) -> None:
+        self.fail(f"fmi2SetString: this FMU has no String variables (value references {list(vrs)})")
+
     def set_real(self, vrs: list[int], values: list[float]) -> None:
-        self.guard("fmi2SetReal", super().set_real, vrs, values)
+        self._set(Real, "fmi2SetReal", vrs, values)
         # In Initialization Mode the outputs follow the inputs and parameters, so that a master's
         # initial fixed-point exchange (libcosim iterates it) converges to consistent values.
         if self.in_initialization:
@@ -185,13 +238,15 @@ class IqvSlave(Fmi2Slave):
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self.failure:
-            self.log(f"{self.__class__.__name__}: refusing to step: {self.failure}",
-                     status=Fmi2Status.error)
+            self.log(f"{self.__class__.__name__}: refusing to step: {self.failure}", status=Fmi2Status.error)
             return False
-        if not step_size > 0.0 or not math.isfinite(step_size):
+        if not 0.0 < step_size < math.inf:
             return self.fail(f"communication step size {step_size!r} must be > 0")
-        return bool(self.guard(f"doStep at t = {current_time:.6g} s (state left at the last good step)",
-                               self.advance, current_time, step_size, default=False))
+        try:  # the per-step path: no message is formatted unless something failed
+            return bool(self.advance(current_time, step_size))
+        except BaseException as exc:  # noqa: BLE001  (nothing may escape into the C++ wrapper)
+            return self.fail(f"doStep at t = {current_time:.6g} s (state left at the last good step): "
+                             f"{type(exc).__name__}: {exc}")
 
     # -- FMU state (get/set/serialize) -------------------------------------
     def _get_fmu_state(self) -> dict[str, Any]:
