@@ -40,7 +40,7 @@ from xml.etree import ElementTree
 from controller_fmu.laws import law_names, law_summary, law_title
 from plant_fmu.vehicles import load_vehicle, vehicle_names
 
-from . import __version__ as PACKAGE_VERSION
+from . import package_version
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -106,19 +106,73 @@ def _package_files(pkg: str) -> list[Path]:
                   if f.is_file() and "__pycache__" not in f.parts and f.suffix in (".py", ".json"))
 
 
+def _input_files(target: Target) -> list[Path]:
+    """Every file whose content goes into the FMU (besides the target's own description)."""
+    files = [Path(__file__), REPO_ROOT / "orchestrator" / "build_worker.py"]
+    for pkg in target.packages:
+        files += _package_files(pkg)
+    return files
+
+
 def source_hash(target: Target) -> str:
     """Digest of everything that goes into the FMU (sources, data, template, PythonFMU version)."""
     import pythonfmu
 
     h = hashlib.sha256()
-    h.update(f"{PACKAGE_VERSION}|{pythonfmu.__version__}|{target!r}".encode())
-    h.update(Path(__file__).read_bytes())
-    h.update((REPO_ROOT / "orchestrator" / "build_worker.py").read_bytes())
-    for pkg in target.packages:
-        for f in _package_files(pkg):
+    h.update(f"{package_version()}|{pythonfmu.__version__}|{target!r}".encode())
+    for f in _input_files(target):
+        if f.parent.name != "orchestrator":
             h.update(str(f.relative_to(REPO_ROOT)).encode())
-            h.update(f.read_bytes())
+        h.update(f.read_bytes())
     return h.hexdigest()[:10]
+
+
+#: per build folder: target -> the stat fingerprint of its inputs and of the FMU when last found up to date
+STAMPS_FILE = ".iqv-build-stamps.json"
+
+
+def _fingerprint(target: Target, fmu: Path) -> str:
+    """(path, size, mtime) of every input file and of the built FMU: changes whenever a rebuild may be due.
+
+    Checking it costs one ``stat`` per file; only when it changed are the sources read and hashed.
+    """
+    h = hashlib.sha256(f"{package_version()}|{target!r}".encode())
+    for f in (*_input_files(target), fmu):
+        st = f.stat()
+        h.update(f"{f}|{st.st_size}|{st.st_mtime_ns}\n".encode())
+    return h.hexdigest()
+
+
+def _stamps(dest_dir: Path) -> dict[str, str]:
+    try:
+        data = json.loads((dest_dir / STAMPS_FILE).read_text())
+        return data if isinstance(data, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def _save_stamp(dest_dir: Path, name: str, fingerprint: str) -> None:
+    stamps = _stamps(dest_dir)
+    stamps[name] = fingerprint
+    tmp = dest_dir / f"{STAMPS_FILE}.{os.getpid()}.tmp"
+    try:
+        tmp.write_text(json.dumps(stamps, indent=1, sort_keys=True))
+        os.replace(tmp, dest_dir / STAMPS_FILE)  # atomic: concurrent builders lose an update, never the file
+    except OSError:
+        tmp.unlink(missing_ok=True)
+
+
+def is_up_to_date(target: Target, dest: Path) -> bool:
+    """Whether ``dest`` is the build of the current sources: by the stamp (stat only) or else by the hash."""
+    if not dest.is_file():
+        return False
+    fingerprint = _fingerprint(target, dest)
+    if _stamps(dest.parent).get(target.name) == fingerprint:
+        return True
+    if fmu_version(dest) != expected_version(target):
+        return False
+    _save_stamp(dest.parent, target.name, fingerprint)
+    return True
 
 
 def fmu_version(path: Path) -> str | None:
@@ -132,7 +186,7 @@ def fmu_version(path: Path) -> str | None:
 
 
 def expected_version(target: Target) -> str:
-    return f"{PACKAGE_VERSION}+{source_hash(target)}"
+    return f"{package_version()}+{source_hash(target)}"
 
 
 def _script(target: Target, lib: str) -> str:
@@ -158,9 +212,9 @@ def _script(target: Target, lib: str) -> str:
 def build_one(target: Target, dest_dir: Path, force: bool = False) -> tuple[Path, bool, float]:
     """Build ``target`` into ``dest_dir``; returns (path, built?, seconds)."""
     dest = dest_dir / f"{target.name}.fmu"
-    version = expected_version(target)
-    if not force and dest.is_file() and fmu_version(dest) == version:
+    if not force and is_up_to_date(target, dest):
         return dest, False, 0.0
+    version = expected_version(target)
     digest = version.split("+")[1]
     lib = f"iqvlib_{digest}"
     t0 = time.perf_counter()
@@ -175,7 +229,7 @@ def build_one(target: Target, dest_dir: Path, force: bool = False) -> tuple[Path
         script = stage / f"iqv_{target.name}_{digest}.py"
         script.write_text(_script(target, lib))
         out = Path(tmp) / f"{target.name}.fmu"
-        identity = {"kind": target.kind, "name": target.subject, "build": digest, "version": PACKAGE_VERSION}
+        identity = {"kind": target.kind, "name": target.subject, "build": digest, "version": package_version()}
         cmd = [sys.executable, "-m", "orchestrator.build_worker", str(script), str(out), str(bundle), version,
                json.dumps(identity)]
         env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO_ROOT), str(stage)]))
@@ -187,6 +241,7 @@ def build_one(target: Target, dest_dir: Path, force: bool = False) -> tuple[Path
         partial = dest.with_suffix(".fmu.part")
         shutil.copyfile(out, partial)
         os.replace(partial, dest)
+    _save_stamp(dest_dir, target.name, _fingerprint(target, dest))
     return dest, True, time.perf_counter() - t0
 
 
@@ -218,12 +273,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dest", type=Path, default=None, help="output folder (default: fmus/)")
     ap.add_argument("--force", action="store_true", help="rebuild even if up to date")
     args = ap.parse_args(argv)
-    try:
-        build_fmus(args.names or None, args.dest, args.force, verbose=True)
-    except (KeyError, RuntimeError) as exc:
-        msg = exc.args[0] if isinstance(exc, KeyError) else str(exc)
-        print(f"iqv-build: error: {str(msg).splitlines()[0]}", file=sys.stderr)
-        return 2
+    from . import interrupt
+
+    with interrupt.deferred_signals():  # Ctrl-C ends the build subprocess; we report it and exit 130
+        try:
+            build_fmus(args.names or None, args.dest, args.force, verbose=True)
+        except (KeyError, RuntimeError, OSError) as exc:
+            msg = exc.args[0] if isinstance(exc, KeyError) else str(exc)
+            if interrupt.requested() is None:
+                print(f"iqv-build: error: {str(msg).splitlines()[0]}", file=sys.stderr)
+                return 2
+    if interrupt.requested() is not None:
+        print(f"iqv-build: interrupted by {interrupt.describe(interrupt.requested())}; "
+              "the FMUs built so far are complete, no partial file is left", file=sys.stderr)
+        return interrupt.exit_status(interrupt.requested())
     return 0
 
 

@@ -22,6 +22,7 @@ from pathlib import Path
 
 from controller_fmu.reference import FINAL_TIME, TRAJECTORIES
 
+from . import interrupt
 from .errors import IqvError, ScenarioError
 from .mapping import number
 from .master import ORDERINGS
@@ -143,7 +144,17 @@ def paper_row(info: dict, sc: Scenario) -> dict | None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Parse, run, report; SIGINT and SIGTERM end the run at the next step (exit 130 / 143, one line)."""
     args = parser().parse_args(argv)
+    with interrupt.deferred_signals():
+        status = _main(args, argv)
+    signum = interrupt.requested()
+    if signum is not None and status in (0, 1):
+        return interrupt.exit_status(signum)
+    return status
+
+
+def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
     from .run import run_scenario
 
     command = ["iqv-cosim", *(argv if argv is not None else sys.argv[1:])]
@@ -172,6 +183,10 @@ def main(argv: list[str] | None = None) -> int:
         outcome = run_scenario(sc, out, plots=not args.no_plots, overwrite=args.overwrite,
                                progress=Progress(not args.quiet), command=command)
     except IqvError as exc:
+        signum = interrupt.requested()
+        if signum is not None:  # e.g. a build subprocess killed by the same Ctrl-C
+            print(f"iqv-cosim: interrupted by {interrupt.describe(signum)} ({exc})", file=sys.stderr)
+            return interrupt.exit_status(signum)
         print(f"iqv-cosim: error: {exc}", file=sys.stderr)
         return 1
     except (OSError, ValueError, TypeError, ArithmeticError) as exc:  # a last line of defence: still one line
@@ -188,6 +203,15 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _finish(outcome: object, out: Path) -> int:
+    signum = outcome.result.interrupted_by
+    if signum is not None:
+        print(f"iqv-cosim: {outcome.result.error}; the rows computed so far are in {out}, marked INCOMPLETE",
+              file=sys.stderr)
+        return interrupt.exit_status(signum)
+    if interrupt.requested() is not None:
+        print(f"iqv-cosim: interrupted by {interrupt.describe(interrupt.requested())} after the run; "
+              f"the results in {out} are {'complete' if outcome.complete else 'marked INCOMPLETE'}", file=sys.stderr)
+        return interrupt.exit_status(interrupt.requested())
     if not outcome.complete:
         print(f"iqv-cosim: error: {outcome.result.error} (results up to the failure kept in {out}, "
               "marked INCOMPLETE)", file=sys.stderr)

@@ -4,6 +4,7 @@
 * :class:`FmuError` -- an FMU file or instance: unusable, missing variable, an error status.
 * :class:`PlanError` -- an impossible or ambiguous co-simulation plan (connections, parameters).
 * :class:`ScenarioError` -- a bad scenario file, system file, mapping or command-line value.
+* :class:`OutputError` -- a result file could not be written (full disk, permissions).
 """
 
 from __future__ import annotations
@@ -23,3 +24,7 @@ class PlanError(IqvError):
 
 class ScenarioError(IqvError):
     """A bad scenario, system file, mapping or command-line value (raised before anything runs)."""
+
+
+class OutputError(IqvError):
+    """A run's results could not be written (the message names the file and the reason)."""

@@ -377,8 +377,12 @@ class CoSimulation:
                         read()
                 if not finite(rows[k]).all():
                     return recorded, None, None
-                if pending:
-                    return recorded, f"interrupted by {interrupt.describe(pending[0])} at t = {t + h:.6g} s", pending[0]
+                if pending:  # end at t_(k+1) as a run ends at t_final: the last row closes the step
+                    if not gauss_seidel:
+                        for write, _, _ in steps:
+                            write()
+                    np.take(values, index, out=rows[k + 1])
+                    return k + 2, f"interrupted by {interrupt.describe(pending[0])} at t = {t + h:.6g} s", pending[0]
                 if progress is not None and not k & 63:
                     progress(t + h, t_final)
             if not gauss_seidel:

@@ -15,9 +15,11 @@ An existing, non-empty output folder is never overwritten unless asked.
 
 from __future__ import annotations
 
-import csv
+import contextlib
+import fcntl
 import json
 import math
+import os
 import platform
 import sys
 from pathlib import Path
@@ -25,60 +27,137 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .errors import ScenarioError
+from .errors import OutputError, ScenarioError
 
 if TYPE_CHECKING:
     from .run import RunOutcome
 
 
 def versions() -> dict[str, str]:
-    from importlib.metadata import PackageNotFoundError, version
+    """Versions of Python, iqv-cosim and of the packages this process has imported (``not used`` otherwise).
 
-    out = {"python": platform.python_version()}
-    for pkg in ("iqv-cosim", "fmpy", "pythonfmu", "numpy", "scipy", "matplotlib", "libcosimpy"):
-        try:
-            out[pkg] = version(pkg)
-        except PackageNotFoundError:
-            out[pkg] = "not installed"
+    Read from the modules themselves: importing :mod:`importlib.metadata` and asking it for seven
+    packages cost a tenth of a short run.  The PythonFMU that built each FMU is in its model
+    description (``generationTool``, recorded per FMU in the manifest).
+    """
+    from . import package_version
+
+    out = {"python": platform.python_version(), "iqv-cosim": package_version()}
+    for pkg in ("fmpy", "numpy", "scipy", "matplotlib", "libcosimpy", "numba", "dask", "distributed"):
+        module = sys.modules.get(pkg)
+        out[pkg] = str(getattr(module, "__version__", "?")) if module is not None else "not used"
     return out
 
 
-def prepare_out_dir(out_dir: Path, overwrite: bool) -> bool:
-    """Make sure ``out_dir`` can take a run; returns True if this call created it."""
-    if out_dir.exists() and not out_dir.is_dir():
-        raise ScenarioError(f"output folder {out_dir} is a file; choose another --out")
-    if out_dir.exists() and any(out_dir.iterdir()) and not overwrite:
-        raise ScenarioError(f"output folder {out_dir} exists and is not empty; "
-                            "choose another --out or pass --overwrite")
-    created = not out_dir.exists()
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ScenarioError(f"cannot create output folder {out_dir}: {exc.strerror or exc}") from None
-    (out_dir / "INCOMPLETE").unlink(missing_ok=True)
-    return created
+#: the files a run writes (an --overwrite run removes these first, so that nothing stale stays beside new results)
+OUTPUT_PATTERNS = ("timeseries.csv", "metrics.json", "manifest.json", "INCOMPLETE", "fig_*.*", "overview.*",
+                   "animation.*")
+LOCK_NAME = ".iqv-run.lock"
 
 
-def remove_if_empty(out_dir: Path | None, created: bool) -> None:
-    """A run that failed before it started leaves no empty folder behind."""
-    if out_dir is not None and created and out_dir.is_dir() and not any(out_dir.iterdir()):
-        out_dir.rmdir()
+class RunFolder:
+    """An output folder claimed by one run.
+
+    * claiming is atomic: the folder is locked (``flock`` on a lock file, released by the kernel if
+      the process dies), then checked to be empty; a second run on the same folder fails with one
+      line before it starts;
+    * ``INCOMPLETE`` is written first and removed only when the run completed and every file was
+      written, so a killed run or a full disk leaves a marked folder, never a folder that looks done;
+    * each file is written to a temporary name and renamed when complete; a write that fails raises
+      :class:`~orchestrator.errors.OutputError` naming the file and the reason.
+    """
+
+    def __init__(self, path: Path, overwrite: bool = False) -> None:
+        self.path = Path(path)
+        self.overwrite = overwrite
+        self.created = False
+        self._lock: int | None = None
+
+    def claim(self) -> RunFolder:
+        """Create (if needed), lock and check the folder; mark it INCOMPLETE (run in progress)."""
+        out = self.path
+        if out.exists() and not out.is_dir():
+            raise ScenarioError(f"output folder {out} is a file; choose another --out")
+        self.created = not out.exists()
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            fd = os.open(out / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise ScenarioError(f"cannot create output folder {out}: {exc.strerror or exc}") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            raise ScenarioError(f"output folder {out} is being written by another run; choose another --out") from None
+        self._lock = fd
+        others = [p for p in out.iterdir() if p.name != LOCK_NAME]
+        if others and not self.overwrite:
+            self.release()
+            raise ScenarioError(f"output folder {out} exists and is not empty; "
+                                "choose another --out or pass --overwrite")
+        for pattern in OUTPUT_PATTERNS:
+            for old in out.glob(pattern):
+                old.unlink(missing_ok=True)
+        self.write_text("INCOMPLETE", "run in progress (or killed before it could say why)\n")
+        return self
+
+    def _write(self, name: str, write: Any) -> Path:
+        final = self.path / name
+        tmp = self.path / f".{name}.{os.getpid()}.part"
+        try:
+            with open(tmp, "w", encoding="utf-8", newline="") as fh:
+                write(fh)
+            os.replace(tmp, final)
+        except OSError as exc:
+            tmp.unlink(missing_ok=True)
+            raise OutputError(f"cannot write {final}: {exc.strerror or exc}") from None
+        return final
+
+    def write_text(self, name: str, text: str) -> Path:
+        """Write ``name`` atomically (temporary name, then rename)."""
+        return self._write(name, lambda fh: fh.write(text))
+
+    def write_rows(self, name: str, header: list[str], rows: np.ndarray) -> Path:
+        """A CSV of float rows, every value as its shortest exact decimal (``repr``)."""
+        def write(fh: Any) -> None:
+            fh.write(",".join(header) + "\n")
+            for row in rows.tolist():
+                fh.write(",".join(map(repr, row)) + "\n")
+        return self._write(name, write)
+
+    def finish(self, complete: bool, reason: str | None) -> None:
+        """Mark the folder: remove INCOMPLETE when everything is there, else write the reason."""
+        if complete:
+            (self.path / "INCOMPLETE").unlink(missing_ok=True)
+        else:
+            self.write_text("INCOMPLETE", f"{reason}\n")
+        self.release()
+
+    def abandon(self) -> None:
+        """The run failed before it started: leave the folder as it was (remove it if this run created it)."""
+        (self.path / "INCOMPLETE").unlink(missing_ok=True)
+        if self.created:
+            (self.path / LOCK_NAME).unlink(missing_ok=True)
+            with contextlib.suppress(OSError):
+                self.path.rmdir()
+        self.release()
+
+    def release(self) -> None:
+        """Drop the lock (the lock file stays empty behind, harmless)."""
+        if self._lock is not None:
+            os.close(self._lock)
+            self._lock = None
 
 
-def write_outputs(o: RunOutcome, plots: bool, command: list[str] | None) -> None:
-    out = o.out_dir
-    assert out is not None
+def write_outputs(o: RunOutcome, folder: RunFolder, plots: bool, command: list[str] | None) -> None:
+    """Write a run's files into its claimed folder; INCOMPLETE stays unless the run and every write completed."""
     r = o.result
-    with open(out / "timeseries.csv", "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["time", *r.columns])
-        for t, row in zip(r.time, r.values):
-            w.writerow([repr(float(t)), *(repr(float(v)) for v in row)])
-    (out / "metrics.json").write_text(json.dumps(jsonable(o.metrics), indent=1) + "\n")
+    folder.write_rows("timeseries.csv", ["time", *r.columns], np.column_stack([r.time, r.values]))
+    folder.write_text("metrics.json", json.dumps(jsonable(o.metrics), indent=1) + "\n")
     manifest = {
         "command": command if command is not None else sys.argv,
         "scenario": jsonable(o.info.get("scenario")),
-        "fmus": {k: {"path": v, "version": o.info.get("builds", {}).get(k)} for k, v in o.info["paths"].items()},
+        "fmus": {k: {"path": v, **o.info.get("builds", {}).get(k, {})} for k, v in o.info["paths"].items()},
         "connections": [str(c) for c in r.connections],
         "unconnected_inputs": r.unconnected,
         "settings": jsonable(r.settings),
@@ -87,16 +166,18 @@ def write_outputs(o: RunOutcome, plots: bool, command: list[str] | None) -> None
         "complete": r.complete,
         "error": r.error,
     }
-    (out / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
-    if not r.complete:
-        (out / "INCOMPLETE").write_text(f"run stopped at t = {o.metrics['t_end']} s: {r.error}\n")
+    folder.write_text("manifest.json", json.dumps(manifest, indent=1) + "\n")
     if plots and len(r.time) >= 2 and all(k in o.data for k in ("x", "x_d", "tau_u_applied", "u")):
         from .plots import plot_panels
 
         title = o.info.get("title", "")
         if not r.complete:
             title += " (INCOMPLETE)"
-        plot_panels(o.data, out, title, o.info["limits"]["tau_u_max"], o.info["limits"]["tau_r_max"])
+        try:
+            plot_panels(o.data, folder.path, title, o.info["limits"]["tau_u_max"], o.info["limits"]["tau_r_max"])
+        except OSError as exc:
+            raise OutputError(f"cannot write the figures into {folder.path}: {exc.strerror or exc}") from None
+    folder.finish(r.complete, None if r.complete else f"run stopped at t = {o.metrics['t_end']} s: {r.error}")
 
 
 def jsonable(obj: Any) -> Any:

@@ -64,7 +64,8 @@ class Plan:
                 "gain_preset": self.gain_preset, "nominal_model": self.nominal_model,
                 "parameters": self.parameters, "paths": {k: str(v) for k, v in self.paths.items()},
                 "limits": {"tau_u_max": self.limits[0], "tau_r_max": self.limits[1]},
-                "builds": {k: d.md.version for k, d in self.descriptions.items()},
+                "builds": {k: {"version": d.md.version, "generation_tool": d.md.generationTool}
+                           for k, d in self.descriptions.items()},
                 "identities": {k: dataclasses.asdict(d.identity) if d.identity else None
                                for k, d in self.descriptions.items()}}
 

@@ -10,10 +10,9 @@ from typing import Any
 
 import numpy as np
 
-from .errors import IqvError
 from .master import CoSimulation, SimulationResult
 from .metrics import tracking_metrics
-from .outputs import prepare_out_dir, remove_if_empty, write_outputs
+from .outputs import RunFolder, write_outputs
 from .plan import Plan, plan_scenario
 from .scenario import Scenario
 
@@ -64,17 +63,18 @@ def run_scenario(sc: Scenario, out_dir: Path | None = None, plots: bool = True, 
                  progress: Callable[[float, float], None] | None = None,
                  echo: Callable[[str], None] | None = None, command: list[str] | None = None) -> RunOutcome:
     """Build, run and (if ``out_dir``) write one scenario; see the module docstring."""
-    created = prepare_out_dir(out_dir, overwrite) if out_dir is not None else False
+    folder = RunFolder(out_dir, overwrite).claim() if out_dir is not None else None
     try:
         plan = plan_scenario(sc)
         cosim = plan.cosimulation(echo)
-    except IqvError:
-        remove_if_empty(out_dir, created)
+    except BaseException:
+        if folder is not None:
+            folder.abandon()
         raise
     info = plan.info()
     info["scenario"] = dataclasses.asdict(sc)
     info["title"] = f"{Path(sc.plant).stem} / {Path(sc.controller).stem} / {sc.trajectory}"
-    return _run(cosim, info, 0.0, sc.final_time, sc.h, sc.ordering, out_dir, created, plots, progress, command)
+    return _run(cosim, info, 0.0, sc.final_time, sc.h, sc.ordering, folder, plots, progress, command)
 
 
 def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | None = None,
@@ -89,11 +89,12 @@ def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | N
     from .systemstructure import read_system
 
     spec = read_system(path)
-    created = prepare_out_dir(out_dir, overwrite) if out_dir is not None else False
+    folder = RunFolder(out_dir, overwrite).claim() if out_dir is not None else None
     try:
         cosim = CoSimulation(spec.components, spec.connections, spec.parameters)
-    except IqvError:
-        remove_if_empty(out_dir, created)
+    except BaseException:
+        if folder is not None:
+            folder.abandon()
         raise
     parts = roles(cosim)
     first = [parts[r] for r in ("controller", "plant") if r in parts]
@@ -102,24 +103,29 @@ def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | N
     t_end = t_final if t_final is not None else (spec.t_final if spec.t_final is not None else spec.t0 + 80.0)
     info = {"paths": {n: str(p) for n, p in spec.components.items()}, "parameters": spec.parameters,
             "system_file": str(path), "roles": parts, "title": f"{Path(path).name}",
-            "builds": {n: f.md.version for n, f in cosim.fmus.items()}, "limits": _limits(cosim, parts)}
-    return _run(cosim, info, spec.t0, t_end, h if h is not None else spec.h, ordering, out_dir, created, plots,
+            "builds": {n: {"version": f.md.version, "generation_tool": f.md.generationTool}
+                       for n, f in cosim.fmus.items()}, "limits": _limits(cosim, parts)}
+    return _run(cosim, info, spec.t0, t_end, h if h is not None else spec.h, ordering, folder, plots,
                 progress, command)
 
 
 def _run(cosim: CoSimulation, info: dict[str, Any], t0: float, t_final: float, h: float, ordering: str,
-         out_dir: Path | None, created: bool, plots: bool, progress: Callable[[float, float], None] | None,
+         folder: RunFolder | None, plots: bool, progress: Callable[[float, float], None] | None,
          command: list[str] | None) -> RunOutcome:
     try:
         outcome = simulate(cosim, info, t0, t_final, h, ordering, progress)
-    except IqvError:
-        remove_if_empty(out_dir, created)
+    except BaseException:
+        if folder is not None:
+            folder.abandon()
         raise
     finally:
         cosim.close()
-    outcome.out_dir = out_dir
-    if out_dir is not None:
-        write_outputs(outcome, plots, command)
+    if folder is not None:
+        outcome.out_dir = folder.path
+        try:
+            write_outputs(outcome, folder, plots, command)
+        finally:
+            folder.release()
     return outcome
 
 

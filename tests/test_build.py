@@ -63,3 +63,31 @@ def test_cli_unknown_target_is_one_line(tmp_path):
     res = run_cli("-m", "orchestrator.build", "titanic", "--dest", str(tmp_path))
     assert res.returncode == 2
     assert res.stderr.strip().startswith("iqv-build: error: unknown FMU target(s) titanic")
+
+
+def test_up_to_date_by_stat_stamp_then_by_hash(monkeypatch, tmp_path):
+    # the stat stamp spares the content hash; any change of a source or of the FMU falls back to the hash
+    import shutil
+
+    import orchestrator.build as b
+
+    src = tmp_path / "src"
+    for d in ("plant_fmu", "orchestrator"):
+        shutil.copytree(b.REPO_ROOT / d, src / d, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(b, "REPO_ROOT", src)
+    target = TARGETS["cranger"]
+    path, built, _ = build_one(target, tmp_path / "fmus")
+    assert built and b.is_up_to_date(target, path)
+    hashed = []
+    real_hash = b.source_hash
+    monkeypatch.setattr(b, "source_hash", lambda t: hashed.append(t.name) or real_hash(t))
+    assert b.is_up_to_date(target, path) and hashed == []          # stat stamp only
+    model = src / "plant_fmu" / "model.py"
+    text = model.read_text()
+    model.write_text(text + "\n# changed\n")
+    assert not b.is_up_to_date(target, path) and hashed == ["cranger"]
+    model.write_text(text)                                          # same content, new mtime
+    assert b.is_up_to_date(target, path) and hashed == ["cranger", "cranger"]
+    assert b.is_up_to_date(target, path) and len(hashed) == 2      # the stamp was renewed
+    path.write_bytes(path.read_bytes())                             # the FMU itself touched
+    assert b.is_up_to_date(target, path) and len(hashed) == 3
