@@ -17,13 +17,14 @@ per-connection linear transformation; a spec that needs one must use SSD.
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree as ET
 
 from .errors import ScenarioError
-from .fmu import inspect_fmu
+from .fmu import describe_fmu, inspect_fmu
 from .master import Connection
 
 OSP_NS = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
@@ -187,13 +188,25 @@ def _grandchildren(e: ET.Element, child: str, name: str) -> list[ET.Element]:
     return _children(c, name) if c is not None else []
 
 
-def _value(e: ET.Element, where: str) -> float:
+def _value(e: ET.Element, where: str) -> float | int | bool:
+    """A typed value: ``<Real value=..>`` a finite float, ``<Integer>`` an int, ``<Boolean>`` xs:boolean."""
     for c in e:
-        kind = _local(c.tag)
-        if kind in ("Real", "Integer"):
-            return _float(c.get("value"), f"{where} value")
+        kind, text = _local(c.tag), c.get("value")
+        if kind == "Real":
+            value = _float(text, f"{where} value")
+            if not math.isfinite(value):
+                raise ScenarioError(f"{where}: Real value {text!r} is not finite")
+            return value
+        if kind == "Integer":
+            try:
+                return int(str(text).strip())
+            except ValueError:
+                raise ScenarioError(f"{where}: Integer value {text!r} is not an integer") from None
         if kind == "Boolean":
-            return 1.0 if c.get("value", "").lower() in ("true", "1") else 0.0
+            word = str(text).strip()
+            if word not in ("true", "false", "1", "0"):
+                raise ScenarioError(f"{where}: Boolean value {text!r} is not one of true, false, 1, 0")
+            return word in ("true", "1")
     raise ScenarioError(f"{where}: only Real, Integer and Boolean values are supported")
 
 
@@ -227,10 +240,10 @@ def read_system(path: str | Path) -> SystemSpec:
         raise ScenarioError(f"{path}: not XML ({exc})") from None
     base = path.parent
     kind = _local(root.tag)
-    if kind == "OspSystemStructure":
-        return _read_osp(root, base, path)
-    if kind == "SystemStructureDescription":
-        return _read_ssd(root, base, path)
+    if kind in ("OspSystemStructure", "SystemStructureDescription"):
+        spec = (_read_osp if kind == "OspSystemStructure" else _read_ssd)(root, base, path)
+        check_system(spec, path)
+        return spec
     raise ScenarioError(f"{path}: root element <{kind}> is neither OspSystemStructure nor SystemStructureDescription")
 
 
@@ -250,14 +263,48 @@ def _read_osp(root: ET.Element, base: Path, path: Path) -> SystemSpec:
         if len(ends) != 2:
             raise ScenarioError(f"{path}: a VariableConnection needs exactly two <Variable> elements, "
                                 f"found {len(ends)}")
-        a, b = ends
-        conns.append(Connection(_attr(a, "simulator", str(path)), _attr(a, "name", str(path)),
-                                _attr(b, "simulator", str(path)), _attr(b, "name", str(path))))
+        a, b = ((_attr(e, "simulator", str(path)), _attr(e, "name", str(path))) for e in ends)
+        conns.append(_by_causality(a, b, comps, path))
     if cs is not None and [c for c in cs if _local(c.tag) != "VariableConnection"]:
         raise ScenarioError(f"{path}: only VariableConnection elements are supported")
     h = _float(h_el.text, f"{path}: BaseStepSize") if h_el is not None else 0.05
     t0 = _float(t0_el.text, f"{path}: StartTime") if t0_el is not None else 0.0
     return SystemSpec(comps, conns, params, h, t0, None, path.stem)
+
+
+def _causality(comps: dict[str, Path], comp: str, var: str, path: Path) -> str:
+    if comp not in comps:
+        raise ScenarioError(f"{path}: a connection names simulator '{comp}', which is not among the Simulators "
+                            f"({', '.join(comps) or 'none'})")
+    v = describe_fmu(comps[comp]).variables.get(var)
+    if v is None:
+        raise ScenarioError(f"{path}: simulator '{comp}' ({comps[comp].name}) has no variable '{var}'")
+    return v.causality
+
+
+def _by_causality(a: tuple[str, str], b: tuple[str, str], comps: dict[str, Path], path: Path) -> Connection:
+    """An OSP VariableConnection lists its two ends in any order: the output is the source (as in libcosim)."""
+    ca, cb = _causality(comps, *a, path), _causality(comps, *b, path)
+    if ca == "output" and cb == "input":
+        return Connection(*a, *b)
+    if ca == "input" and cb == "output":
+        return Connection(*b, *a)
+    raise ScenarioError(f"{path}: VariableConnection {a[0]}.{a[1]} ({ca}) - {b[0]}.{b[1]} ({cb}) "
+                        "must join an output and an input")
+
+
+def check_system(spec: SystemSpec, path: str | Path) -> None:
+    """Refuse a system that could not be a closed loop: no components, no connections, an isolated component."""
+    if not spec.components:
+        raise ScenarioError(f"{path}: the system has no components")
+    if not spec.connections:
+        raise ScenarioError(f"{path}: the system has no connections ({len(spec.components)} components, "
+                            "none wired to another)")
+    wired = {c.src for c in spec.connections} | {c.dst for c in spec.connections}
+    alone = [n for n in spec.components if n not in wired]
+    if alone:
+        raise ScenarioError(f"{path}: component(s) {', '.join(alone)} connected to nothing; "
+                            "connect or remove them")
 
 
 def _read_ssd(root: ET.Element, base: Path, path: Path) -> SystemSpec:
