@@ -193,14 +193,17 @@ def build_one(target: Target, dest_dir: Path, force: bool = False) -> tuple[Path
 def build_fmus(names: Iterable[str] | None = None, dest_dir: Path | None = None,
                force: bool = False, verbose: bool = False) -> list[Path]:
     """Build the named FMUs (default: all) and return their paths."""
+    from .build_fmi3 import FMI3_TARGETS, build_one_fmi3  # FMI 3.0 plants: fmi3/<vehicle> -> fmus/fmi3/
+
     dest_dir = Path(dest_dir) if dest_dir else fmu_dir()
-    names = list(names) if names else list(TARGETS)
-    unknown = [n for n in names if n not in TARGETS]
+    known = {**TARGETS, **FMI3_TARGETS}
+    names = list(names) if names else list(known)
+    unknown = [n for n in names if n not in known]
     if unknown:
-        raise KeyError(f"unknown FMU target(s) {', '.join(unknown)}; known: {', '.join(TARGETS)}")
+        raise KeyError(f"unknown FMU target(s) {', '.join(unknown)}; known: {', '.join(known)}")
     paths = []
     for n in names:
-        path, built, secs = build_one(TARGETS[n], dest_dir, force)
+        path, built, secs = (build_one_fmi3 if n in FMI3_TARGETS else build_one)(known[n], dest_dir, force)
         if verbose:
             print(f"{path}: " + (f"built in {secs:.2f} s" if built else "up to date"))
         paths.append(path)
@@ -213,8 +216,10 @@ def ensure_fmu(name: str, dest_dir: Path | None = None) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .build_fmi3 import FMI3_TARGETS
+
     ap = argparse.ArgumentParser(prog="iqv-build", description="Build the iqv-cosim FMUs into fmus/.")
-    ap.add_argument("names", nargs="*", help=f"targets (default all): {', '.join(TARGETS)}")
+    ap.add_argument("names", nargs="*", help=f"targets (default all): {', '.join([*TARGETS, *FMI3_TARGETS])}")
     ap.add_argument("--dest", type=Path, default=None, help="output folder (default: fmus/)")
     ap.add_argument("--force", action="store_true", help="rebuild even if up to date")
     args = ap.parse_args(argv)
