@@ -198,7 +198,7 @@ class VesselPlantFmi3(Fmi3SlaveBase, ModelExchange, CoSimulation):
             return _NAN6
         try:
             d = c.dyn.derivatives(c.psi, c.u, c.v, c.r, f[2], f[3], f[4])
-        except (ValueError, OverflowError, TypeError) as exc:
+        except BaseException as exc:  # noqa: BLE001  (e.g. cos(inf); nothing may escape into the binary)
             c.fail(f"derivatives at t = {self.time:.6g} s: {type(exc).__name__}: {exc}")
             return _NAN6
         for n, val in zip(DERIVATIVE_NAMES, d):
@@ -220,11 +220,13 @@ class VesselPlantFmi3(Fmi3SlaveBase, ModelExchange, CoSimulation):
 
     # -- FMI: life cycle ----------------------------------------------------------
     def enter_initialization_mode(self) -> None:
-        self.core.enter_initialization_mode()
+        self.core.enter_initialization_mode()  # re-initialises, which clears a latched failure
+        self._refused = False
         self._changed(True)
 
     def exit_initialization_mode(self) -> None:
         self.core.exit_initialization_mode()
+        self._refused = False
         self._changed(True)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
@@ -241,7 +243,7 @@ class VesselPlantFmi3(Fmi3SlaveBase, ModelExchange, CoSimulation):
         try:
             g = self._getters
             return [float(g[vr]()) for vr in vrs]
-        except Exception as exc:  # noqa: BLE001  (nothing may escape into the binary)
+        except BaseException as exc:  # noqa: BLE001  (nothing may escape into the binary)
             self.core.fail(f"fmi3GetFloat64 {list(vrs)}: {type(exc).__name__}: {exc}")
             return [math.nan] * len(vrs)
 
@@ -249,7 +251,7 @@ class VesselPlantFmi3(Fmi3SlaveBase, ModelExchange, CoSimulation):
         try:
             g = self._int_getters
             return [int(g[vr]()) for vr in vrs]
-        except Exception as exc:  # noqa: BLE001
+        except BaseException as exc:  # noqa: BLE001
             self.core.fail(f"fmi3GetInt32 {list(vrs)}: {type(exc).__name__}: {exc}")
             return [0] * len(vrs)
 
@@ -281,7 +283,10 @@ class VesselPlantFmi3(Fmi3SlaveBase, ModelExchange, CoSimulation):
     def set_continuous_states(self, values: list[float]) -> None:
         self._enter_me()
         c = self.core
-        c.x, c.y, c.psi, c.u, c.v, c.r = values
+        if len(values) == 6:
+            c.x, c.y, c.psi, c.u, c.v, c.r = values
+        else:
+            c.fail(f"fmi3SetContinuousStates: {len(values)} values given, the plant has 6 states")
         self._stale = True
 
     def get_continuous_state_derivatives(self) -> list[float]:
