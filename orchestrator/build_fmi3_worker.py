@@ -67,6 +67,7 @@ def main(script: str, out: str, version: str, identity: str, *project_dirs: str)
                 data = zin.read(item.filename)
                 if item.filename == "modelDescription.xml":
                     data = finish_description(data, version, json.loads(identity))
+                item.compress_type = zipfile.ZIP_DEFLATED  # pythonfmu3 stores its members uncompressed
                 zout.writestr(item, data)
 
 
