@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import fnmatch
 import hashlib
 import json
 import os
@@ -100,10 +101,15 @@ def _targets() -> dict[str, Target]:
 TARGETS: dict[str, Target] = _targets()
 
 
+#: files of the vendored packages that the PythonFMU (FMI 2.0) FMUs leave out: other builds' sources
+NOT_VENDORED = ("__pycache__", "*.pyc", "native", "plant_slave_fmi3.py")
+
+
 def _package_files(pkg: str) -> list[Path]:
     root = REPO_ROOT / pkg
     return sorted(f for f in root.rglob("*")
-                  if f.is_file() and "__pycache__" not in f.parts and f.suffix in (".py", ".json"))
+                  if f.is_file() and f.suffix in (".py", ".json")
+                  and not any(fnmatch.fnmatch(part, pat) for part in f.relative_to(root).parts for pat in NOT_VENDORED))
 
 
 def _input_files(target: Target) -> list[Path]:
@@ -225,7 +231,7 @@ def build_one(target: Target, dest_dir: Path, force: bool = False) -> tuple[Path
         (bundle / "__init__.py").write_text(f'"""Private copy of iqv-cosim {version} for one FMU."""\n')
         for pkg in target.packages:
             shutil.copytree(REPO_ROOT / pkg, bundle / pkg,
-                            ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "native"))
+                            ignore=shutil.ignore_patterns(*NOT_VENDORED))
         script = stage / f"iqv_{target.name}_{digest}.py"
         script.write_text(_script(target, lib))
         out = Path(tmp) / f"{target.name}.fmu"

@@ -25,11 +25,16 @@ class FmuIdentity:
 
 
 def read_identity(root: Element) -> FmuIdentity | None:
-    """The identity in a parsed ``modelDescription.xml`` (its root element), or None for a foreign FMU."""
-    for tool in root.iterfind("VendorAnnotations/Tool"):
-        if tool.get("name") == "iqv-cosim":
-            ident = tool.find("Identity")
-            if ident is not None:
-                fields: dict[str, Any] = {f.name: ident.get(f.name, "") for f in dataclasses.fields(FmuIdentity)}
-                return FmuIdentity(**fields)
+    """The identity in a parsed ``modelDescription.xml`` (its root element), or None for a foreign FMU.
+
+    FMI 2.0 keeps it in ``VendorAnnotations/Tool[@name="iqv-cosim"]``, FMI 3.0 (which has no
+    VendorAnnotations) in ``Annotations/Annotation[@type="iqv-cosim"]``.
+    """
+    holders = [t for t in root.iterfind("VendorAnnotations/Tool") if t.get("name") == "iqv-cosim"]
+    holders += [a for a in root.iterfind("Annotations/Annotation") if a.get("type") == "iqv-cosim"]
+    for holder in holders:
+        ident = holder.find("Identity")
+        if ident is not None:
+            fields: dict[str, Any] = {f.name: ident.get(f.name, "") for f in dataclasses.fields(FmuIdentity)}
+            return FmuIdentity(**fields)
     return None

@@ -75,24 +75,33 @@ class Plan:
                             echo=echo, aliases=self.aliases, descriptions=self.descriptions)
 
 
+def _target_name(p: Path, home: Path) -> str | None:
+    """The build target a name refers to: bare names and ``fmi3/<name>`` are in ``fmus/``, paths as they are."""
+    bare = not p.is_absolute() and (p.parent == Path(".") or p.parts[0] == "fmi3")
+    where = (home / p) if bare else p.resolve()
+    try:
+        return str(where.relative_to(home)).removesuffix(".fmu")
+    except ValueError:
+        return None
+
+
 def resolve_fmu(name: str, build_missing: bool = True) -> Path:
     """The FMU file for ``name``.
 
-    A path to an existing file outside ``fmus/`` is used as is (a third-party FMU).  A bare name
-    or a path in ``fmus/`` that is one of our build targets (``cranger.fmu``, ``bsiqv.fmu``, ...) is
-    built first if it is missing or stale.  Other bare names are looked up in ``fmus/``.
+    A bare name (``cranger.fmu``, ``bsiqv.fmu``, ``fmi3/cranger.fmu``) or a path into ``fmus/`` that
+    names one of our build targets is built first if it is missing or stale.  Any other existing
+    file is used as is (a third-party FMU); other bare names are looked up in ``fmus/``.
     """
-    p = Path(name)
-    in_fmu_dir = p.parent == Path(".") or p.parent.resolve() == fmu_dir().resolve()
-    if p.is_file() and not in_fmu_dir:
-        return p
-    stem = p.name.removesuffix(".fmu")
-    if in_fmu_dir and stem in TARGETS and build_missing:
-        return ensure_fmu(stem)
-    for candidate in (p, fmu_dir() / p.name):
+    from .build_fmi3 import FMI3_TARGETS
+
+    p, home = Path(name), fmu_dir().resolve()
+    stem = _target_name(p, home)
+    if stem in TARGETS or stem in FMI3_TARGETS:
+        return ensure_fmu(stem) if build_missing else home / f"{stem}.fmu"
+    for candidate in (p, home / p.name):
         if candidate.is_file():
             return candidate
-    near = difflib.get_close_matches(stem, list(TARGETS), n=3)
+    near = difflib.get_close_matches(p.name.removesuffix(".fmu"), [*TARGETS, *FMI3_TARGETS], n=3)
     hint = f"; did you mean {', '.join(n + '.fmu' for n in near)}?" if near else ""
     raise FmuError(f"{name}: no such FMU file (looked in . and {fmu_dir()}){hint}")
 
