@@ -61,6 +61,16 @@ def match_by_name(views: Mapping[str, ComponentView]) -> list[Connection]:
     return conns
 
 
+def _check_units(views: Mapping[str, ComponentView], c: Connection, sv: object, dv: object) -> None:
+    """Refuse a connection between different units unless a conversion is stated (a mapping, a gain/offset)."""
+    su, du = getattr(sv, "unit", None), getattr(dv, "unit", None)
+    stated = (c.gain, c.offset) != (1.0, 0.0) or views[c.src].ours(c.src_var) != c.src_var \
+        or views[c.dst].ours(c.dst_var) != c.dst_var
+    if su and du and su != du and not stated:
+        raise PlanError(f"connection {c.src}.{c.src_var} [{su}] -> {c.dst}.{c.dst_var} [{du}]: the units differ; "
+                        "state the conversion in a mapping (--map, --alias) or as an SSD LinearTransformation")
+
+
 def check_connections(views: Mapping[str, ComponentView], connections: Sequence[Connection]) -> list[str]:
     """Raise :class:`PlanError` with one line for the first impossible connection; return the open inputs."""
     fed: dict[tuple[str, str], Connection] = {}
@@ -84,6 +94,7 @@ def check_connections(views: Mapping[str, ComponentView], connections: Sequence[
             raise PlanError(f"connection {c}: only Real-to-Real connections are supported ({sv.type} -> {dv.type})")
         if not (math.isfinite(c.gain) and math.isfinite(c.offset)):
             raise PlanError(f"connection {c}: gain and offset must be finite")
+        _check_units(views, c, sv, dv)
         key = (c.dst, c.dst_var)
         if key in fed:
             raise PlanError(f"input {c.dst}.{c.dst_var} is connected twice ({fed[key]} and {c})")

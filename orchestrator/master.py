@@ -264,6 +264,7 @@ class CoSimulation:
                 if v.causality not in ("parameter", "input") or v.variability == "constant":
                     raise PlanError(f"{comp}.{var} is {_a(v.causality)} ({v.variability}); "
                                     "only parameters and inputs can be set")
+                _check_value_type(f"{comp}.{var}", v.type, values[var])
         self.parameters = {k: self.views[k].to_real(v) for k, v in parameters.items()}
 
     # -- running -----------------------------------------------------------------
@@ -434,6 +435,23 @@ class CoSimulation:
 
     def __exit__(self, *exc: Any) -> None:
         self.close()
+
+
+def _check_value_type(where: str, vtype: str, value: object) -> None:
+    """A value fits the variable's FMI type: no Boolean for a Real, an integral number for an Integer."""
+    given = "Boolean" if isinstance(value, bool) else ("Integer" if isinstance(value, int) else "Real")
+    if isinstance(value, bool):
+        ok = vtype == "Boolean"
+    elif vtype == "Real":
+        ok = isinstance(value, (int, float))
+    elif vtype in ("Integer", "Enumeration"):
+        ok = isinstance(value, int) or (isinstance(value, float) and value.is_integer())
+    elif vtype == "Boolean":
+        ok = value in (0, 1)
+    else:
+        ok = False
+    if not ok:
+        raise PlanError(f"{where} is {vtype}; the value given is a {given} ({value!r})")
 
 
 def _a(word: str) -> str:

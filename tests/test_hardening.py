@@ -1,0 +1,162 @@
+"""Interrupted, concurrent and starved runs, and system files that do not make sense (issue 15).
+
+Every test here runs the real ``iqv-cosim`` in a subprocess and failed on the code before the fix
+(checked by running this file against that tree): a Ctrl-C became fmi2Fatal or lost the rows, two
+runs on one folder mixed their files, a full disk truncated the CSV without a marker, and the system
+files below ran with exit status 0.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from helpers import REPO
+
+H = 0.05
+
+
+def _env(tmp: Path) -> dict[str, str]:
+    (tmp / "tmp").mkdir(exist_ok=True)
+    return dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg", TMPDIR=str(tmp / "tmp"))
+
+
+def _cli(*args: str) -> list[str]:
+    return [sys.executable, "-m", "orchestrator.cli", *args]
+
+
+@pytest.mark.parametrize("sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_ends_the_run_cleanly_and_keeps_the_rows(fmus, tmp_path, sig, status):
+    out = tmp_path / "run"
+    proc = subprocess.Popen(_cli("--t-final", "4000", "--out", str(out), "--no-plots", "-q"), env=_env(tmp_path),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
+    deadline = time.monotonic() + 60
+    while not (out / "INCOMPLETE").exists() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(1.0)  # well into the stepping (the whole run would take several seconds)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == status, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "interrupted by " + signal.Signals(sig).name in lines[0], err
+    assert "Traceback" not in err and "fatal" not in err.lower()
+    marker = (out / "INCOMPLETE").read_text()
+    assert "interrupted by " + signal.Signals(sig).name in marker
+    rows = (out / "timeseries.csv").read_text().splitlines()
+    t_last = float(rows[-1].split(",")[0])
+    assert len(rows) - 1 == round(t_last / H) + 1 and 0 < t_last < 4000     # every row up to the stop
+    assert f"t = {t_last:.6g} s" in marker
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["complete"] is False and "interrupted" in manifest["error"]
+    assert os.listdir(tmp_path / "tmp") == []                                # FMUs freed, folders removed
+
+
+def test_two_runs_on_one_folder_one_gets_it(fmus, tmp_path):
+    out = tmp_path / "shared"
+    runs = [subprocess.Popen(_cli("--t-final", "20", "--out", str(out), "--no-plots", "-q",
+                                  "--set", f"controller.k={k}"),
+                             env=_env(tmp_path), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
+            for k in (0.8, 1.1)]
+    results = [(p.wait(timeout=120), p.stderr.read()) for p in runs]
+    assert sorted(rc for rc, _ in results) == [0, 1], results
+    winner = runs[[rc for rc, _ in results].index(0)]
+    loser_err = results[[rc for rc, _ in results].index(1)][1]
+    assert len(loser_err.strip().splitlines()) == 1
+    assert "being written by another run" in loser_err or "exists and is not empty" in loser_err
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["command"][-2:] == winner.args[-2:]                   # the manifest is the winner's
+    rows = (out / "timeseries.csv").read_text().splitlines()
+    assert len(rows) - 1 == round(20 / H) + 1 and not (out / "INCOMPLETE").exists()
+
+
+def _limit_file_size() -> None:
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)   # a write beyond the limit then fails with EFBIG
+    resource.setrlimit(resource.RLIMIT_FSIZE, (1_000_000, 1_000_000))
+
+
+def test_a_full_disk_gives_one_line_and_a_marked_folder(fmus, tmp_path):
+    # RLIMIT_FSIZE makes the kernel refuse a file beyond 1 MB as a full disk would (EFBIG): the FMUs'
+    # members are smaller, the 160 s time series (2.2 MB) is not
+    out = tmp_path / "full"
+    res = subprocess.run(_cli("--t-final", "160", "--out", str(out), "--no-plots", "-q"), env=_env(tmp_path),
+                         capture_output=True, text=True, cwd=REPO, preexec_fn=_limit_file_size, timeout=120)
+    assert res.returncode == 1, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "timeseries.csv" in lines[0] and "File too large" in lines[0], res.stderr
+    assert (out / "INCOMPLETE").exists()
+    assert not (out / "timeseries.csv").exists()                             # nothing truncated left behind
+    assert [p.name for p in out.iterdir() if p.name.endswith(".part")] == []
+
+
+def _system(tmp_path: Path, fmus: Path, body: str) -> Path:
+    path = tmp_path / "OspSystemStructure.xml"
+    path.write_text(f"""<?xml version="1.0" encoding="UTF-8"?>
+<OspSystemStructure xmlns="http://opensimulationplatform.com/MSMI/OSPSystemStructure" version="0.1">
+  <StartTime>0.0</StartTime><BaseStepSize>0.05</BaseStepSize>
+{body}
+</OspSystemStructure>""")
+    return path
+
+
+def _sims(fmus: Path, initial: str = "") -> str:
+    return (f'<Simulators><Simulator name="plant" source="{fmus / "cranger.fmu"}">{initial}</Simulator>'
+            f'<Simulator name="controller" source="{fmus / "bsiqv.fmu"}"/></Simulators>')
+
+
+def _conn(a: tuple[str, str], b: tuple[str, str]) -> str:
+    return (f'<VariableConnection><Variable simulator="{a[0]}" name="{a[1]}"/>'
+            f'<Variable simulator="{b[0]}" name="{b[1]}"/></VariableConnection>')
+
+
+LOOP = [(("controller", v), ("plant", v)) for v in ("tau_u", "tau_r")] + \
+       [(("plant", v), ("controller", v)) for v in ("x", "y", "psi", "u", "v", "r")]
+
+
+@pytest.mark.parametrize("case, words", [
+    ("boolean maybe", "Boolean value 'maybe' is not one of true, false, 1, 0"),
+    ("boolean into real", "plant.m11 is Real; the value given is a Boolean"),
+    ("integer 1.5", "Integer value '1.5' is not an integer"),
+    ("empty", "the system has no components"),
+    ("disconnected", "the system has no connections"),
+    ("force into position", "plant.tau_u_applied [N] -> controller.x [m]: the units differ"),
+])
+def test_system_files_that_make_no_sense_are_refused(fmus, tmp_path, case, words):
+    conns = "<Connections>" + "".join(_conn(a, b) for a, b in LOOP) + "</Connections>"
+    body = {
+        "boolean maybe": _sims(fmus, '<InitialValues><InitialValue variable="m11"><Boolean value="maybe"/>'
+                                     '</InitialValue></InitialValues>') + conns,
+        "boolean into real": _sims(fmus, '<InitialValues><InitialValue variable="m11"><Boolean value="true"/>'
+                                         '</InitialValue></InitialValues>') + conns,
+        "integer 1.5": _sims(fmus, '<InitialValues><InitialValue variable="n_substeps"><Integer value="1.5"/>'
+                                   '</InitialValue></InitialValues>') + conns,
+        "empty": "<Simulators/>",
+        "disconnected": _sims(fmus),
+        "force into position": _sims(fmus) + "<Connections>" + _conn(("plant", "tau_u_applied"), ("controller", "x")) +
+        "".join(_conn(a, b) for a, b in LOOP if b != ("controller", "x")) + "</Connections>",
+    }[case]
+    path = _system(tmp_path, fmus, body)
+    res = subprocess.run(_cli("--system", str(path), "--t-final", "1", "--out", str(tmp_path / "o"), "--no-plots"),
+                         env=_env(tmp_path), capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert res.returncode == 1, res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and words in res.stderr, res.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_an_osp_connection_listing_the_input_first_runs_as_libcosim_reads_it(fmus, tmp_path):
+    # libcosim decides the direction by causality; the written order of the two <Variable> does not matter
+    conns = "<Connections>" + "".join(_conn(b, a) if i % 2 else _conn(a, b) for i, (a, b) in enumerate(LOOP)) + \
+        "</Connections>"
+    path = _system(tmp_path, fmus, _sims(fmus) + conns)
+    out = tmp_path / "o"
+    res = subprocess.run(_cli("--system", str(path), "--t-final", "2", "--out", str(out), "--no-plots", "-q"),
+                         env=_env(tmp_path), capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert res.returncode == 0, res.stderr
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert sorted(manifest["connections"]) == sorted(f"{a[0]}.{a[1]} -> {b[0]}.{b[1]}" for a, b in LOOP)
