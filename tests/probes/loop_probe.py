@@ -107,6 +107,34 @@ def never_fatal(fmu: str, params: dict, init_inputs: dict, garbage_state: bool =
     return {"message": msg, "fatal": fatal}
 
 
+def source_state(fmu: str, params: dict, n: int, split: int, h: float = 0.05) -> dict:
+    """Step a source FMU, save its state at ``split``, run on, restore (directly and serialized) and replay."""
+    with Fmu(fmu) as f:
+        f.instantiate(0.0)
+        f.initialise(params)
+        get = f.real_getter(f.names("output"))
+        for k in range(split):
+            f.do_step(k * h, h)
+        state = f.get_state()
+        blob = f.serialize_state(state)
+        at_split = list(get())
+
+        def go() -> list[list[float]]:
+            rows = []
+            for k in range(split, n):
+                f.do_step(k * h, h)
+                rows.append(list(get()))
+            return rows
+
+        a = go()
+        f.set_state(state)
+        restored = list(get())
+        b = go()
+        f.set_state(f.deserialize_state(blob))
+        c = go()
+    return {"at_split": at_split, "restored": restored, "a": a, "b": b, "c": c, "blob": blob.decode()}
+
+
 def source_run(fmu: str, params: dict, n: int, h: float = 0.05) -> dict:
     with Fmu(fmu) as f:
         f.instantiate(0.0)
