@@ -178,7 +178,7 @@ class Law:
     }
     OPTIONS = {
         "guidance": (1, "virtual yaw rate: 1 sway-compensated approach angle (reconstruction, default); "
-                        "0 Lyapunov placeholder r_d = r_r - k2 u_r y_e - k3 sin(psi_e) (docs/design.md 6)"),
+                        "0 Lyapunov placeholder r_d = r_r - k2 u_r y_e - k3 sin(psi_e) (docs/design.md section 6)"),
         "accel_filter_ms": (50, "accelerations in sigma: >0 dirty derivative of the measured velocities with "
                                 "this time constant in ms (default 50 = backward difference at h = 0.05 s); "
                                 "0 design-model accelerations"),

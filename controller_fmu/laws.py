@@ -5,8 +5,10 @@ module of this package that defines a class ``Law`` (the contract is in :mod:`co
 Adding a law therefore means: one module ``controller_fmu/<name>.py`` and its gain presets in
 ``gains.json``; the build, the scenario layer and the paper suite pick it up from here.
 
-Gain presets are keyed ``<gain_preset>/<trajectory>``, where ``gain_preset`` is the field of the
-vehicle data file (``plant_fmu/data/<vehicle>.json``), e.g. ``ropos`` for both ROPOS cases.
+Gain presets are keyed ``<preset>/<trajectory>``, where the vehicle data file
+(``plant_fmu/data/<vehicle>.json``) lists its presets in ``gain_preset``, most specific first: ROPOS
+Case 1 has ``["ropos_c1", "ropos"]``, so ADSMC's per-case gains and the other laws' family gains
+are both found; a symmetric twin lists its parent's.
 """
 
 from __future__ import annotations
@@ -71,11 +73,11 @@ def gain_preset(law: str, vehicle: str, trajectory: str, root: Path | None = Non
     if law not in table:
         raise KeyError(f"no gain presets for law {law!r} (have {', '.join(table)})")
     vehicle_file = root / "plant_fmu" / "data" / f"{vehicle}.json" if root else vehicle
-    preset = load_vehicle(vehicle_file).gain_preset or vehicle
-    key = f"{preset}/{trajectory}"
-    if key not in table[law]:
-        raise KeyError(f"no {law} gain preset {key} for vehicle {vehicle} (have {', '.join(table[law])})")
-    return {k: float(v) for k, v in table[law][key].items()}
+    keys = [f"{preset}/{trajectory}" for preset in (load_vehicle(vehicle_file).gain_preset or (vehicle,))]
+    for key in keys:
+        if key in table[law]:
+            return {k: float(v) for k, v in table[law][key].items()}
+    raise KeyError(f"no {law} gain preset {' or '.join(keys)} for vehicle {vehicle} (have {', '.join(table[law])})")
 
 
 def preset_keys(law: str) -> tuple[str, ...]:

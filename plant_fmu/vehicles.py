@@ -2,13 +2,13 @@
 
 The data files in ``plant_fmu/data/`` are the single source of truth for every
 vehicle parameter (Herman 2025, Table 1, Sections 5.2-5.3 and Appendix A, with
-the signs and the Table 1 column split recorded in ``docs/design.md``, D2).
+the signs and the Table 1 column split recorded in ``docs/design.md`` §2.2).
 Nothing else in the package types these numbers in.
 
 Drag-coefficient naming
 -----------------------
 All drag coefficients are *positive magnitudes* and the plant term is
-``-D(nu) nu`` (``docs/design.md``, D4).  A one-letter suffix is the
+``-D(nu) nu`` (``docs/design.md``, A4).  A one-letter suffix is the
 linear coefficient (``X_u`` multiplies ``u`` in d11); a two-letter suffix
 ``ab`` is the paper's ``X_{|a|b}``: the velocity ``b`` modulated by ``|a|``.
 So::
@@ -114,8 +114,9 @@ class VehicleParams:
     N_ur: float
     tau_u_max: float
     tau_r_max: float
-    #: key of the gain presets in ``controller_fmu/data/gains.json`` (e.g. ``"ropos"`` for both ROPOS cases)
-    gain_preset: str = ""
+    #: keys of the gain presets in ``controller_fmu/data/gains.json``, most specific first (e.g.
+    #: ``("ropos_c1", "ropos")``: a law with gains for ROPOS Case 1 uses them, else the ROPOS family's)
+    gain_preset: tuple[str, ...] = ()
     #: human-readable name, used in FMU descriptions and reports
     title: str = ""
     #: where the numbers come from
@@ -145,7 +146,7 @@ def validate(p: Any) -> None:
     """Check a parameter set; raise :class:`ParameterError` naming the culprit.
 
     Checks: every model parameter finite; thrust limits > 0; drag coefficients
-    >= 0 (they are magnitudes, docs/design.md D4); M symmetric positive
+    >= 0 (they are magnitudes, docs/design.md A4); M symmetric positive
     definite (M is symmetric by construction, so this is m11 > 0, m22 > 0 and
     det M > 0 via its Schur complement N3 = m33 - m13^2/m11 - m23^2/m22 > 0).
     """
@@ -199,4 +200,7 @@ def vehicle_from_dict(data: dict[str, Any], where: str = "<dict>") -> VehiclePar
     missing = [k for k in ("name",) + MODEL_PARAMETER_NAMES if k not in data]
     if missing:
         raise ParameterError(f"{where}: missing parameter(s) {', '.join(missing)}")
+    data = dict(data)
+    preset = data.get("gain_preset", ())
+    data["gain_preset"] = (preset,) if isinstance(preset, str) else tuple(preset)
     return VehicleParams(**data)
