@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import importlib
 import json
-from functools import cache
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +28,7 @@ DATA_DIR = Path(__file__).resolve().parent / "data"
 GAINS_FILE = DATA_DIR / "gains.json"
 
 
-@cache
+@lru_cache(maxsize=4)  # keyed by path: an FMU instance reads its own copy, one entry per instance would leak
 def _gains(path: Path = GAINS_FILE) -> dict[str, dict[str, dict[str, float]]]:
     with open(path, encoding="utf-8") as fh:
         return json.load(fh)["laws"]

@@ -211,7 +211,10 @@ def _script(target: Target, lib: str) -> str:
         f"class {target.class_name}(Fmi2Slave):\n"
         f'    """{target.doc}"""\n\n'
         f"    RESOURCE_LIB = {lib!r}\n"
-        f"{attrs}"
+        f"{attrs}\n\n"
+        f"# PythonFMU 0.7.0 re-executes this module at every instantiation, and every class object it\n"
+        f"# made stays alive (about 11 kB per instance in a long-lived process): keep the first class.\n"
+        f"{target.class_name} = globals().setdefault('_FIRST_CLASS', {target.class_name})\n"
     )
 
 

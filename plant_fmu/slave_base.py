@@ -83,6 +83,13 @@ class IqvSlave(Fmi2Slave):
         module = sys.modules.get(type(self).__module__)
         if module is not None:
             _GLOBALS_KEPT_ALIVE.append(module.__dict__)
+        # PythonFMU prepends this instance's resources/ to sys.path and never removes it (trap F2):
+        # one entry per instance in a long-lived process, most of them deleted folders.  The vendored
+        # library is imported by now (modules are cached), so the entry has done its job.
+        res = kwargs.get("resources")
+        if res and kwargs.get("instance_name") != "dummyInstance":  # PythonFMU's builder removes its own entry
+            while res in sys.path:
+                sys.path.remove(res)
         self.units: dict[str, str] = {}
         self.failure = ""
         self.in_initialization = False
