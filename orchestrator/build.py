@@ -42,6 +42,10 @@ from controller_fmu.laws import law_names, law_summary, law_title
 from plant_fmu.vehicles import load_vehicle, vehicle_names
 
 from . import package_version
+from .errors import IqvError
+from .native_build import build_native_plant, native_input_files
+from .native_build import model_identifier as native_model_identifier
+from .native_build import source_hash as native_source_hash
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -76,6 +80,8 @@ class Target:
     doc: str
     kind: str
     subject: str
+    #: "pythonfmu" (a PythonFMU slave class) or "native" (C, built by orchestrator.native_build)
+    builder: str = "pythonfmu"
 
 
 def _camel(name: str) -> str:
@@ -84,7 +90,8 @@ def _camel(name: str) -> str:
 
 def _targets() -> dict[str, Target]:
     """Every FMU we build, derived from the data: one plant per vehicle data file, one controller per
-    law of ``controller_fmu/data/gains.json``, and the two sources."""
+    law of ``controller_fmu/data/gains.json``, the two sources, and one native (C, Model Exchange +
+    Co-Simulation) plant ``<vehicle>_me`` per vehicle data file, last (they need a C compiler)."""
     both = ("plant_fmu", "controller_fmu")
     out = [Target(v, f"{_camel(v)}Plant", "plant_fmu.plant_slave:VesselPlant", (("VEHICLE", v),), ("plant_fmu",),
                   f"vessel plant: {load_vehicle(v).title}", "plant", v) for v in vehicle_names()]
@@ -94,6 +101,9 @@ def _targets() -> dict[str, Target]:
                    "desired trajectories of Herman 2025, eqs. 56-57", "reference", "paper"),
             Target("disturbance", "PaperDisturbance", "plant_fmu.disturbance_slave:DisturbanceSource", (),
                    ("plant_fmu",), "time-varying disturbance of Herman 2025, Sec. 5.4", "disturbance", "paper")]
+    out += [Target(f"{v}_me", native_model_identifier(v), "plant_fmu/native/plant.c", (), ("plant_fmu",),
+                   f"native vessel plant (FMI 2.0 Model Exchange + Co-Simulation, C): {load_vehicle(v).title}",
+                   "plant", v, "native") for v in vehicle_names()]
     return {t.name: t for t in out}
 
 
@@ -114,6 +124,8 @@ def _package_files(pkg: str) -> list[Path]:
 
 def _input_files(target: Target) -> list[Path]:
     """Every file whose content goes into the FMU (besides the target's own description)."""
+    if target.builder == "native":
+        return native_input_files()
     files = [Path(__file__), REPO_ROOT / "orchestrator" / "build_worker.py"]
     for pkg in target.packages:
         files += _package_files(pkg)
@@ -121,9 +133,11 @@ def _input_files(target: Target) -> list[Path]:
 
 
 def source_hash(target: Target) -> str:
-    """Digest of everything that goes into the FMU (sources, data, template, PythonFMU version)."""
+    """Digest of everything that goes into the FMU (sources, data, template, PythonFMU version or C compiler)."""
     import pythonfmu
 
+    if target.builder == "native":
+        return native_source_hash(target)
     h = hashlib.sha256()
     h.update(f"{package_version()}|{pythonfmu.__version__}|{target!r}".encode())
     for f in _input_files(target):
@@ -222,8 +236,12 @@ def build_one(target: Target, dest_dir: Path, force: bool = False) -> tuple[Path
         return dest, False, 0.0
     version = expected_version(target)
     digest = version.split("+")[1]
-    lib = f"iqvlib_{digest}"
     t0 = time.perf_counter()
+    if target.builder == "native":
+        build_native_plant(target.subject, dest_dir, target.name, digest, target.kind)
+        _save_stamp(dest_dir, target.name, _fingerprint(target, dest))
+        return dest, True, time.perf_counter() - t0
+    lib = f"iqvlib_{digest}"
     with tempfile.TemporaryDirectory(prefix="iqv_build_") as tmp:
         stage = Path(tmp) / "stage"
         bundle = stage / lib
@@ -279,8 +297,14 @@ def ensure_fmu(name: str, dest_dir: Path | None = None) -> Path:
 def main(argv: list[str] | None = None) -> int:
     from .build_fmi3 import FMI3_TARGETS
 
-    ap = argparse.ArgumentParser(prog="iqv-build", description="Build the iqv-cosim FMUs into fmus/.")
-    ap.add_argument("names", nargs="*", help=f"targets (default all): {', '.join([*TARGETS, *FMI3_TARGETS])}")
+    listing = "\n".join(f"  {t.name + '.fmu':<24} {t.doc}" for t in [*TARGETS.values(), *FMI3_TARGETS.values()])
+    ap = argparse.ArgumentParser(
+        prog="iqv-build", description="Build the iqv-cosim FMUs into fmus/.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=f"targets:\n{listing}\n\nThe PythonFMU FMUs (FMI 2.0 Co-Simulation; fmi3/*: FMI 3.0) need a Python with "
+               "numpy in the host at run time.\nThe *_me FMUs are native C (FMI 2.0 Model Exchange + Co-Simulation, no "
+               "Python at run time),\ncompiled here with $CC or cc/gcc/clang and FMPy's FMI 2.0 headers.")
+    ap.add_argument("names", nargs="*", help="targets (default all; see below)")
     ap.add_argument("--dest", type=Path, default=None, help="output folder (default: fmus/)")
     ap.add_argument("--force", action="store_true", help="rebuild even if up to date")
     args = ap.parse_args(argv)
@@ -289,7 +313,7 @@ def main(argv: list[str] | None = None) -> int:
     with interrupt.deferred_signals():  # Ctrl-C ends the build subprocess; we report it and exit 130
         try:
             build_fmus(args.names or None, args.dest, args.force, verbose=True)
-        except (KeyError, RuntimeError, OSError) as exc:
+        except (KeyError, RuntimeError, OSError, IqvError) as exc:
             msg = exc.args[0] if isinstance(exc, KeyError) else str(exc)
             if interrupt.requested() is None:
                 print(f"iqv-build: error: {str(msg).splitlines()[0]}", file=sys.stderr)
