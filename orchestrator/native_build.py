@@ -51,6 +51,8 @@ SUPPORT_HEADER = NATIVE_DIR / "fmi2_support.h"
 #: -ffp-contract=off: no fused multiply-add, so that the C arithmetic rounds like Python's
 CFLAGS = ("-O2", "-shared", "-fPIC", "-std=c99", "-Wall", "-Wextra", "-fvisibility=hidden", "-ffp-contract=off")
 COMPILERS = ("cc", "gcc", "clang")
+#: plant.c's event indicators: tau_u -+ tau_u_max, tau_r -+ tau_r_max (the saturation kinks, Model Exchange)
+NUMBER_OF_EVENT_INDICATORS = 4
 STATE_NAMES = ("x", "y", "psi", "u", "v", "r")
 DERIVATIVE_UNITS = {"x": "m/s", "y": "m/s", "psi": "rad/s", "u": "m/s2", "v": "m/s2", "r": "rad/s2"}
 LOG_CATEGORIES = {
@@ -308,7 +310,7 @@ def model_description(iface: PlantInterface, ident: str, name: str, guid: str, v
         "description": f"{iface.description} (native C: Model Exchange and Co-Simulation, no Python at run time)",
         "author": "iqv-cosim developers", "version": version, "license": "MIT",
         "generationTool": f"iqv-cosim {identity['version']} with orchestrator/native_build.py ({compiler.version})",
-        "variableNamingConvention": "flat", "numberOfEventIndicators": "0"})
+        "variableNamingConvention": "flat", "numberOfEventIndicators": str(NUMBER_OF_EVENT_INDICATORS)})
     common = {"modelIdentifier": ident, "needsExecutionTool": "false",
               "canBeInstantiatedOnlyOncePerProcess": "false", "canNotUseMemoryManagementFunctions": "false",
               "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",

@@ -140,18 +140,29 @@ def run_fmu(fmu: str | Path = DEFAULT_FMU, steps: int = 1600, h: float = 0.05,
             params: Mapping[str, float] | None = None, inputs: Mapping[str, float] | None = None,
             outputs: Sequence[str] = ("x", "y", "psi", "u", "v", "r"), every: int = 1,
             logging: bool = False, dlclose: bool = False, timeout: float = 120.0,
-            build_dir: Path = DEFAULT_BUILD) -> dict[str, Any]:
+            build_dir: Path = DEFAULT_BUILD, preload_python: bool | None = None) -> dict[str, Any]:
     """Run ``fmu`` in the C host with constant ``inputs`` (set before every step) for ``steps`` steps.
 
+    ``preload_python``: start the host with libpython preloaded (:func:`host_environment`); default:
+    only for a PythonFMU FMU (one with ``resources/slavemodule.txt``).  A native FMU such as
+    ``fmus/cranger_me.fmu`` runs without it.
+
     Returns ``{"outputs": names, "steps": [k...], "time": [t...], "rows": [[...]...],
-    "us_per_step": float, "stderr": str, "env": {"LD_PRELOAD": ..., "PYTHONPATH": ...}}``;
-    row 0 is the state after initialisation.
+    "us_per_step": float, "stderr": str, "env": {"LD_PRELOAD": ..., "PYTHONPATH": ...}}`` (``env``: the
+    two variables as set for the host, absent when not set); row 0 is the state after initialisation.
     """
     exe = build_host(build_dir)
-    env = host_environment()
     fmu = Path(fmu)
     if not fmu.is_file():
         raise HostError(f"{fmu}: no such FMU (build it with .venv/bin/iqv-build)")
+    with zipfile.ZipFile(fmu) as z:
+        is_pythonfmu = "resources/slavemodule.txt" in z.namelist()
+    if preload_python is None:
+        preload_python = is_pythonfmu
+    if preload_python:
+        env = host_environment()
+    else:
+        env = {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", "PYTHONPATH", "PYTHONHOME")}
     with tempfile.TemporaryDirectory(prefix="chost_fmu_") as tmp:
         with zipfile.ZipFile(fmu) as z:
             z.extractall(tmp)
@@ -181,8 +192,8 @@ def run_fmu(fmu: str | Path = DEFAULT_FMU, steps: int = 1600, h: float = 0.05,
             cmd.append("--dlclose")
         res = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout, cwd=tmp)
     if res.returncode != 0:
-        raise HostError(f"chost exited with {res.returncode} (LD_PRELOAD={env['LD_PRELOAD']}, "
-                        f"PYTHONPATH={env['PYTHONPATH']}):\n{res.stderr[-3000:]}")
+        raise HostError(f"chost exited with {res.returncode} (LD_PRELOAD={env.get('LD_PRELOAD', '')}, "
+                        f"PYTHONPATH={env.get('PYTHONPATH', '')}):\n{res.stderr[-3000:]}")
     ks, ts, rows, us = [], [], [], float("nan")
     for line in res.stdout.splitlines():
         m = re.match(r"# us_per_step (\S+)", line)
@@ -194,7 +205,7 @@ def run_fmu(fmu: str | Path = DEFAULT_FMU, steps: int = 1600, h: float = 0.05,
             ts.append(float(fields[1]))
             rows.append([float(x) for x in fields[2:]])
     return {"outputs": list(outputs), "steps": ks, "time": ts, "rows": rows, "us_per_step": us,
-            "stderr": res.stderr, "env": {k: env[k] for k in ("LD_PRELOAD", "PYTHONPATH")}}
+            "stderr": res.stderr, "env": {k: env[k] for k in ("LD_PRELOAD", "PYTHONPATH") if k in env}}
 
 
 def _assignments(items: Sequence[str]) -> dict[str, float]:
@@ -225,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
     except HostError as exc:
         print(f"chost.run: error: {exc}", file=sys.stderr)
         return 2
-    print(f"# LD_PRELOAD={res['env']['LD_PRELOAD']}\n# PYTHONPATH={res['env']['PYTHONPATH']}")
+    print(f"# LD_PRELOAD={res['env'].get('LD_PRELOAD', '')}\n# PYTHONPATH={res['env'].get('PYTHONPATH', '')}")
     print("step time " + " ".join(res["outputs"]))
     for k, t, row in zip(res["steps"], res["time"], res["rows"]):
         print(k, f"{t:.6g}", " ".join(f"{v:.12g}" for v in row))

@@ -22,8 +22,12 @@
  *
  * Model Exchange: the host integrates the six states x, y, psi, u, v, r (derivatives der(x) ...);
  * the inputs are whatever the host sets at each evaluation, saturated here, so tau_u_applied /
- * tau_r_applied are sat(tau_u) / sat(tau_r) now.  No event indicators: saturation acts on inputs
- * only, and |u| etc. make the right-hand side continuous.
+ * tau_r_applied are sat(tau_u) / sat(tau_r) now.  The right-hand side is continuous (|u| etc. and
+ * the saturation are continuous functions) but has kinks where a commanded force crosses its limit;
+ * four event indicators (tau_u - tau_u_max, tau_u + tau_u_max, tau_r - tau_r_max, tau_r + tau_r_max)
+ * mark them, so that a host's integrator stops and restarts there instead of stepping across them
+ * with a high-order formula.  Nothing discrete changes at these events (the saturation is not
+ * mode-based): the right-hand side is always the plain saturation of the inputs set.
  *
  * Errors: parameters are validated at fmi2ExitInitializationMode (M positive definite, drag >= 0,
  * limits > 0, n_substeps >= 1, s23 = +-1, finite initial state), a non-finite value passed to
@@ -49,6 +53,7 @@ static const fmi2Real DEFAULT_REAL[NUM_REALS] = PLANT_DEFAULT_REALS;
 static const fmi2Integer DEFAULT_INTEGER[NUM_INTEGERS] = PLANT_DEFAULT_INTEGERS;
 
 #define NX 6  /* continuous states x, y, psi, u, v, r (value references VR_x .. VR_r) */
+#define NZ 4  /* event indicators: tau_u -+ tau_u_max, tau_r -+ tau_r_max (the saturation kinks) */
 
 /* Everything that is FMU state, as plain data (a snapshot is a copy of this struct). */
 typedef struct {
@@ -627,9 +632,10 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     }
     out[0] = x, out[1] = y, out[2] = psi, out[3] = u, out[4] = v, out[5] = r;
     for (j = 0; j < NX; j++) {
-        if (!isfinite(out[j]))
+        const int i = (j + 3) % NX; /* velocities first: they blow up first and drag the positions along */
+        if (!isfinite(out[i]))
             return fail(p, "state %s became %g in the step from t = %g s (plant blew up; last finite state kept)",
-                        STATE_LABEL[j], out[j], t);
+                        STATE_LABEL[i], out[i], t);
     }
     for (j = 0; j < NX; j++) q[VR_x + j] = out[j];
     q[VR_tau_u_applied] = tu;
@@ -790,11 +796,16 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives_out[], size_
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni)
 {
     Plant *p = (Plant *)c;
-    (void)eventIndicators;
+    const fmi2Real *q;
     if (p == NULL) return fmi2Error;
     ME_ONLY(p, "fmi2GetEventIndicators");
-    if (ni != 0) return refuse(p, "fmi2GetEventIndicators: this FMU has no event indicators (asked for %lu)",
-                               (unsigned long)ni);
+    if (ni != NZ || eventIndicators == NULL)
+        return refuse(p, "fmi2GetEventIndicators: expected %d event indicators, got %lu", NZ, (unsigned long)ni);
+    q = p->d.real;
+    eventIndicators[0] = q[VR_tau_u] - q[VR_tau_u_max];
+    eventIndicators[1] = q[VR_tau_u] + q[VR_tau_u_max];
+    eventIndicators[2] = q[VR_tau_r] - q[VR_tau_r_max];
+    eventIndicators[3] = q[VR_tau_r] + q[VR_tau_r_max];
     return fmi2OK;
 }
 
