@@ -258,3 +258,17 @@ def test_the_c_host_runs_the_native_plant_without_libpython(fmus, tmp_path):
     row = [90.0, 0.0, 3.0, 15.0, 0.0, 0.0]
     fmpy_rows = np.array(crosscheck("run", fmu=str(fmu), inputs=[row] * 400)["rows"])[:, :6]
     np.testing.assert_array_equal(np.array(res["rows"]), fmpy_rows)
+
+
+def test_libcosim_runs_the_native_plant_like_fmpy(fmus):
+    import importlib.util
+
+    if importlib.util.find_spec("libcosimpy") is None:
+        pytest.skip("libcosimpy (OSP's libcosim) is not installed")
+    fmu, names = str(fmus / "cranger_me.fmu"), ["x", "y", "psi", "u", "v", "r", "tau_u_applied", "tau_r_applied"]
+    cosim = crosscheck("libcosim", fmu=fmu, n_steps=400, inputs={"tau_u": 90.0, "tau_r": 3.0, "f_u": 15.0},
+                       outputs=names)
+    assert cosim["ok"]
+    fmpy_rows = crosscheck("run", fmu=fmu, inputs=[[90.0, 0.0, 3.0, 15.0, 0.0, 0.0]] * 400)["rows"]
+    # libcosim's step is 50,000,000 ns, converted back to seconds: last-bit differences (measured 7e-15)
+    np.testing.assert_allclose(cosim["final"], fmpy_rows[-1], rtol=1e-13, atol=1e-13)
