@@ -67,6 +67,7 @@ typedef struct {
     double Phi13, Phi23, N1, N2, N3;        /* IQV coefficients, eqs. 5-8 */
     int stop_time_defined;
     fmi2Real stop_time;
+    int stale;  /* Model Exchange: states or inputs changed since me_outputs last ran */
 } PlantData;
 
 typedef struct {
@@ -206,6 +207,14 @@ static void me_outputs(PlantData *d)
                 q[VR_tau_r_applied] + q[VR_f_r], dx);
     for (i = 0; i < NX; i++) q[FIRST_DERIVATIVE + i] = dx[i];
     observe(d);
+    d->stale = 0;
+}
+
+/* Model Exchange: me_outputs only if something it depends on changed (a host reads the derivatives
+ * and the outputs at the same point). */
+static void me_refresh(PlantData *d)
+{
+    if (d->stale) me_outputs(d);
 }
 
 /* The state <- the initial-state parameters; outputs as before the first step. */
@@ -219,6 +228,7 @@ static void start(PlantData *d)
     q[VR_v] = q[VR_v0];
     q[VR_r] = q[VR_r0];
     derive(d);
+    d->stale = 1;
     if (d->mode != MODE_INSTANTIATED && d->mode != MODE_INITIALIZATION && d->mode != MODE_STEP) {
         me_outputs(d);
     } else {
@@ -357,7 +367,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     if (p == NULL) return fmi2Error;
     if (nvr > 0 && (vr == NULL || value == NULL)) return refuse(p, "fmi2GetReal: NULL array");
     if (p->d.mode == MODE_EVENT || p->d.mode == MODE_CONTINUOUS || p->d.mode == MODE_INITIALIZATION) {
-        if (p->base.type == fmi2ModelExchange) me_outputs(&p->d);
+        if (p->base.type == fmi2ModelExchange) me_refresh(&p->d);
     }
     for (i = 0; i < nvr; i++) {
         if (vr[i] >= NUM_REALS) return refuse(p, "fmi2GetReal: no Real variable has value reference %u", vr[i]);
@@ -421,6 +431,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         p->d.real[r] = value[i];
         params_changed |= r >= FIRST_PARAMETER;
     }
+    p->d.stale = 1;
     if (params_changed) start(&p->d); /* outputs before initialisation follow the parameters */
     return fmi2OK;
 }
@@ -774,6 +785,7 @@ fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n
                         x[i]);
     }
     for (i = 0; i < NX; i++) p->d.real[VR_x + i] = x[i];
+    p->d.stale = 1;
     return fmi2OK;
 }
 
@@ -788,7 +800,7 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives_out[], size_
         return fmi2Error;
     if (nx != NX || derivatives_out == NULL)
         return refuse(p, "fmi2GetDerivatives: expected %d derivatives, got %lu", NX, (unsigned long)nx);
-    me_outputs(&p->d);
+    me_refresh(&p->d);
     for (i = 0; i < NX; i++) derivatives_out[i] = p->d.real[FIRST_DERIVATIVE + i];
     return fmi2OK;
 }
