@@ -152,6 +152,15 @@ def run_ecos(system: str | Path, n_steps: int, record: Mapping[str, Sequence[str
     return EcosResult(out, how)
 
 
+def _ssd_bytes(location: Path) -> bytes:
+    from .ssp import SSD_NAME
+
+    if location.suffix == ".ssp":
+        with zipfile.ZipFile(location) as z:
+            return z.read(SSD_NAME)
+    return (location / SSD_NAME).read_bytes()
+
+
 def _read(location: Path) -> tuple[Any, bytes, dict[str, dict[str, str]]]:
     """(SystemSpec, SSD bytes, {component: {variable: FMI type}}) of a folder or an ``.ssp`` archive."""
     from .fmu import describe_fmu
@@ -215,7 +224,7 @@ def run_ecos_cli(system: str | Path, t_final: float, h: float, workdir: Path,
     """
     exe = ecos_executable(Path(workdir) / "bin")
     location = ssp_location(system)
-    sets = parameter_set_names(_read(location)[1])
+    sets = parameter_set_names(_ssd_bytes(location))
     if len(sets) > 1:
         raise FmuError(f"{location}: ecos simulate applies one named parameter set, the file has {len(sets)} "
                        f"({', '.join(sets)}); rename them to one (orchestrator.ecos_run.unify_parameter_sets)")

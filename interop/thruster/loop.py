@@ -16,7 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from orchestrator.master import Connection, CoSimulation
-from orchestrator.scenario import ROLES, Scenario, build_cosimulation
+from orchestrator.plan import ROLES, build_cosimulation
+from orchestrator.scenario import Scenario
 
 CHANNELS = ("tau_u", "tau_r")
 

@@ -11,7 +11,8 @@ import numpy as np
 
 from orchestrator.ecos_run import run_ecos, unify_parameter_sets
 from orchestrator.master import CoSimulation
-from orchestrator.scenario import Scenario, build_cosimulation
+from orchestrator.plan import build_cosimulation
+from orchestrator.scenario import Scenario
 from orchestrator.ssp import pack_ssp
 from orchestrator.systemstructure import read_system, spec_from_scenario, write_osp, write_ssd
 

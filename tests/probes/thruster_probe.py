@@ -52,7 +52,8 @@ def loop_with_thruster(thruster: str, lags: list, t_final: float = 80.0, plant: 
     limit) the largest deviation of x, y, psi from the loop without it; and one run with the thruster's
     default parameters (lag, rate limit, dead-band)."""
     from interop.thruster.loop import thruster_cosimulation
-    from orchestrator.scenario import Scenario, build_cosimulation
+    from orchestrator.plan import build_cosimulation
+    from orchestrator.scenario import Scenario
 
     sc = Scenario(plant=plant, t_final=t_final)
     base_sim, _ = build_cosimulation(sc)
