@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -252,9 +253,9 @@ def test_the_c_host_runs_the_native_plant_without_libpython(fmus, tmp_path):
     with zipfile.ZipFile(fmu) as z:
         z.extractall(tmp_path / "unzipped")
     lib = next((tmp_path / "unzipped" / "binaries" / "linux64").glob("*.so"))
-    nm = subprocess.run(["nm", "-D", "--undefined-only", str(lib)], capture_output=True, text=True)
-    if nm.returncode == 0:
-        assert "Py" not in nm.stdout and "cos" in nm.stdout          # libm, not libpython
+    if shutil.which("nm"):                                            # binutils
+        nm = subprocess.run(["nm", "-D", "--undefined-only", str(lib)], capture_output=True, text=True)
+        assert nm.returncode == 0 and "Py" not in nm.stdout and "cos" in nm.stdout   # libm, not libpython
     row = [90.0, 0.0, 3.0, 15.0, 0.0, 0.0]
     fmpy_rows = np.array(crosscheck("run", fmu=str(fmu), inputs=[row] * 400)["rows"])[:, :6]
     np.testing.assert_array_equal(np.array(res["rows"]), fmpy_rows)
