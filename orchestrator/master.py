@@ -281,8 +281,8 @@ class CoSimulation:
         return n_steps
 
     def _record_plan(self, record: Mapping[str, Sequence[str]] | None) -> dict[str, list[str]]:
-        if record is None:
-            return {n: f.names("output") for n, f in self.fmus.items()}
+        if record is None:  # every Real output (the recorder is float64; Integer outputs are discrete states)
+            return {n: [v for v in f.names("output") if f.variables[v].type == "Real"] for n, f in self.fmus.items()}
         out = {n: list(vs) for n, vs in record.items()}
         for n, vs in out.items():
             if n not in self.fmus:

@@ -32,6 +32,9 @@ SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 OSPA_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+#: the one name of every component's parameter set in a written SSD: ecos applies the values of one
+#: named set only (``ecos simulate --parameterSet iqv-cosim``), libcosim applies them all
+PARAMETER_SET = "iqv-cosim"
 
 
 @dataclasses.dataclass
@@ -145,7 +148,7 @@ def write_ssd(spec: SystemSpec, folder: str | Path) -> Path:
             pb = ET.SubElement(comp, q(SSD_NS, "ParameterBindings"))
             binding = ET.SubElement(pb, q(SSD_NS, "ParameterBinding"))
             pv = ET.SubElement(binding, q(SSD_NS, "ParameterValues"))
-            ps = ET.SubElement(pv, q(SSV_NS, "ParameterSet"), version="1.0", name=f"{name}-parameters")
+            ps = ET.SubElement(pv, q(SSV_NS, "ParameterSet"), version="1.0", name=PARAMETER_SET)
             params = ET.SubElement(ps, q(SSV_NS, "Parameters"))
             for var, val in values.items():
                 t = types[name][var]

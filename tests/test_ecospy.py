@@ -13,6 +13,7 @@ parameter set (see orchestrator/ecos_run.py).
 
 from __future__ import annotations
 
+import ctypes.util
 import importlib.util
 import os
 import subprocess
@@ -26,8 +27,8 @@ from helpers import REPO, probe
 
 sys.path.insert(0, str(REPO))
 
-pytestmark = pytest.mark.skipif(importlib.util.find_spec("ecospy") is None,
-                                reason="ecospy is not installed (pip install ecospy; apt-get install libtbb12)")
+pytestmark = pytest.mark.skipif(importlib.util.find_spec("ecospy") is None or ctypes.util.find_library("tbb") is None,
+                                reason="ecospy needs Debian's libtbb12 (apt-get install libtbb12; .ci/run installs it)")
 
 
 @pytest.mark.parametrize("case", ["paper default", "other parameters"])
@@ -39,8 +40,9 @@ def test_ecos_runs_our_loop_from_the_written_system_equal_to_our_jacobi_master(f
         assert diff <= tol * max(1.0, res["scale"][col]), (col, diff)
     assert (res["first_x"] > 0.99) == (case == "other parameters")   # the file's x0 was applied
     assert res["named_vs_per_component"] == 0.0 and res["ssp_vs_folder"] == 0.0
+    # per-component sets (other tools' files) go through ecospy; ours carry one set name, which ecos applies
     assert res["how"] == ["set through ecospy before initialisation", "parameter set 'iqv-cosim' of the file",
-                          "set through ecospy before initialisation"]
+                          "parameter set 'iqv-cosim' of the file"]
     assert abs(res["time_end"] - 80.0) < 1e-9
 
 

@@ -29,6 +29,12 @@ def loop_vs_master(folder: str, t_final: float = 80.0, sets: list | None = None,
     n = int(round(t_final / sc.h))
     ssd = write_ssd(spec, folder + "/ssd")
     write_osp(spec, folder + "/ssd")
+    # a file with one parameter set per component (as other tools write them): ecos applies none of
+    # them by itself, run_ecos sets the values through ecospy
+    text = ssd.read_text()
+    for comp in spec.components:
+        text = text.replace('name="iqv-cosim"', f'name="{comp}-parameters"', 1)
+    ssd.write_text(text)
     per_component = run_ecos(ssd.parent, n, COLS)
     ssp = pack_ssp(ssd, folder + "/loop.ssp")
     packed = run_ecos(ssp, n, COLS)
