@@ -6,9 +6,12 @@ Examples::
     iqv-cosim --plant ropos_c1.fmu --controller gismc.fmu --trajectory complex
     iqv-cosim --set controller.k=1.2 --set plant.n_substeps=20 --ordering jacobi
     iqv-cosim --plant my_vessel.fmu --vehicle cranger     # a third-party plant, C-Ranger gains
+    iqv-cosim --list-params controller                    # every parameter of an FMU, with units
+    iqv-cosim --explain                                   # what the summary's rows and warnings mean
 
 Exit status 0 on success; 1 with one line ``iqv-cosim: error: ...`` on failure
-(a run that stopped early keeps what it produced, marked INCOMPLETE).
+(a run that stopped early keeps what it produced, marked INCOMPLETE).  The summary, the
+warnings and the paper comparison are :mod:`orchestrator.summary`'s.
 """
 
 from __future__ import annotations
@@ -21,15 +24,31 @@ import time
 from pathlib import Path
 
 from controller_fmu.reference import FINAL_TIME, TRAJECTORIES
+from plant_fmu.vehicles import vehicle_names
 
-from . import interrupt
+from . import __version__, interrupt
+from .animate import ANIMATION_FORMATS
 from .errors import IqvError, ScenarioError
 from .mapping import number
 from .master import ORDERINGS
+from .plan import ROLES
+from .plots import FORMATS, PNG_DPI
 from .scenario import Scenario
+from .summary import GLOSSARY, format_summary
 
-SUMMARY = ("MIA_xe", "MIA_ye", "RMS_e", "MIAC_tau_u", "MIAC_tau_r", "MIAC_tau", "mean_K", "max_abs_tau_u_applied",
-           "time_in_saturation_u", "settling_time", "final_position_error")
+#: the FMU options' defaults (None in the parser, so that a given option can be told from a default)
+DEFAULT_FMUS = {role: getattr(Scenario, role) for role in ("plant", "controller", "reference", "disturbance")}
+#: options that --system does not use: the file says all of it (dest -> option as typed)
+NOT_WITH_SYSTEM = {"plant": "--plant", "controller": "--controller", "reference": "--reference",
+                   "disturbance": "--disturbance", "write_system": "--write-system", "scenario": "--scenario",
+                   "trajectory": "--trajectory", "x0": "--x0", "no_disturbance": "--no-disturbance",
+                   "model_error": "--model-error", "vehicle": "--vehicle", "mapping": "--map", "aliases": "--alias",
+                   "sets": "--set"}
+EPILOG = f"""\
+Outputs in --out: timeseries.csv, metrics.json (indices, warnings, paper comparison), manifest.json
+and overview.png (every panel on one page; --panels adds each panel as its own file).
+
+{GLOSSARY}"""
 
 
 def parser() -> argparse.ArgumentParser:
@@ -38,16 +57,23 @@ def parser() -> argparse.ArgumentParser:
         description="Co-simulate trajectory tracking of an underactuated vessel (Herman, Sensors 2025) "
                     "from FMI 2.0 co-simulation FMUs: plant, controller, reference and disturbance. "
                     "Bare FMU names are looked up in fmus/ and our own FMUs are built there if missing.",
-        epilog="Outputs: timeseries.csv, metrics.json, manifest.json and the figure panels (a)-(f) in --out.",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--version", action="version", version=f"iqv-cosim {__version__}")
+    g = ap.add_argument_group("information (print and exit)")
+    g.add_argument("--list-params", metavar="FMU", dest="list_params",
+                   help="print every parameter (unit, start value, description), input and output of an FMU; "
+                        "FMU is a file, a bare name in fmus/, or a role (plant, controller, reference, disturbance): "
+                        "then the FMU of that option, with the values this scenario would set")
+    g.add_argument("--explain", action="store_true", help="print the glossary of the summary and the warnings")
     g = ap.add_argument_group("FMUs")
-    g.add_argument("--plant", default="cranger.fmu",
-                   help="plant FMU (ours: cranger, ropos_c1, ropos_c2 and *_sym twins) [cranger.fmu]")
-    g.add_argument("--controller", default="bsiqv.fmu", help="controller FMU (bsiqv, gismc, adsmc) [bsiqv.fmu]")
-    g.add_argument("--reference", default="reference.fmu", help="reference trajectory FMU [reference.fmu]")
-    g.add_argument("--disturbance", default="disturbance.fmu", help="disturbance FMU [disturbance.fmu]")
+    g.add_argument("--plant", help=f"plant FMU (ours: {', '.join(f'{v}.fmu' for v in vehicle_names())}) "
+                                   f"[{DEFAULT_FMUS['plant']}]")
+    g.add_argument("--controller", help=f"controller FMU (bsiqv, gismc, adsmc) [{DEFAULT_FMUS['controller']}]")
+    g.add_argument("--reference", help=f"reference trajectory FMU [{DEFAULT_FMUS['reference']}]")
+    g.add_argument("--disturbance", help=f"disturbance FMU [{DEFAULT_FMUS['disturbance']}]")
     g.add_argument("--system", type=Path, metavar="FILE",
-                   help="run an OspSystemStructure.xml or SystemStructure.ssd as written (instead of the FMU options)")
+                   help="run an OspSystemStructure.xml or SystemStructure.ssd as written; of the options below only "
+                        "--t-final, --step, --ordering and the output options apply (others are an error)")
     g.add_argument("--write-system", type=Path, metavar="DIR", dest="write_system",
                    help="write the scenario as OspSystemStructure.xml and SystemStructure.ssd into DIR and exit")
     g = ap.add_argument_group("scenario")
@@ -60,7 +86,9 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--no-disturbance", action="store_true", help="switch the paper's disturbance off")
     g.add_argument("--model-error", type=float, dest="model_error",
                    help="controller's nominal inertia and drag = plant's x (1 + value) [0]")
-    g.add_argument("--vehicle", help="gain preset vehicle (default: recognised from the plant's parameters)")
+    g.add_argument("--vehicle", choices=vehicle_names(), metavar="VEHICLE",
+                   help=f"gain preset vehicle, one of {', '.join(vehicle_names())} "
+                        "(default: recognised from the plant's parameters)")
     g.add_argument("--ordering", choices=ORDERINGS, help="master algorithm [gauss-seidel]")
     g.add_argument("--map", dest="mapping", metavar="FILE",
                    help="mapping of a third-party FMU's variables to ours (component.ours = theirs [factor [offset]])")
@@ -71,7 +99,13 @@ def parser() -> argparse.ArgumentParser:
     g = ap.add_argument_group("output")
     g.add_argument("--out", type=Path, help="output folder [runs/<plant>-<controller>-<trajectory>-<time>]")
     g.add_argument("--overwrite", action="store_true", help="allow writing into a non-empty --out")
-    g.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    g.add_argument("--no-plots", action="store_true", help="skip the figures")
+    g.add_argument("--format", choices=FORMATS, dest="fmt",
+                   help=f"figure file format [png, {PNG_DPI} dpi]")
+    g.add_argument("--panels", action="store_true",
+                   help="also write each panel as its own file (fig_a_path, fig_heading, ...; slower)")
+    g.add_argument("--animate", nargs="?", const="gif", choices=ANIMATION_FORMATS, metavar="gif|mp4",
+                   help="also write animation.gif (or .mp4, needs ffmpeg) of the vessel along the path")
     g.add_argument("-q", "--quiet", action="store_true", help="no progress line and no summary")
     return ap
 
@@ -104,6 +138,52 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     return sc
 
 
+def input_warnings(sc: Scenario) -> list[str]:
+    """Values that are allowed but most likely a mistake (one line each)."""
+    out = []
+    psi0 = sc.x0[2]
+    if abs(psi0) > 2 * math.pi:
+        out.append(f"x0: |psi0| = {abs(psi0):g} rad is more than 2 pi; psi0 is in radians (pi/4 or 0.785 for "
+                   f"45 deg; {psi0:g} deg would be {math.radians(psi0):.4g} rad)")
+    if not -1.0 < sc.model_error < 1.0:
+        out.append(f"model error {sc.model_error:g}: the controller's nominal inertia and drag are "
+                   f"{1 + sc.model_error:g} x the plant's; the option takes a fraction (0.2 for +20 %)")
+    return out
+
+
+def ignored_by_system(args: argparse.Namespace) -> list[str]:
+    """The options given together with --system that it would not use."""
+    return [opt for dest, opt in NOT_WITH_SYSTEM.items() if getattr(args, dest) not in (None, False, [])]
+
+
+def figure_options(args: argparse.Namespace):
+    """:class:`~orchestrator.plots.FigureOptions` from the output options (False with --no-plots)."""
+    from .plots import FigureOptions
+
+    if args.no_plots:
+        given = [o for o, v in (("--format", args.fmt), ("--panels", args.panels), ("--animate", args.animate)) if v]
+        if given:
+            verb = "sets" if len(given) == 1 else "set"
+            raise ScenarioError(f"{' and '.join(given)} {verb} how figures are drawn, but --no-plots draws none")
+        return False
+    if args.animate:
+        from .animate import check_format
+
+        check_format(args.animate)
+    return FigureOptions(fmt=args.fmt or "png", panels=args.panels, animation=args.animate)
+
+
+def list_params(args: argparse.Namespace) -> str:
+    """The text of ``--list-params``: an FMU file or name, or a role of this scenario (with its values)."""
+    from .fmu_listing import listing
+    from .plan import plan_scenario, resolve_fmu
+
+    if args.list_params in ROLES:
+        plan = plan_scenario(scenario_from_args(args))
+        return listing(plan.paths[args.list_params], plan.parameters.get(args.list_params, {}))
+    return listing(resolve_fmu(args.list_params))
+
+
 class Progress:
     """A one-line progress indicator on stderr, refreshed at most 4 times a second."""
 
@@ -119,28 +199,6 @@ class Progress:
             if t >= t_final:
                 sys.stderr.write("\n")
             sys.stderr.flush()
-
-
-def print_summary(metrics: dict, paper: dict | None) -> None:
-    print(f"{'index':<24}{'ours':>12}" + (f"{'paper':>12}{'ratio':>8}" if paper else ""))
-    for k in SUMMARY:
-        if k not in metrics or metrics[k] is None:
-            continue
-        v = metrics[k]
-        line = f"{k:<24}{v:>12.4g}"
-        if paper and k in paper:
-            line += f"{paper[k]:>12.4g}{v / paper[k]:>8.2f}"
-        print(line)
-
-
-def paper_row(info: dict, sc: Scenario) -> dict | None:
-    """The paper's Table 2-4 row for this case, if the run is one of the paper's cases."""
-    from .paper_data import paper_row as row
-
-    vehicle, law = info.get("vehicle"), info.get("law")
-    if vehicle is None or law is None or vehicle.endswith("_sym"):
-        return None
-    return row(vehicle, law, sc.trajectory)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -160,18 +218,31 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
     command = ["iqv-cosim", *(argv if argv is not None else sys.argv[1:])]
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     try:
+        if args.explain:
+            print(GLOSSARY, end="")
+            return 0
+        if args.list_params:
+            print(list_params(args))
+            return 0
+        plots = figure_options(args)
         if args.system:
             from .run import run_system
 
+            ignored = ignored_by_system(args)
+            if ignored:
+                raise ScenarioError(f"--system runs {args.system} as written and does not use {', '.join(ignored)}; "
+                                    "put them into the file, or run the scenario without --system")
             out = args.out or Path("runs") / f"{args.system.stem}-{stamp}"
             outcome = run_system(args.system, out, t_final=args.t_final, h=args.h,
-                                 ordering=args.ordering or "gauss-seidel", plots=not args.no_plots,
+                                 ordering=args.ordering or "gauss-seidel", plots=plots,
                                  overwrite=args.overwrite, progress=Progress(not args.quiet), command=command)
             if not args.quiet:
                 print(f"{args.system}: {outcome.metrics.get('t_end')} s; results in {out}")
-                print_summary(outcome.metrics, None)
+                print(format_summary(outcome.metrics))
             return _finish(outcome, out)
         sc = scenario_from_args(args)
+        for line in input_warnings(sc):
+            print(f"iqv-cosim: warning: {line}", file=sys.stderr)
         if args.write_system:
             from .systemstructure import spec_from_scenario, write_osp, write_ssd
 
@@ -180,7 +251,7 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
                 print(p)
             return 0
         out = args.out or Path("runs") / f"{Path(sc.plant).stem}-{Path(sc.controller).stem}-{sc.trajectory}-{stamp}"
-        outcome = run_scenario(sc, out, plots=not args.no_plots, overwrite=args.overwrite,
+        outcome = run_scenario(sc, out, plots=plots, overwrite=args.overwrite,
                                progress=Progress(not args.quiet), command=command)
     except IqvError as exc:
         signum = interrupt.requested()
@@ -198,7 +269,7 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
     if not args.quiet:
         print(f"{Path(sc.plant).name} + {Path(sc.controller).name}, {sc.trajectory} path, "
               f"{outcome.metrics.get('t_end')} s, h = {sc.h} s, {sc.ordering}: results in {out}")
-        print_summary(outcome.metrics, paper_row(outcome.info, sc))
+        print(format_summary(outcome.metrics))
     return _finish(outcome, out)
 
 

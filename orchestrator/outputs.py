@@ -3,10 +3,12 @@
 Output folder contents:
 
 ``timeseries.csv``  every recorded variable (``component.variable``) at every t_k
-``metrics.json``    the indices of :mod:`orchestrator.metrics`, ``complete`` and ``error``
+``metrics.json``    the indices of :mod:`orchestrator.metrics`, ``complete`` and ``error``, and
+                    :mod:`orchestrator.summary`'s warnings, heading figures and paper comparison
 ``manifest.json``   package versions, the exact command, FMUs (with build hashes),
                     parameters, step size, ordering, start and end time of the run
-``fig_*.png``       the paper's panels (a)-(f) and ``overview.png``
+``overview.png``    every figure panel on one page (:mod:`orchestrator.plots`; ``--format`` svg/pdf,
+                    ``fig_*`` single panels with ``--panels``, ``animation.gif`` with ``--animate``)
 ``INCOMPLETE``      only when the run stopped early: the reason (the files above then
                     hold the rows up to the failure)
 
@@ -30,6 +32,7 @@ import numpy as np
 from .errors import OutputError, ScenarioError
 
 if TYPE_CHECKING:
+    from .plots import FigureOptions
     from .run import RunOutcome
 
 
@@ -149,7 +152,7 @@ class RunFolder:
             self._lock = None
 
 
-def write_outputs(o: RunOutcome, folder: RunFolder, plots: bool, command: list[str] | None) -> None:
+def write_outputs(o: RunOutcome, folder: RunFolder, plots: bool | FigureOptions, command: list[str] | None) -> None:
     """Write a run's files into its claimed folder; INCOMPLETE stays unless the run and every write completed."""
     r = o.result
     folder.write_rows("timeseries.csv", ["time", *r.columns], np.column_stack([r.time, r.values]))
@@ -168,13 +171,11 @@ def write_outputs(o: RunOutcome, folder: RunFolder, plots: bool, command: list[s
     }
     folder.write_text("manifest.json", json.dumps(manifest, indent=1) + "\n")
     if plots and len(r.time) >= 2 and all(k in o.data for k in ("x", "x_d", "tau_u_applied", "u")):
-        from .plots import plot_panels
+        from .plots import FigureOptions, figure_annotation, write_figures
 
-        title = o.info.get("title", "")
-        if not r.complete:
-            title += " (INCOMPLETE)"
         try:
-            plot_panels(o.data, folder.path, title, o.info["limits"]["tau_u_max"], o.info["limits"]["tau_r_max"])
+            options = plots if isinstance(plots, FigureOptions) else None
+            write_figures(o.data, folder.path, figure_annotation(o), options)
         except OSError as exc:
             raise OutputError(f"cannot write the figures into {folder.path}: {exc.strerror or exc}") from None
     folder.finish(r.complete, None if r.complete else f"run stopped at t = {o.metrics['t_end']} s: {r.error}")

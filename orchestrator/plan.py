@@ -129,6 +129,10 @@ def parse_sets(sets: list[str], views: dict[str, ComponentView]) -> dict[str, di
             if not owners:
                 known = [v for view in views.values() for v in view.variables]
                 near = difflib.get_close_matches(key.split(".")[-1], known, n=3)
+                comp, _, var = key.partition(".")
+                near_comp = difflib.get_close_matches(comp, list(views), n=1) if var else []
+                if near_comp:  # a misspelt component: suggest the whole corrected name
+                    near = [f"{near_comp[0]}.{var}"]
                 hint = f"; did you mean {', '.join(near)}?" if near else ""
                 raise ScenarioError(f"--set {item!r}: no component has a parameter or input named '{key}' "
                                     f"(components: {', '.join(views)}){hint}")

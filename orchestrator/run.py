@@ -15,6 +15,7 @@ from .metrics import tracking_metrics
 from .outputs import RunFolder, write_outputs
 from .plan import Plan, plan_scenario
 from .scenario import Scenario
+from .summary import assess
 
 
 @dataclasses.dataclass
@@ -146,6 +147,7 @@ def simulate(cosim: CoSimulation, info: dict[str, Any], t0: float, t_final: floa
     if len(result.time) >= 2 and all(k in data for k in ("x", "y", "psi", "x_d", "y_d", "tau_u_applied",
                                                           "tau_r_applied")):
         metrics.update(tracking_metrics(data, *limits))
+    metrics.update(assess(data, metrics, info).as_metrics(metrics))  # warnings, heading, paper comparison
     info.update(started=started.isoformat(timespec="seconds"),
                 finished=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                 wall_time_s=result.wall_time)

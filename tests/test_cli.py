@@ -25,9 +25,10 @@ def one_error_line(res) -> str:
 
 def test_default_run_writes_series_metrics_manifest_and_figures(fmus, tmp_path):
     out = tmp_path / "run"
-    res = cli("--out", str(out), "--t-final", "20")
+    res = cli("--out", str(out), "--t-final", "20", "--panels")
     assert res.returncode == 0, res.stderr
-    assert "MIAC_tau_u" in res.stdout and "paper" in res.stdout
+    assert "MIAC tau_u" in res.stdout
+    assert "no paper column: t_final 20 s (paper: 80 s)" in res.stdout   # a 20 s mean is not Table 2's
     metrics = json.loads((out / "metrics.json").read_text())
     manifest = json.loads((out / "manifest.json").read_text())
     assert metrics["complete"] is True and metrics["t_end"] == 20.0
@@ -47,6 +48,7 @@ def test_default_run_writes_series_metrics_manifest_and_figures(fmus, tmp_path):
     assert metrics["MIA_ye"] == pytest.approx(mia_ye, rel=1e-12)
     for panel in "abcdef":
         assert list(out.glob(f"fig_{panel}_*.png")), panel
+    assert (out / "fig_heading.png").is_file() and (out / "overview.png").is_file()
     assert not (out / "INCOMPLETE").exists()
 
 
@@ -155,3 +157,131 @@ def test_plant_overrides_reach_the_controllers_nominal_model(fmus, tmp_path):
     assert params["controller"]["tau_u_max"] == params["plant"]["tau_u_max"] == 60.0
     assert params["controller"]["m13"] == 0.0
     assert json.loads((out / "manifest.json").read_text())["derived"]["gain_preset"] == "bsiqv / cranger / linear"
+
+
+# -- finding one's way ------------------------------------------------------------------------------------
+
+def _table(text: str, section: str, columns: int = 5) -> dict[str, list[str]]:
+    """name -> [name, type, unit, start, ...rest] of one section of --list-params (split on blanks)."""
+    lines = text.splitlines()
+    i = next(k for k, ln in enumerate(lines) if ln.startswith(section))
+    rows = {}
+    for ln in lines[i + 2:]:
+        if not ln.startswith("  "):
+            break
+        cells = ln.split(None, columns - 1)
+        rows[cells[0]] = cells
+    return rows
+
+
+@pytest.mark.parametrize("name", ["cranger", "bsiqv", "gismc", "reference", "disturbance"])
+def test_list_params_matches_the_model_description(fmus, name):
+    from fmpy import read_model_description
+
+    res = cli("--list-params", f"{name}.fmu")
+    assert res.returncode == 0, res.stderr
+    md = read_model_description(str(fmus / f"{name}.fmu"))
+    params = _table(res.stdout, "parameters")
+    expected = [v for v in md.modelVariables if v.causality == "parameter"]
+    assert list(params) == [v.name for v in expected]
+    for v in expected:
+        _, typ, unit, start, description = params[v.name]
+        assert typ == v.type and unit == (v.unit or "-") and description == v.description
+        assert float(start) == float(v.start)
+    for causality, section in (("input", "inputs"), ("output", "outputs")):
+        names = [v.name for v in md.modelVariables if v.causality == causality]
+        assert list(_table(res.stdout, section) if names else {}) == names
+
+
+def test_list_params_of_a_role_shows_what_the_run_sets(fmus):
+    from controller_fmu.laws import gain_preset
+    from plant_fmu.vehicles import load_vehicle
+
+    res = cli("--list-params", "controller", "--plant", "ropos_c1", "--trajectory", "complex", "--set",
+              "controller.k=0.7", "--model-error", "0.1")
+    assert res.returncode == 0, res.stderr
+    rows = _table(res.stdout, "parameters", columns=6)          # name, type, unit, start, this run, ...
+    gains = gain_preset("bsiqv", "ropos_c1", "complex")
+    assert float(rows["g2"][4]) == pytest.approx(gains["g2"], rel=1e-5)
+    assert float(rows["k"][4]) == 0.7 and float(rows["k"][3]) != 0.7
+    assert float(rows["m11"][4]) == pytest.approx(1.1 * load_vehicle("ropos_c1").m11, rel=1e-5)
+
+
+def test_version_help_and_explain():
+    from orchestrator import __version__
+    from orchestrator.summary import GLOSSARY
+    from plant_fmu.vehicles import vehicle_names
+
+    assert cli("--version").stdout.strip() == f"iqv-cosim {__version__}"
+    res = cli("--help")
+    text = " ".join(res.stdout.split())
+    for v in vehicle_names():
+        assert v in text
+    for word in ("MIAC", "MIA", "x_e, y_e", "settling", "K, K1..K3", "Delta zeta", "chattering", "--list-params",
+                 "--explain", "--format", "--panels", "--animate"):
+        assert word in res.stdout, word
+    assert cli("--explain").stdout == GLOSSARY
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--plant", "crnger"], "crnger: no such FMU file (looked in . and"),
+    (["--plant", "crnger"], "; did you mean cranger.fmu"),
+    (["--set", "plnat.m11=300"], "; did you mean plant.m11?"),
+    (["--set", "controller.kk=1"], "component 'controller' has no variable 'kk'; did you mean k"),
+    (["--set", "tau_u_mx=100"], "; did you mean tau_u_max"),
+    (["--list-params", "bsiqf"], "; did you mean bsiqv.fmu"),
+    (["--no-plots", "--panels"], "--panels sets how figures are drawn, but --no-plots draws none"),
+    (["--no-plots", "--animate"], "--animate sets how figures are drawn, but --no-plots draws none"),
+])
+def test_unknown_names_get_suggestions(fmus, tmp_path, args, words):
+    line = one_error_line(cli("--out", str(tmp_path / "r"), "--t-final", "1", *args))
+    assert words in line, line
+
+
+def test_suspicious_values_warn_but_run(fmus, tmp_path):
+    res = cli("--x0", "0.7,0.7,45,0,0,0", "--model-error", "1.5", "--t-final", "1", "--no-plots", "-q",
+              "--out", str(tmp_path / "r"))
+    assert res.returncode == 0, res.stderr
+    lines = res.stderr.splitlines()
+    assert len(lines) == 2 and all(ln.startswith("iqv-cosim: warning: ") for ln in lines)
+    assert "|psi0| = 45 rad is more than 2 pi" in lines[0] and "45 deg would be 0.7854 rad" in lines[0]
+    assert "model error 1.5" in lines[1]
+    quiet = cli("--x0", "0.7,0.7,6.2,0,0,0", "--model-error", "-0.9", "--t-final", "1", "--no-plots", "-q",
+                "--out", str(tmp_path / "q"))
+    assert quiet.returncode == 0 and quiet.stderr == ""
+
+
+def test_system_with_options_it_does_not_use_is_an_error(fmus, tmp_path):
+    sysdir = tmp_path / "sys"
+    assert cli("--write-system", str(sysdir)).returncode == 0
+    osp = str(sysdir / "OspSystemStructure.xml")
+    line = one_error_line(cli("--system", osp, "--set", "controller.k=1.2", "--x0", "0,0,0,0,0,0",
+                              "--plant", "ropos_c1", "--out", str(tmp_path / "r")))
+    assert "does not use --plant, --x0, --set" in line
+    assert not (tmp_path / "r").exists()
+    res = cli("--system", osp, "--t-final", "2", "--step", "0.1", "--no-plots", "--out", str(tmp_path / "ok"))
+    assert res.returncode == 0, res.stderr
+    man = json.loads((tmp_path / "ok" / "manifest.json").read_text())
+    assert man["settings"]["h"] == 0.1 and man["settings"]["t_final"] == 2.0
+    assert "no paper column: a system file" in res.stdout
+
+
+def test_a_scenario_file_keeps_its_plant(fmus, tmp_path):
+    # the FMU options have no parser default any more, so they do not override the file's
+    sc = tmp_path / "s.json"
+    sc.write_text(json.dumps({"plant": "ropos_c1.fmu", "t_final": 1.0}))
+    out = tmp_path / "r"
+    assert cli("--scenario", str(sc), "--out", str(out), "--no-plots", "-q").returncode == 0
+    assert json.loads((out / "manifest.json").read_text())["scenario"]["plant"] == "ropos_c1.fmu"
+
+
+def test_figure_format_panels_and_animation(fmus, tmp_path):
+    from PIL import Image
+
+    out = tmp_path / "r"
+    res = cli("--t-final", "10", "--format", "svg", "--panels", "--animate", "-q", "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    assert (out / "overview.svg").is_file() and (out / "fig_heading.svg").is_file()
+    assert not list(out.glob("*.png"))
+    with Image.open(out / "animation.gif") as im:
+        assert im.n_frames > 100
