@@ -46,7 +46,7 @@ NOT_WITH_SYSTEM = {"plant": "--plant", "controller": "--controller", "reference"
                    "sets": "--set"}
 EPILOG = f"""\
 Outputs in --out: timeseries.csv, metrics.json (indices, warnings, paper comparison), manifest.json
-and overview.png (every panel on one page; --panels adds each panel as its own file).
+and overview.png (every panel on one page; --panels adds each panel as its own file, --animate a GIF).
 
 {GLOSSARY}"""
 
