@@ -249,6 +249,8 @@ def test_suspicious_values_warn_but_run(fmus, tmp_path):
     quiet = cli("--x0", "0.7,0.7,6.2,0,0,0", "--model-error", "-0.9", "--t-final", "1", "--no-plots", "-q",
                 "--out", str(tmp_path / "q"))
     assert quiet.returncode == 0 and quiet.stderr == ""
+    # below -1 it is an error, and only the error is printed
+    assert "must be a fraction > -1" in one_error_line(cli("--model-error", "-1.5", "--out", str(tmp_path / "e")))
 
 
 def test_system_with_options_it_does_not_use_is_an_error(fmus, tmp_path):
@@ -279,9 +281,9 @@ def test_figure_format_panels_and_animation(fmus, tmp_path):
     from PIL import Image
 
     out = tmp_path / "r"
-    res = cli("--t-final", "10", "--format", "svg", "--panels", "--animate", "-q", "--out", str(out))
+    res = cli("--t-final", "5", "--format", "svg", "--panels", "--animate", "-q", "--out", str(out))
     assert res.returncode == 0, res.stderr
     assert (out / "overview.svg").is_file() and (out / "fig_heading.svg").is_file()
     assert not list(out.glob("*.png"))
     with Image.open(out / "animation.gif") as im:
-        assert im.n_frames > 100
+        assert im.n_frames == 101                        # every sample of 5 s at 0.05 s (fewer than 180)
