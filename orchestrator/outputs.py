@@ -18,7 +18,6 @@ An existing, non-empty output folder is never overwritten unless asked.
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import json
 import math
 import os
@@ -50,6 +49,18 @@ def versions() -> dict[str, str]:
         module = sys.modules.get(pkg)
         out[pkg] = str(getattr(module, "__version__", "?")) if module is not None else "not used"
     return out
+
+
+def _lock_exclusive(fd: int) -> None:
+    """An exclusive, non-blocking lock on an open file that the OS drops when the process dies (OSError if held)."""
+    try:
+        import fcntl
+    except ImportError:  # Windows
+        import msvcrt
+
+        msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
+        return
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
 
 
 #: the files a run writes (an --overwrite run removes these first, so that nothing stale stays beside new results)
@@ -88,7 +99,7 @@ class RunFolder:
         except OSError as exc:
             raise ScenarioError(f"cannot create output folder {out}: {exc.strerror or exc}") from None
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            _lock_exclusive(fd)
         except OSError:
             os.close(fd)
             raise ScenarioError(f"output folder {out} is being written by another run; choose another --out") from None

@@ -6,7 +6,7 @@ import dataclasses
 import datetime
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -16,6 +16,9 @@ from .outputs import RunFolder, write_outputs
 from .plan import Plan, plan_scenario
 from .scenario import Scenario
 from .summary import assess
+
+if TYPE_CHECKING:
+    from .plots import FigureOptions
 
 
 @dataclasses.dataclass
@@ -60,7 +63,7 @@ def plant_view(result: SimulationResult, parts: dict[str, str] | None = None) ->
     return data
 
 
-def run_scenario(sc: Scenario, out_dir: Path | None = None, plots: bool = True, overwrite: bool = False,
+def run_scenario(sc: Scenario, out_dir: Path | None = None, plots: bool | FigureOptions = True, overwrite: bool = False,
                  progress: Callable[[float, float], None] | None = None,
                  echo: Callable[[str], None] | None = None, command: list[str] | None = None) -> RunOutcome:
     """Build, run and (if ``out_dir``) write one scenario; see the module docstring."""
@@ -79,7 +82,7 @@ def run_scenario(sc: Scenario, out_dir: Path | None = None, plots: bool = True, 
 
 
 def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | None = None,
-               h: float | None = None, ordering: str = "gauss-seidel", plots: bool = True,
+               h: float | None = None, ordering: str = "gauss-seidel", plots: bool | FigureOptions = True,
                overwrite: bool = False, progress: Callable[[float, float], None] | None = None,
                command: list[str] | None = None) -> RunOutcome:
     """Run an ``OspSystemStructure.xml`` or ``SystemStructure.ssd`` as written (connections, values, step).
@@ -111,7 +114,7 @@ def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | N
 
 
 def _run(cosim: CoSimulation, info: dict[str, Any], t0: float, t_final: float, h: float, ordering: str,
-         folder: RunFolder | None, plots: bool, progress: Callable[[float, float], None] | None,
+         folder: RunFolder | None, plots: bool | FigureOptions, progress: Callable[[float, float], None] | None,
          command: list[str] | None) -> RunOutcome:
     try:
         outcome = simulate(cosim, info, t0, t_final, h, ordering, progress)
