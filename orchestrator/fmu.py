@@ -1,35 +1,44 @@
-"""A small, safe layer over FMPy's ``FMU2Slave``: read description -> instantiate -> step.
+"""A small, safe layer over FMPy: read a description once, open the right kind of participant, step it.
 
-:class:`Fmu` wraps one co-simulation instance of one FMU and adds what a
-master needs and FMPy leaves to the caller:
+:func:`describe_fmu` reads and checks a model description (one line that says which FMU and why when
+it is unusable: missing file, not a zip, a hostile or corrupt archive, FMI 1.0, no binary for this
+platform); :func:`open_fmu` picks the participant class from it:
 
-* checks on load, each failing with one line that says which FMU and why:
-  missing file, not an FMU, FMI 1.0, Model Exchange only, no linux64 binary;
-* variables by name (unknown names fail with the closest matches);
-* the FMU's log collected per instance, so an error status is reported with
-  the FMU's own reason (``FmuError``);
-* a fatal status is remembered and ``close`` then neither terminates nor frees
-  the instance (freeing a PythonFMU instance after fmi2Fatal crashes the host:
-  ``docs/design.md``, trap F6);
-* a fast path for the master loop (:meth:`Fmu.real_getter`,
-  :meth:`Fmu.real_setter`) with preallocated ctypes buffers.
+============  ==================  =========================================================
+FMI version   interface           class
+============  ==================  =========================================================
+2.0           Co-Simulation       :class:`Fmu` (this module)
+2.0           Model Exchange      :class:`orchestrator.fmu_me.Fmu2ModelExchange`
+3.0           Co-Simulation       :class:`orchestrator.fmu3.Fmu3CoSimulation`
+3.0           Model Exchange      :class:`orchestrator.fmu3.Fmu3ModelExchange`
+============  ==================  =========================================================
+
+All four look alike to the master (``instantiate``, ``set``, ``real_getter``, ``do_step``, the FMU
+state functions, ``reset``, ``close``, ...).  A Model Exchange participant is integrated by us between
+communication points (:mod:`orchestrator.fmu_solvers`).  What the master needs and FMPy leaves to the
+caller:
+
+* variables by name (unknown names fail with the closest matches), in FMI 2 terms for every version
+  (an FMI 3 scalar ``Float64`` is ``Real``, ``Int32`` is ``Integer``; see :func:`describe_fmu`);
+* the FMU's log collected per instance, so an error status is reported with the FMU's own reason;
+* a fatal status is remembered and ``close`` then neither terminates nor frees the instance (freeing a
+  PythonFMU instance after fmi2Fatal crashes the host: ``docs/design.md``, trap F6);
+* a fast path for the master loop (``real_getter``, ``real_setter``) with preallocated ctypes buffers.
 """
 
 from __future__ import annotations
 
+import copy
 import ctypes
 import dataclasses
-import difflib
+import io
 import math
-import shutil
-import weakref
 import zipfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
-from xml.etree import ElementTree
+from typing import TYPE_CHECKING, Any
 
-from fmpy import calloc, extract, free, read_model_description
+from fmpy import calloc, free, platform, platform_tuple, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
@@ -42,21 +51,53 @@ from fmpy.fmi2 import (
 )
 
 from .errors import FmuError
+from .fmu_archive import ArchiveLimits, FmuArchive, check_identifier, parse_description
+from .fmu_base import INSTANCES, FmuParticipant, load_binary, register
 from .identity import FmuIdentity, read_identity
 
-__all__ = ["Fmu", "FmuDescription", "FmuError", "describe_fmu", "exit_process", "inspect_fmu"]
+if TYPE_CHECKING:
+    from .fmu_solvers import SolverOptions
 
-STATUS_LABELS = ("ok", "warning", "discard", "error", "fatal", "pending")
+__all__ = ["Fmu", "FmuDescription", "FmuError", "FmuParticipant", "describe_fmu", "exit_process", "inspect_fmu",
+           "open_fmu"]
+
+CS, ME = "CoSimulation", "ModelExchange"
+#: FMI 3 scalar types shown under their FMI 2 name (the master connects "Real" to "Real")
+_FMI2_NAMES = {"Float64": "Real", "Int32": "Integer"}
 
 
 @dataclasses.dataclass(frozen=True)
 class FmuDescription:
-    """An FMU's model description, read once: FMPy's ``ModelDescription``, our identity, variables by name."""
+    """An FMU's model description, read once.
+
+    Attributes
+    ----------
+    path : Path
+    md : fmpy.model_description.ModelDescription
+        FMPy's description (FMI 3 types under their FMI 3 names).
+    identity : FmuIdentity or None
+        Ours (``iqv-build``), None for a third-party FMU.
+    variables : dict
+        Variables by name in FMI 2 terms: an FMI 3 scalar ``Float64`` has ``type == "Real"``, ``Int32``
+        ``"Integer"`` (the FMI 3 name stays in ``fmi3_type``); other FMI 3 types and arrays keep theirs.
+    fmi_version : str
+        "2.0" or "3.0".
+    interfaces : tuple of str
+        The interfaces that have a binary for this platform ("CoSimulation", "ModelExchange").
+    identifiers : dict
+        modelIdentifier by interface.
+    platform_dir : str
+        Folder under ``binaries/`` for this platform ("linux64" for FMI 2, "x86_64-linux" for FMI 3).
+    """
 
     path: Path
     md: Any
     identity: FmuIdentity | None
     variables: dict[str, Any]
+    fmi_version: str = "2.0"
+    interfaces: tuple[str, ...] = (CS,)
+    identifiers: dict[str, str] = dataclasses.field(default_factory=dict)
+    platform_dir: str = platform
 
 
 def inspect_fmu(path: str | Path) -> Any:
@@ -64,195 +105,150 @@ def inspect_fmu(path: str | Path) -> Any:
     return describe_fmu(path).md
 
 
-def describe_fmu(path: str | Path) -> FmuDescription:
-    """Read and check an FMU's model description; raise :class:`FmuError` with one clear line."""
+def describe_fmu(path: str | Path, limits: ArchiveLimits | None = None) -> FmuDescription:
+    """Read and check an FMU's model description; raise :class:`FmuError` with one clear line.
+
+    The archive's member names and sizes are checked first (:class:`orchestrator.fmu_archive.FmuArchive`),
+    the description is parsed with a locked-down parser, every ``modelIdentifier`` must be a C
+    identifier, and at least one declared interface must have a binary for this platform.
+    """
     path = Path(path)
-    if not path.is_file():
-        raise FmuError(f"{path}: no such FMU file")
-    if not zipfile.is_zipfile(path):
-        raise FmuError(f"{path}: not an FMU (not a zip archive)")
-    with zipfile.ZipFile(path) as z:
-        names = set(z.namelist())
-        if "modelDescription.xml" not in names:
-            raise FmuError(f"{path}: not an FMU (no modelDescription.xml)")
-        try:
-            root = ElementTree.fromstring(z.read("modelDescription.xml"))
-        except ElementTree.ParseError as exc:
-            raise FmuError(f"{path}: unreadable modelDescription.xml ({exc})") from None
+    archive = FmuArchive(path, limits)
+    xml = archive.read_description()
+    root = parse_description(path, xml)
     version = root.get("fmiVersion", "?")
-    if not version.startswith("2."):
-        raise FmuError(f"{path}: FMI {version} FMU; only FMI 2.0 co-simulation FMUs are supported")
-    cs = root.find("CoSimulation")
-    if cs is None:
-        kinds = "Model Exchange only" if root.find("ModelExchange") is not None else "no CoSimulation element"
-        raise FmuError(f"{path}: {kinds}; only FMI 2.0 co-simulation FMUs are supported")
-    ident = cs.get("modelIdentifier", "")
-    if f"binaries/linux64/{ident}.so" not in names:
-        have = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2})
-        raise FmuError(f"{path}: no linux64 binary binaries/linux64/{ident}.so "
+    if version.startswith("1."):
+        raise FmuError(f"{path}: FMI {version} FMU; only FMI 2.0 and 3.0 FMUs are supported")
+    if not (version.startswith("2.") or version.startswith("3.")):
+        raise FmuError(f"{path}: fmiVersion {version!r}; only FMI 2.0 and 3.0 FMUs are supported")
+    fmi3 = version.startswith("3.")
+    plat = platform_tuple if fmi3 else platform
+    identifiers = {kind: check_identifier(path, el.get("modelIdentifier"), kind)
+                   for kind in (CS, ME) if (el := root.find(kind)) is not None}
+    if not identifiers:
+        raise FmuError(f"{path}: neither a CoSimulation nor a ModelExchange interface in modelDescription.xml")
+    usable = tuple(kind for kind, ident in identifiers.items() if f"binaries/{plat}/{ident}.so" in archive.names)
+    if not usable:
+        ident = next(iter(identifiers.values()))
+        have = sorted({n.split("/")[1] for n in archive.names if n.startswith("binaries/") and n.count("/") >= 2})
+        raise FmuError(f"{path}: no {plat} binary binaries/{plat}/{ident}.so "
                        f"(platforms in the FMU: {', '.join(have) or 'none'})")
     try:
-        md = read_model_description(str(path), validate=False)
+        # FMPy parses exactly the bytes checked above (a one-member zip in memory)
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w") as z:
+            z.writestr("modelDescription.xml", xml)
+        buf.seek(0)
+        md = read_model_description(buf, validate=False)
     except Exception as exc:  # noqa: BLE001  (FMPy raises plain Exceptions)
         raise FmuError(f"{path}: invalid model description: {str(exc).splitlines()[0]}") from None
-    return FmuDescription(path, md, read_identity(root), {v.name: v for v in md.modelVariables})
+    variables = {v.name: (_fmi2_view(v) if fmi3 else v) for v in md.modelVariables}
+    return FmuDescription(path, md, read_identity(root), variables, "3.0" if fmi3 else "2.0", usable,
+                          identifiers, plat)
+
+
+def _fmi2_view(v: Any) -> Any:
+    """An FMI 3 variable under its FMI 2 type name (scalars only); the original stays in ``fmi3_type``."""
+    view = copy.copy(v)
+    view.fmi3_type = v.type
+    if not v.dimensions and v.type in _FMI2_NAMES:
+        view.type = _FMI2_NAMES[v.type]
+    return view
+
+
+def open_fmu(path: str | Path, name: str | None = None, echo: Callable[[str], None] | None = None,
+             description: FmuDescription | None = None, solver: SolverOptions | None = None,
+             interface: str = "auto", limits: ArchiveLimits | None = None) -> FmuParticipant:
+    """The participant for one FMU: FMI 2.0 or 3.0, co-simulation or Model Exchange.
+
+    Parameters
+    ----------
+    path, name, echo, description
+        As for :class:`Fmu`.
+    solver : SolverOptions, optional
+        How a Model Exchange participant is integrated (default: CVode, rtol 1e-6).
+    interface : {"auto", "CoSimulation", "ModelExchange"}
+        ``auto``: Model Exchange when the FMU has only that interface, or has both and ``solver`` is
+        given (so that a solver option is never silently ignored); co-simulation otherwise.
+    limits : ArchiveLimits, optional
+        Size limits for reading and extracting the file (default: from the environment).
+    """
+    desc = description if description is not None else describe_fmu(path, limits)
+    if interface == "auto":
+        chosen = ME if ME in desc.interfaces and (CS not in desc.interfaces or solver is not None) else CS
+    elif interface in (CS, ME):
+        if interface not in desc.interfaces:
+            raise FmuError(f"{path}: no {interface} interface with a {desc.platform_dir} binary "
+                           f"(it has: {', '.join(desc.interfaces)})")
+        chosen = interface
+    else:
+        raise FmuError(f"interface must be auto, {CS} or {ME}, not {interface!r}")
+    if desc.fmi_version == "3.0":
+        from .fmu3 import Fmu3CoSimulation, Fmu3ModelExchange
+
+        if chosen == CS:
+            return Fmu3CoSimulation(path, name=name, echo=echo, description=desc, limits=limits)
+        return Fmu3ModelExchange(path, name=name, echo=echo, description=desc, solver=solver, limits=limits)
+    if chosen == CS:
+        return Fmu(path, name=name, echo=echo, description=desc, limits=limits)
+    from .fmu_me import Fmu2ModelExchange
+
+    return Fmu2ModelExchange(path, name=name, echo=echo, description=desc, solver=solver, limits=limits)
 
 
 # FMPy's native logger proxy (which formats printf-style messages) keeps ONE Python callback for
-# the whole process, so every instance shares one callback structure and the dispatcher routes
+# the whole process, so every FMI 2 instance shares one callback structure and the dispatcher routes
 # each message by its instance name (instance names are made unique per process).
-_INSTANCES: weakref.WeakValueDictionary[str, Fmu] = weakref.WeakValueDictionary()
-
-
 def _dispatch(env: Any, instance: bytes, status: int, category: bytes, message: bytes) -> None:
     name = instance.decode("utf-8", "replace") if instance else ""
     text = message.decode("utf-8", "replace") if message else ""
-    target = _INSTANCES.get(name)
+    target = INSTANCES.get(name)
     if target is not None:
         target.on_log(status, text)
 
 
-_CALLBACKS = fmi2CallbackFunctions()
-_CALLBACKS.logger = fmi2CallbackLoggerTYPE(_dispatch)
-_CALLBACKS.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-_CALLBACKS.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+CALLBACKS = fmi2CallbackFunctions()
+CALLBACKS.logger = fmi2CallbackLoggerTYPE(_dispatch)
+CALLBACKS.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+CALLBACKS.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
 try:
     from fmpy.logging import addLoggerProxy
 
-    addLoggerProxy(ctypes.byref(_CALLBACKS))
+    addLoggerProxy(ctypes.byref(CALLBACKS))
 except Exception:  # noqa: BLE001, S110  (without the proxy, messages arrive unformatted)
     pass
 
 
-def _register(fmu: Fmu) -> str:
-    name, n = fmu.name, 1
-    while name in _INSTANCES:
-        n += 1
-        name = f"{fmu.name}#{n}"
-    _INSTANCES[name] = fmu
-    return name
+class Fmi2Participant(FmuParticipant):
+    """The FMI 2.0 calls shared by co-simulation and Model Exchange: variables, state, free."""
 
-
-class Fmu:
-    """One instance of an FMI 2.0 co-simulation FMU.
-
-    Parameters
-    ----------
-    path : str or Path
-        The ``.fmu`` file.
-    name : str, optional
-        Instance name (default: the file stem); used in every message.
-    echo : callable, optional
-        Called with each log line of the FMU (default: collected only).
-    description : FmuDescription, optional
-        The FMU's description if already read (:func:`describe_fmu`); read here otherwise.
-    """
-
-    def __init__(self, path: str | Path, name: str | None = None,
-                 echo: Callable[[str], None] | None = None, description: FmuDescription | None = None) -> None:
-        self.path = Path(path)
-        self.name = name or self.path.stem
-        self.description = description if description is not None else describe_fmu(self.path)
-        self.md = self.description.md
-        self.variables = self.description.variables
-        self.log: list[tuple[int, str]] = []
-        self.echo = echo
-        self.fatal = False
-        self.instantiated = False
-        self.initialised = False
-        self._unzipdir = extract(str(self.path))
-        self.name = _register(self)
-        self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self._unzipdir,
-                               modelIdentifier=self.md.coSimulation.modelIdentifier,
-                               instanceName=self.name)
-
-    # -- logging and errors ----------------------------------------------------
-    def on_log(self, status: int, text: str) -> None:
-        """Receive one log message of this instance (called by the module's dispatcher)."""
-        self.log.append((status, text))
-        if self.echo is not None:
-            self.echo(f"[{self.name}] {STATUS_LABELS[status] if 0 <= status < 6 else status}: {text}")
-
-    def last_error(self) -> str:
-        """The last message the FMU logged with status error or fatal ('' if none)."""
-        for status, text in reversed(self.log):
-            if status >= 3:
-                return " ".join(text.split())
-        return ""
-
-    def _fail(self, what: str, exc: BaseException) -> FmuError:
-        return self._status_error(what, getattr(exc, "status", None))
-
-    def _status_error(self, what: str, status: int | None) -> FmuError:
-        if status == 4:
-            self.fatal = True
-        label = STATUS_LABELS[status] if isinstance(status, int) and 0 <= status < 6 else "failed"
-        reason = self.last_error()
-        return FmuError(f"{self.name} ({self.path.name}): {what} returned {label}"
-                        + (f": {reason}" if reason else ""))
+    def _load(self, fmpy_class: type) -> None:
+        try:
+            self.name = register(self)
+            self.slave = load_binary(fmpy_class, self.path, self._unzipdir, self.description.platform_dir,
+                                     self.description.identifiers[self.interface], self.md.guid, self.name,
+                                     f"FMI 2.0 {self.interface}")
+        except BaseException:
+            INSTANCES.pop(self.name, None)
+            self._discard_extraction()
+            raise
 
     def _call(self, what: str, fn: Callable[..., Any], *args: Any) -> Any:
-        if self.fatal:
-            raise FmuError(f"{self.name} ({self.path.name}): {what} refused: the FMU reported fmi2Fatal earlier")
+        self._refuse_if_fatal(what)
         try:
             return fn(*args)
         except FMICallException as exc:
             raise self._fail(what, exc) from None
 
-    # -- variables -------------------------------------------------------------
-    def variable(self, name: str) -> Any:
-        """The model variable ``name``; unknown names fail with the closest matches."""
+    def _instantiate(self) -> None:
         try:
-            return self.variables[name]
-        except KeyError:
-            near = difflib.get_close_matches(name, self.variables, n=3)
-            hint = f"; did you mean {', '.join(near)}?" if near else ""
-            raise FmuError(f"{self.name} ({self.path.name}): no variable named '{name}'{hint}") from None
-
-    def names(self, causality: str | None = None) -> list[str]:
-        """Variable names, optionally of one causality ('input', 'output', 'parameter', ...)."""
-        return [n for n, v in self.variables.items() if causality is None or v.causality == causality]
-
-    def start_values(self, causality: str | None = "parameter") -> dict[str, float]:
-        """Start values from the model description (Real and Integer variables)."""
-        out: dict[str, float] = {}
-        for n in self.names(causality):
-            v = self.variables[n]
-            if v.start is not None and v.type in ("Real", "Integer"):
-                out[n] = float(v.start) if v.type == "Real" else int(v.start)
-        return out
-
-    # -- life cycle ------------------------------------------------------------
-    def instantiate(self, start_time: float = 0.0, stop_time: float | None = None) -> None:
-        """Instantiate and set up the experiment (before parameters are set)."""
-        try:
-            self.slave.instantiate(callbacks=_CALLBACKS, loggingOn=True)
+            self.slave.instantiate(callbacks=CALLBACKS, loggingOn=True)  # the kind follows FMPy's class
         except Exception as exc:  # noqa: BLE001  (FMPy raises plain Exception here)
             reason = self.last_error() or str(exc)
             raise FmuError(f"{self.name} ({self.path.name}): instantiation failed: {reason}") from None
         self.instantiated = True
         # the fast paths call the C functions directly (FMPy's argtypes, without its Python wrapper)
         self._component = self.slave.component
-        self._fmi2DoStep = self.slave.dll.fmi2DoStep
-        self._experiment = (start_time, stop_time)
-        self._call("fmi2SetupExperiment", self.slave.setupExperiment, None, start_time, stop_time)
-
-    def enter_initialization(self) -> None:
-        self._call("fmi2EnterInitializationMode", self.slave.enterInitializationMode)
-
-    def exit_initialization(self) -> None:
-        self._call("fmi2ExitInitializationMode", self.slave.exitInitializationMode)
-        self.initialised = True
-        reason = self.last_error()
-        if reason:  # PythonFMU cannot return an error status here; the log carries it
-            raise FmuError(f"{self.name} ({self.path.name}): initialisation failed: {reason}")
-
-    def initialise(self, values: dict[str, float] | None = None) -> None:
-        """Enter initialisation, set ``values`` by name, exit initialisation."""
-        self.enter_initialization()
-        if values:
-            self.set(values)
-        self.exit_initialization()
 
     def set(self, values: dict[str, float]) -> None:
         """Set variables by name (Real, Integer or Boolean)."""
@@ -312,22 +308,6 @@ class Fmu:
                 raise self._status_error("fmi2SetReal", status)
         return put, buf
 
-    def _real_vr(self, name: str) -> int:
-        if not self.instantiated:  # the fast paths bind the component pointer: never a NULL one
-            raise FmuError(f"{self.name}: not instantiated yet")
-        v = self.variable(name)
-        if v.type != "Real":
-            raise FmuError(f"{self.name}: {name} is {v.type}, not Real")
-        return v.valueReference
-
-    def do_step(self, t: float, h: float) -> None:
-        """One communication step from ``t`` to ``t + h``; an error status raises :class:`FmuError`."""
-        if self.fatal:
-            raise FmuError(f"{self.name} ({self.path.name}): doStep refused: the FMU reported fmi2Fatal earlier")
-        status = self._fmi2DoStep(self._component, t, h, 1)
-        if status > 1:
-            raise self._status_error(f"fmi2DoStep at t = {t:.6g} s", status)
-
     def get_state(self) -> Any:
         return self._call("fmi2GetFMUstate", self.slave.getFMUstate)
 
@@ -343,6 +323,73 @@ class Fmu:
     def deserialize_state(self, data: bytes) -> Any:
         return self._call("fmi2DeSerializeFMUstate", self.slave.deSerializeFMUstate, data)
 
+    def _terminate_and_free(self) -> None:
+        try:
+            if self.initialised:
+                self.slave.terminate()
+        except FMICallException:
+            pass
+        try:
+            self.slave.freeInstance()  # also unloads the library
+        except FMICallException:
+            pass
+
+
+class Fmu(Fmi2Participant):
+    """One instance of an FMI 2.0 co-simulation FMU.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.fmu`` file.
+    name : str, optional
+        Instance name (default: the file stem); used in every message.
+    echo : callable, optional
+        Called with each log line of the FMU (default: collected only).
+    description : FmuDescription, optional
+        The FMU's description if already read (:func:`describe_fmu`); read here otherwise.
+    limits : ArchiveLimits, optional
+        Size limits for reading and extracting the file (default: from the environment).
+    """
+
+    interface = CS
+
+    def __init__(self, path: str | Path, name: str | None = None,
+                 echo: Callable[[str], None] | None = None, description: FmuDescription | None = None,
+                 limits: ArchiveLimits | None = None) -> None:
+        super().__init__(path, name, echo, description, limits)
+        if self.description.fmi_version != "2.0" or CS not in self.description.interfaces:
+            self._discard_extraction()
+            raise FmuError(f"{self.path}: not an FMI 2.0 co-simulation FMU with a {platform} binary "
+                           "(open_fmu picks the right participant)")
+        self._load(FMU2Slave)
+
+    # -- life cycle ------------------------------------------------------------
+    def instantiate(self, start_time: float = 0.0, stop_time: float | None = None) -> None:
+        """Instantiate and set up the experiment (before parameters are set)."""
+        self._instantiate()
+        self._fmi2DoStep = self.slave.dll.fmi2DoStep
+        self._experiment = (start_time, stop_time)
+        self._call("fmi2SetupExperiment", self.slave.setupExperiment, None, start_time, stop_time)
+
+    def enter_initialization(self) -> None:
+        self._call("fmi2EnterInitializationMode", self.slave.enterInitializationMode)
+
+    def exit_initialization(self) -> None:
+        self._call("fmi2ExitInitializationMode", self.slave.exitInitializationMode)
+        self.initialised = True
+        reason = self.last_error()
+        if reason:  # PythonFMU cannot return an error status here; the log carries it
+            raise FmuError(f"{self.name} ({self.path.name}): initialisation failed: {reason}")
+
+    def do_step(self, t: float, h: float) -> None:
+        """One communication step from ``t`` to ``t + h``; an error status raises :class:`FmuError`."""
+        if self.fatal:
+            raise FmuError(f"{self.name} ({self.path.name}): doStep refused: the FMU reported fmi2Fatal earlier")
+        status = self._fmi2DoStep(self._component, t, h, 1)
+        if status > 1:
+            raise self._status_error(f"fmi2DoStep at t = {t:.6g} s", status)
+
     def reset(self, start_time: float | None = None, stop_time: float | None = None) -> None:
         """fmi2Reset, then set up the experiment again (the same one unless times are given): the
         instance is as if just instantiated (parameters back to their start values); call
@@ -353,28 +400,6 @@ class Fmu:
         if start_time is not None:
             self._experiment = (start_time, stop_time)
         self._call("fmi2SetupExperiment", self.slave.setupExperiment, None, *self._experiment)
-
-    def close(self) -> None:
-        """Terminate and free the instance and the library; never frees after fmi2Fatal."""
-        if self.instantiated and not self.fatal:
-            try:
-                if self.initialised:
-                    self.slave.terminate()
-            except FMICallException:
-                pass
-            try:
-                self.slave.freeInstance()  # also unloads the library
-            except FMICallException:
-                pass
-        self.instantiated = False
-        _INSTANCES.pop(self.name, None)
-        shutil.rmtree(self._unzipdir, ignore_errors=True)
-
-    def __enter__(self) -> Fmu:
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
 
 
 def exit_process(code: int) -> None:

@@ -55,7 +55,7 @@ import numpy as np
 from . import interrupt
 from .connections import Connection, check_connections, match_by_name
 from .errors import FmuError, IqvError, PlanError
-from .fmu import Fmu, FmuDescription
+from .fmu import Fmu, FmuDescription, FmuParticipant, open_fmu
 from .mapping import ComponentView
 
 __all__ = ["ORDERINGS", "Connection", "CoSimulation", "SimulationResult"]
@@ -213,12 +213,12 @@ class CoSimulation:
                  record_after: int | None = None, echo: Callable[[str], None] | None = None,
                  aliases: Mapping[str, Mapping[str, tuple[str, float, float]]] | None = None,
                  descriptions: Mapping[str, FmuDescription] | None = None) -> None:
-        self.fmus: dict[str, Fmu] = {}
+        self.fmus: dict[str, FmuParticipant] = {}
         self.runs = 0
         descriptions = descriptions or {}
         try:
             for name, path in components.items():
-                self.fmus[name] = Fmu(path, name=name, echo=echo, description=descriptions.get(name))
+                self.fmus[name] = open_fmu(path, name=name, echo=echo, description=descriptions.get(name))
             self.order = list(order or components)
             if sorted(self.order) != sorted(self.fmus):
                 raise PlanError(f"order {self.order} must list each component once: {list(self.fmus)}")

@@ -86,7 +86,8 @@ def test_a_model_identifier_that_is_no_c_identifier_is_refused_and_nothing_is_lo
     marker = tmp_path / "LOADED"
     res = load_after_two_good_ones(fmus, bad, tmp_path, {"IQV_HOSTILE_MARKER": str(marker)})
     assert not marker.exists(), "the host loaded a library named by a hostile modelIdentifier"
-    assert_one_clean_line(res, bad, "modelIdentifier", repr(ident))
+    # with '..' the member name that today's check wanted is refused first; otherwise the identifier
+    assert_one_clean_line(res, bad, *(["'..' part"] if ".." in ident else ["modelIdentifier", repr(ident)]))
 
 
 @pytest.mark.parametrize("member", ["resources/../../../../escaped.txt", "../escaped.txt", "resources/./x/../y"])
@@ -113,12 +114,10 @@ def test_a_model_description_above_the_default_limit_is_refused_before_it_is_rea
 
 
 def test_the_description_limit_is_configurable(fmus, tmp_path):
-    size = len(zipfile.ZipFile(fmus / "cranger.fmu").read("modelDescription.xml"))
-    res = load_after_two_good_ones(fmus, fmus / "cranger.fmu", tmp_path,
-                                   {"IQV_FMU_MAX_DESCRIPTION_MB": str(size / 2**20 / 2)})
-    assert_one_clean_line(res, fmus / "cranger.fmu", "modelDescription.xml")
-    ok = load_after_two_good_ones(fmus, fmus / "cranger.fmu", tmp_path,
-                                  {"IQV_FMU_MAX_DESCRIPTION_MB": str(size / 2**20 * 2)})
+    bad = craft(fmus / "cranger.fmu", tmp_path / "big.fmu", description=lambda t: _padded(t, 2 * 2**20))
+    res = load_after_two_good_ones(fmus, bad, tmp_path, {"IQV_FMU_MAX_DESCRIPTION_MB": "1.5"})
+    assert_one_clean_line(res, bad, "modelDescription.xml", "1.5 MiB")
+    ok = load_after_two_good_ones(fmus, bad, tmp_path, {"IQV_FMU_MAX_DESCRIPTION_MB": "2.5"})
     assert ok["kind"] == "", ok["message"]
 
 
@@ -143,9 +142,13 @@ def test_the_extraction_limit_and_the_member_count_limit_are_configurable(fmus, 
     bad = _zip_bomb(fmus, tmp_path / "bad.fmu", 40)
     res = load_after_two_good_ones(fmus, bad, tmp_path, {"IQV_FMU_MAX_EXTRACTED_MB": "20"})
     assert_one_clean_line(res, bad, "20 MiB")
-    n = len(zipfile.ZipFile(fmus / "cranger.fmu").namelist())
-    res = load_after_two_good_ones(fmus, fmus / "cranger.fmu", tmp_path, {"IQV_FMU_MAX_MEMBERS": str(n - 1)})
-    assert_one_clean_line(res, fmus / "cranger.fmu", f"{n} members")
+    many = craft(fmus / "cranger.fmu", tmp_path / "many.fmu",
+                 add=tuple((f"resources/empty/{i}.txt", b"") for i in range(300)))
+    n = len(zipfile.ZipFile(many).namelist())
+    res = load_after_two_good_ones(fmus, many, tmp_path, {"IQV_FMU_MAX_MEMBERS": "200"})
+    assert_one_clean_line(res, many, f"{n} members", "limit of 200")
+    res = load_after_two_good_ones(fmus, many, tmp_path, {"IQV_FMU_MAX_MEMBERS": "400"})
+    assert res["kind"] == "", res["message"]
     res = load_after_two_good_ones(fmus, fmus / "cranger.fmu", tmp_path, {"IQV_FMU_MAX_EXTRACTED_MB": "lots"})
     assert res["kind"] == "IqvError" and "IQV_FMU_MAX_EXTRACTED_MB" in res["message"], res["message"]
     assert len(res["message"].splitlines()) == 1 and res["left_in_tmp"] == []

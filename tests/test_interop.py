@@ -116,8 +116,8 @@ def _doctored(src: Path, dst: Path, edit) -> Path:
 
 
 @pytest.mark.parametrize("kind, words", [
-    ("fmi1", "FMI 1.0 FMU; only FMI 2.0 co-simulation FMUs are supported"),
-    ("me", "Model Exchange only"),
+    ("fmi1", "FMI 1.0 FMU; only FMI 2.0 and 3.0 FMUs are supported"),
+    ("me", "binaries/linux64/CrangerPlant.so does not export fmi2"),  # says ME, but the binary is CS only
     ("nolinux", "no linux64 binary binaries/linux64/CrangerPlant.so (platforms in the FMU: win64)"),
 ])
 def test_unusable_third_party_fmus_fail_with_one_line_that_says_which(fmus, tmp_path, kind, words):
