@@ -28,7 +28,6 @@ caller:
 
 from __future__ import annotations
 
-import copy
 import ctypes
 import dataclasses
 import io
@@ -147,13 +146,25 @@ def describe_fmu(path: str | Path, limits: ArchiveLimits | None = None) -> FmuDe
                           identifiers, plat)
 
 
-def _fmi2_view(v: Any) -> Any:
-    """An FMI 3 variable under its FMI 2 type name (scalars only); the original stays in ``fmi3_type``."""
-    view = copy.copy(v)
-    view.fmi3_type = v.type
-    if not v.dimensions and v.type in _FMI2_NAMES:
-        view.type = _FMI2_NAMES[v.type]
-    return view
+class Fmi3Variable:
+    """An FMI 3 variable in FMI 2 terms: FMPy's variable with ``type`` "Real" for a scalar Float64 and
+    "Integer" for a scalar Int32; ``fmi3_type`` is the FMI 3 name; every other attribute is FMPy's."""
+
+    __slots__ = ("_v", "type", "fmi3_type")
+
+    def __init__(self, v: Any) -> None:
+        self._v, self.fmi3_type = v, v.type
+        self.type = v.type if v.dimensions else _FMI2_NAMES.get(v.type, v.type)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._v, name)
+
+    def __repr__(self) -> str:
+        return f"Fmi3Variable({self._v!r}, type={self.type!r})"
+
+
+def _fmi2_view(v: Any) -> Fmi3Variable:
+    return Fmi3Variable(v)
 
 
 def open_fmu(path: str | Path, name: str | None = None, echo: Callable[[str], None] | None = None,

@@ -54,8 +54,10 @@ import numpy as np
 
 from . import interrupt
 from .connections import Connection, check_connections, match_by_name
-from .errors import FmuError, IqvError, PlanError
+from .errors import FmuError, PlanError
 from .fmu import Fmu, FmuDescription, FmuParticipant, open_fmu
+from .fmu_archive import ArchiveLimits
+from .fmu_solvers import SolverOptions
 from .mapping import ComponentView
 
 __all__ = ["ORDERINGS", "Connection", "CoSimulation", "SimulationResult"]
@@ -205,6 +207,12 @@ class CoSimulation:
         Receives every FMU log line.
     descriptions : mapping name -> FmuDescription, optional
         Descriptions already read (the scenario layer reads each FMU's once per run).
+    solver : SolverOptions, optional
+        How Model Exchange participants are integrated (:mod:`orchestrator.fmu_solvers`; default
+        CVode, rtol 1e-6).  Given, it also makes an FMU with both interfaces run as Model Exchange
+        (:func:`orchestrator.fmu.open_fmu`).
+    limits : ArchiveLimits, optional
+        Size limits for reading and extracting the FMU files (default: from the environment).
     """
 
     def __init__(self, components: Mapping[str, str | Path], connections: Sequence[Connection] | None = None,
@@ -212,13 +220,15 @@ class CoSimulation:
                  order: Sequence[str] | None = None, plant: str | None = None,
                  record_after: int | None = None, echo: Callable[[str], None] | None = None,
                  aliases: Mapping[str, Mapping[str, tuple[str, float, float]]] | None = None,
-                 descriptions: Mapping[str, FmuDescription] | None = None) -> None:
+                 descriptions: Mapping[str, FmuDescription] | None = None,
+                 solver: SolverOptions | None = None, limits: ArchiveLimits | None = None) -> None:
         self.fmus: dict[str, FmuParticipant] = {}
         self.runs = 0
         descriptions = descriptions or {}
         try:
             for name, path in components.items():
-                self.fmus[name] = open_fmu(path, name=name, echo=echo, description=descriptions.get(name))
+                self.fmus[name] = open_fmu(path, name=name, echo=echo, description=descriptions.get(name),
+                                           solver=solver, limits=limits)
             self.order = list(order or components)
             if sorted(self.order) != sorted(self.fmus):
                 raise PlanError(f"order {self.order} must list each component once: {list(self.fmus)}")
@@ -231,7 +241,7 @@ class CoSimulation:
             self.set_parameters(parameters or {})
             self.connections = list(connections) if connections is not None else match_by_name(self.views)
             self.unconnected = check_connections(self.views, self.connections)
-        except IqvError:
+        except BaseException:  # whatever went wrong, the FMUs loaded so far are closed
             self.close()
             raise
         if record_after is None:
