@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 from assets.c_build import compile_shared
+from assets.c_fmus import CS, build_test_fmu
 from helpers import probe
 
 PLANT_SO = "binaries/linux64/CrangerPlant.so"
@@ -53,10 +54,23 @@ def with_identifier(ident: str) -> Callable[[str], str]:
     return lambda text: text.replace('modelIdentifier="CrangerPlant"', f'modelIdentifier="{ident}"')
 
 
-def load_after_two_good_ones(fmus: Path, bad: Path, tmp: Path, env: dict | None = None) -> dict:
+@pytest.fixture(scope="module")
+def native_cs(tmp_path_factory) -> Path:
+    """A native FMI 2.0 CS FMU (tests/assets): unlike a PythonFMU binary, its library unmaps when freed."""
+    return build_test_fmu("lag", 2, (CS,), tmp_path_factory.mktemp("native"))
+
+
+@pytest.fixture()
+def loaded(fmus: Path, native_cs: Path) -> Callable[..., dict]:
     """A CoSimulation of two good FMUs and then ``bad``, in a subprocess; what the user saw and what was left."""
-    comps = {"controller": str(fmus / "bsiqv.fmu"), "reference": str(fmus / "reference.fmu"), "plant": str(bad)}
-    return probe("hostile_probe", "load", {"components": comps, "tmp": str(tmp), "env": env or {}})
+
+    def load(fmus: Path, bad: Path, tmp: Path, env: dict | None = None) -> dict:
+        comps = {"controller": str(fmus / "bsiqv.fmu"), "filter": str(native_cs), "plant": str(bad)}
+        res = probe("hostile_probe", "load", {"components": comps, "tmp": str(tmp), "env": env or {}})
+        if res["kind"]:  # the good FMUs were closed: the native one's library is gone from the process
+            assert not [m for m in res["mapped"] if m.endswith("/lag2.so")], res["mapped"]
+        return res
+    return load
 
 
 def assert_one_clean_line(res: dict, bad: Path, *words: str) -> None:
@@ -77,23 +91,23 @@ def marker_lib(tmp_path_factory) -> Path:
 
 # -- identifiers and member paths ---------------------------------------------------------------------------
 @pytest.mark.parametrize("ident", ["../../../../evil", "sub/evil", "evil-1"])
-def test_a_model_identifier_that_is_no_c_identifier_is_refused_and_nothing_is_loaded(fmus, tmp_path, marker_lib,
+def test_a_model_identifier_that_is_no_c_identifier_is_refused_and_nothing_is_loaded(loaded, fmus, tmp_path, marker_lib,
                                                                                     ident):
     # tmp/extract/<folder>/binaries/linux64/../../../../evil.so is tmp/evil.so: outside the FMU's folder
     (tmp_path / "evil.so").write_bytes(marker_lib.read_bytes())
     bad = craft(fmus / "cranger.fmu", tmp_path / "bad.fmu", description=with_identifier(ident),
                 add=((f"binaries/linux64/{ident}.so", marker_lib.read_bytes()),))
     marker = tmp_path / "LOADED"
-    res = load_after_two_good_ones(fmus, bad, tmp_path, {"IQV_HOSTILE_MARKER": str(marker)})
+    res = loaded(fmus, bad, tmp_path, {"IQV_HOSTILE_MARKER": str(marker)})
     assert not marker.exists(), "the host loaded a library named by a hostile modelIdentifier"
     # with '..' the member name that today's check wanted is refused first; otherwise the identifier
     assert_one_clean_line(res, bad, *(["'..' part"] if ".." in ident else ["modelIdentifier", repr(ident)]))
 
 
 @pytest.mark.parametrize("member", ["resources/../../../../escaped.txt", "../escaped.txt", "resources/./x/../y"])
-def test_member_paths_that_are_not_plain_relative_paths_are_refused_before_extraction(fmus, tmp_path, member):
+def test_member_paths_that_are_not_plain_relative_paths_are_refused_before_extraction(loaded, fmus, tmp_path, member):
     bad = craft(fmus / "cranger.fmu", tmp_path / "bad.fmu", add=((member, b"out of the folder\n"),))
-    res = load_after_two_good_ones(fmus, bad, tmp_path)
+    res = loaded(fmus, bad, tmp_path)
     assert_one_clean_line(res, bad, repr(member))
     assert not list(tmp_path.rglob("escaped.txt")) and not list(tmp_path.rglob("y"))
 
@@ -106,18 +120,18 @@ def _padded(text: str, n_bytes: int) -> str:
     return head + sep + "\n" + comment * (n_bytes // len(comment)) + tail
 
 
-def test_a_model_description_above_the_default_limit_is_refused_before_it_is_read(fmus, tmp_path):
+def test_a_model_description_above_the_default_limit_is_refused_before_it_is_read(loaded, fmus, tmp_path):
     bad = craft(fmus / "cranger.fmu", tmp_path / "bad.fmu", description=lambda t: _padded(t, 70 * 2**20))
     assert bad.stat().st_size < 2 * 2**20  # a small file with a 70 MiB description
-    res = load_after_two_good_ones(fmus, bad, tmp_path)
+    res = loaded(fmus, bad, tmp_path)
     assert_one_clean_line(res, bad, "modelDescription.xml", "64 MiB", "IQV_FMU_MAX_DESCRIPTION_MB")
 
 
-def test_the_description_limit_is_configurable(fmus, tmp_path):
+def test_the_description_limit_is_configurable(loaded, fmus, tmp_path):
     bad = craft(fmus / "cranger.fmu", tmp_path / "big.fmu", description=lambda t: _padded(t, 2 * 2**20))
-    res = load_after_two_good_ones(fmus, bad, tmp_path, {"IQV_FMU_MAX_DESCRIPTION_MB": "1.5"})
+    res = loaded(fmus, bad, tmp_path, {"IQV_FMU_MAX_DESCRIPTION_MB": "1.5"})
     assert_one_clean_line(res, bad, "modelDescription.xml", "1.5 MiB")
-    ok = load_after_two_good_ones(fmus, bad, tmp_path, {"IQV_FMU_MAX_DESCRIPTION_MB": "2.5"})
+    ok = loaded(fmus, bad, tmp_path, {"IQV_FMU_MAX_DESCRIPTION_MB": "2.5"})
     assert ok["kind"] == "", ok["message"]
 
 
@@ -131,25 +145,25 @@ def _zip_bomb(fmus: Path, dst: Path, n_mib: int) -> Path:
     return dst
 
 
-def test_extraction_is_refused_above_the_default_total_size_and_writes_nothing(fmus, tmp_path):
+def test_extraction_is_refused_above_the_default_total_size_and_writes_nothing(loaded, fmus, tmp_path):
     bad = _zip_bomb(fmus, tmp_path / "bad.fmu", 1100)  # 1.1 GiB of zeros in about 1 MB
     assert bad.stat().st_size < 4 * 2**20
-    res = load_after_two_good_ones(fmus, bad, tmp_path)
+    res = loaded(fmus, bad, tmp_path)
     assert_one_clean_line(res, bad, "1024 MiB", "IQV_FMU_MAX_EXTRACTED_MB")
 
 
-def test_the_extraction_limit_and_the_member_count_limit_are_configurable(fmus, tmp_path):
+def test_the_extraction_limit_and_the_member_count_limit_are_configurable(loaded, fmus, tmp_path):
     bad = _zip_bomb(fmus, tmp_path / "bad.fmu", 40)
-    res = load_after_two_good_ones(fmus, bad, tmp_path, {"IQV_FMU_MAX_EXTRACTED_MB": "20"})
+    res = loaded(fmus, bad, tmp_path, {"IQV_FMU_MAX_EXTRACTED_MB": "20"})
     assert_one_clean_line(res, bad, "20 MiB")
     many = craft(fmus / "cranger.fmu", tmp_path / "many.fmu",
                  add=tuple((f"resources/empty/{i}.txt", b"") for i in range(300)))
     n = len(zipfile.ZipFile(many).namelist())
-    res = load_after_two_good_ones(fmus, many, tmp_path, {"IQV_FMU_MAX_MEMBERS": "200"})
+    res = loaded(fmus, many, tmp_path, {"IQV_FMU_MAX_MEMBERS": "200"})
     assert_one_clean_line(res, many, f"{n} members", "limit of 200")
-    res = load_after_two_good_ones(fmus, many, tmp_path, {"IQV_FMU_MAX_MEMBERS": "400"})
+    res = loaded(fmus, many, tmp_path, {"IQV_FMU_MAX_MEMBERS": "400"})
     assert res["kind"] == "", res["message"]
-    res = load_after_two_good_ones(fmus, fmus / "cranger.fmu", tmp_path, {"IQV_FMU_MAX_EXTRACTED_MB": "lots"})
+    res = loaded(fmus, fmus / "cranger.fmu", tmp_path, {"IQV_FMU_MAX_EXTRACTED_MB": "lots"})
     assert res["kind"] == "IqvError" and "IQV_FMU_MAX_EXTRACTED_MB" in res["message"], res["message"]
     assert len(res["message"].splitlines()) == 1 and res["left_in_tmp"] == []
 
@@ -168,7 +182,7 @@ def symbolless_lib(tmp_path_factory) -> Path:
     ("backslash_member", ("'resources\\\\evil.txt'",)),
     ("truncated_zip", ("not a zip archive",)),
 ])
-def test_a_corrupt_fmu_gives_one_line_closes_what_was_loaded_and_leaves_the_cwd(fmus, tmp_path, symbolless_lib,
+def test_a_corrupt_fmu_gives_one_line_closes_what_was_loaded_and_leaves_the_cwd(loaded, fmus, tmp_path, symbolless_lib,
                                                                                kind, words):
     src, bad = fmus / "cranger.fmu", tmp_path / "bad.fmu"
     if kind == "garbage_so":
@@ -184,7 +198,7 @@ def test_a_corrupt_fmu_gives_one_line_closes_what_was_loaded_and_leaves_the_cwd(
         craft(src, bad, add=(("resources\\evil.txt", b"x"),))
     elif kind == "truncated_zip":
         bad.write_bytes(src.read_bytes()[: src.stat().st_size // 2])
-    res = load_after_two_good_ones(fmus, bad, tmp_path)
+    res = loaded(fmus, bad, tmp_path)
     assert_one_clean_line(res, bad, *words)
     assert not [m for m in res["mapped"] if "CrangerPlant.so" in m and "(deleted)" not in m], res["mapped"]
 
@@ -195,7 +209,7 @@ def test_a_corrupt_fmu_gives_one_line_closes_what_was_loaded_and_leaves_the_cwd(
     '<!DOCTYPE fmiModelDescription SYSTEM "http://127.0.0.1:9/fmi.dtd">',
     '<!DOCTYPE fmiModelDescription [<!ENTITY secret SYSTEM "file:///etc/hostname">]>',
 ])
-def test_a_description_with_a_dtd_or_entities_is_refused(fmus, tmp_path, doctype):
+def test_a_description_with_a_dtd_or_entities_is_refused(loaded, fmus, tmp_path, doctype):
     def edit(text: str) -> str:
         head, sep, tail = text.partition("?>")
         if "ENTITY who" in doctype:
@@ -204,6 +218,6 @@ def test_a_description_with_a_dtd_or_entities_is_refused(fmus, tmp_path, doctype
             tail = tail.replace('description="', 'description="&secret; ', 1)
         return head + sep + "\n" + doctype + tail
     bad = craft(fmus / "cranger.fmu", tmp_path / "bad.fmu", description=edit)
-    res = load_after_two_good_ones(fmus, bad, tmp_path)
+    res = loaded(fmus, bad, tmp_path)
     assert_one_clean_line(res, bad, "DTD")
     assert re.search(r"modelDescription\.xml", res["message"])

@@ -29,7 +29,7 @@ def load(components: dict, tmp: str, env: dict | None = None) -> dict:
     cwd = os.getcwd()
     kind, message = "", ""
     try:
-        cosim = CoSimulation(components)
+        cosim = CoSimulation(components, connections=[])  # loading is what is tested, not the wiring
     except IqvError as exc:
         kind, message = "IqvError", str(exc)
     except Exception as exc:  # noqa: BLE001  (what today's code lets through)
