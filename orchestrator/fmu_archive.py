@@ -135,7 +135,9 @@ class FmuArchive:
             with zipfile.ZipFile(self.path) as z:
                 self.members = z.infolist()
         except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, ValueError, EOFError) as exc:
-            raise FmuError(f"{self.path}: not an FMU (not a zip archive: {_first_line(exc)})") from None
+            detail = "" if isinstance(exc, zipfile.BadZipFile) and "not a zip file" in str(exc) else \
+                f": {_first_line(exc)}"
+            raise FmuError(f"{self.path}: not an FMU (not a zip archive){detail}") from None
         self._check_members()
 
     def _check_members(self) -> None:
