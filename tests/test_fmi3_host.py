@@ -69,7 +69,8 @@ def test_our_pythonfmu_fmi2_fmu_feeds_an_fmi3_fmu_in_one_loop(fmus, c_fmus):  # 
 
 def test_fmi3_variables_look_like_fmi2_ones_and_an_fmi3_error_carries_the_fmus_message(c_fmus):  # noqa: F811
     kind = probe("me_probe", "open_kind", {"fmu": str(c_fmus / "gain_fmi3_cs.fmu")})
-    assert kind["class"] == "Fmu3CoSimulation" and kind["types"] == dict.fromkeys(["time", "y", "u", "Kp", "r"], "Real")
+    assert kind["class"] == "Fmu3CoSimulation"
+    assert kind["types"] == dict.fromkeys(["time", "y", "u", "Kp", "r", "completed_steps"], "Real")  # all Float64
     bad = probe("me_probe", "mixed_values", {"fmu": str(c_fmus / "gain_fmi3_cs.fmu"), "values": {"Kp": math.inf}})
     assert bad["message"] == "gain_fmi3_cs (gain_fmi3_cs.fmu): fmi3SetFloat64(Kp) returned error: value is not finite"
     good = probe("me_probe", "mixed_values", {"fmu": str(c_fmus / "gain_fmi3_cs.fmu"), "values": {"Kp": 3.5}})

@@ -95,6 +95,22 @@ def test_the_ball_bounces_at_the_analytic_times_and_heights(c_fmus, fmi, solver)
     assert col["ball.h"].min() >= -1e-9 and np.all(col["ball.h"][t > exact[-1] + 1e-6] == 0.0)
 
 
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_completed_integrator_step_follows_every_integrator_step_and_only_when_asked_for(c_fmus, fmi):
+    # rk4: 10 internal steps per communication step, and every bounce splits one of them: 50 * 10 + 5 calls;
+    # cvode: one call per stretch integrated (50 communication steps + 5 bounces); the lag says it needs none
+    expected = {"rk4": 505, "cvode": 55}
+    for method, n in expected.items():
+        comps = {"ball": me_fmu(c_fmus, "ball", fmi), "lag": me_fmu(c_fmus, "lag", fmi)}
+        record = {"ball": ["completed_steps", "bounces"], "lag": ["completed_steps"]}
+        res = probe("me_probe", "loop", {"components": comps, "t_final": 2.5, "h": 0.05,
+                                         "solver": {"method": method}, "record": record})
+        assert res["complete"], res["error"]
+        assert res["columns"]["ball.bounces"][-1] == 5
+        assert res["columns"]["ball.completed_steps"][-1] == n, method
+        assert res["columns"]["lag.completed_steps"][-1] == 0
+
+
 def test_fmpys_own_model_exchange_run_agrees_with_ours(c_fmus):
     from fmpy import simulate_fmu
 

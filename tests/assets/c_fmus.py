@@ -65,6 +65,17 @@ MODELS: dict[str, dict] = {
 }
 
 ME, CS = "ModelExchange", "CoSimulation"
+#: every model gets the wrappers' counter of CompletedIntegratorStep calls (value reference = number of variables)
+COUNTER = ("completed_steps", "local", "discrete", "calculated", None, None, "Calls of CompletedIntegratorStep")
+#: the models whose Model Exchange interface asks for CompletedIntegratorStep (the others say it is not needed)
+NEEDS_COMPLETED_STEP = {"ball"}
+
+
+def variables(model: str) -> list:
+    """The model's variables and the wrappers' counter after them."""
+    spec = MODELS[model]["vars"]
+    name, caus, var, init, start, der, desc = COUNTER
+    return [*spec, (name, len(spec), caus, var, init, start, der, desc)]
 
 
 def guid(model: str, fmi: int) -> str:
@@ -85,8 +96,8 @@ def _num(x: float | None) -> str | None:
 
 def description_fmi2(model: str, interfaces: tuple[str, ...]) -> str:
     spec = MODELS[model]
-    variables = spec["vars"]
-    index = {v[0]: i + 1 for i, v in enumerate(variables)}
+    variables_ = variables(model)
+    index = {v[0]: i + 1 for i, v in enumerate(variables_)}
     flags = dict(canGetAndSetFMUstate="true", canSerializeFMUstate="true")
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
            f'<fmiModelDescription{_attrs(fmiVersion="2.0", modelName=model, guid=guid(model, 2))}'
@@ -95,12 +106,12 @@ def description_fmi2(model: str, interfaces: tuple[str, ...]) -> str:
            f'{_attrs(numberOfEventIndicators=len(spec["indicators"]))}>']
     if ME in interfaces:
         out.append(f'  <ModelExchange{_attrs(modelIdentifier=identifier(model, 2), **flags)}'
-                   f'{_attrs(completedIntegratorStepNotNeeded="true")}/>')
+                   f'{_attrs(completedIntegratorStepNotNeeded=str(model not in NEEDS_COMPLETED_STEP).lower())}/>')
     if CS in interfaces:
         out.append(f'  <CoSimulation{_attrs(modelIdentifier=identifier(model, 2), **flags)}'
                    f'{_attrs(canHandleVariableCommunicationStepSize="true")}/>')
     out.append("  <ModelVariables>")
-    for name, vr, caus, var, init, start, der, desc in variables:
+    for name, vr, caus, var, init, start, der, desc in variables_:
         real = _attrs(start=_num(start) if init in ("exact", "approx") or caus == "input" else None,
                       derivative=index[der] if der else None)
         init_attr = init if caus not in ("independent", "input") else None
@@ -108,14 +119,14 @@ def description_fmi2(model: str, interfaces: tuple[str, ...]) -> str:
                    f'{_attrs(variability=var, initial=init_attr)}><Real{real}/></ScalarVariable>')
     out.append("  </ModelVariables>")
     out.append("  <ModelStructure>")
-    outputs = [v for v in variables if v[2] == "output"]
-    derivs = [v for v in variables if v[6]]
+    outputs = [v for v in variables_ if v[2] == "output"]
+    derivs = [v for v in variables_ if v[6]]
     if outputs:
         out.append("    <Outputs>" + "".join(f'<Unknown index="{index[v[0]]}"/>' for v in outputs) + "</Outputs>")
     if derivs:
         out.append("    <Derivatives>" + "".join(f'<Unknown index="{index[v[0]]}"/>' for v in derivs)
                    + "</Derivatives>")
-    unknowns = [v for v in variables if (v[2] == "output" or v[6]) and v[4] in ("calculated", "approx")]
+    unknowns = [v for v in variables_ if (v[2] == "output" or v[6]) and v[4] in ("calculated", "approx")]
     if unknowns:
         out.append("    <InitialUnknowns>" + "".join(f'<Unknown index="{index[v[0]]}"/>' for v in unknowns)
                    + "</InitialUnknowns>")
@@ -126,8 +137,8 @@ def description_fmi2(model: str, interfaces: tuple[str, ...]) -> str:
 
 def description_fmi3(model: str, interfaces: tuple[str, ...]) -> str:
     spec = MODELS[model]
-    variables = spec["vars"]
-    vrs = {v[0]: v[1] for v in variables}
+    variables_ = variables(model)
+    vrs = {v[0]: v[1] for v in variables_}
     flags = dict(canGetAndSetFMUState="true", canSerializeFMUState="true")
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
            f'<fmiModelDescription{_attrs(fmiVersion="3.0", modelName=model, instantiationToken=guid(model, 3))}'
@@ -135,12 +146,12 @@ def description_fmi3(model: str, interfaces: tuple[str, ...]) -> str:
            f'{_attrs(variableNamingConvention="structured")}>']
     if ME in interfaces:
         out.append(f'  <ModelExchange{_attrs(modelIdentifier=identifier(model, 3), **flags)}'
-                   f'{_attrs(needsCompletedIntegratorStep="false")}/>')
+                   f'{_attrs(needsCompletedIntegratorStep=str(model in NEEDS_COMPLETED_STEP).lower())}/>')
     if CS in interfaces:
         out.append(f'  <CoSimulation{_attrs(modelIdentifier=identifier(model, 3), **flags)}'
                    f'{_attrs(canHandleVariableCommunicationStepSize="true", hasEventMode="false")}/>')
     out.append("  <ModelVariables>")
-    for name, vr, caus, var, init, start, der, desc in variables:
+    for name, vr, caus, var, init, start, der, desc in variables_:
         init_attr = init if caus not in ("independent", "input") else None
         start_attr = _num(start) if init in ("exact", "approx") or caus == "input" else None
         out.append(f'    <Float64{_attrs(name=name, valueReference=vr, description=desc, causality=caus)}'
@@ -148,13 +159,13 @@ def description_fmi3(model: str, interfaces: tuple[str, ...]) -> str:
                    f'{_attrs(derivative=vrs[der] if der else None)}/>')
     out.append("  </ModelVariables>")
     out.append("  <ModelStructure>")
-    for v in variables:
+    for v in variables_:
         if v[2] == "output":
             out.append(f'    <Output valueReference="{v[1]}"/>')
-    for v in variables:
+    for v in variables_:
         if v[6]:
             out.append(f'    <ContinuousStateDerivative valueReference="{v[1]}"/>')
-    for v in variables:
+    for v in variables_:
         if (v[2] == "output" or v[6]) and v[4] in ("calculated", "approx"):
             out.append(f'    <InitialUnknown valueReference="{v[1]}"/>')
     for name in spec["indicators"]:

@@ -114,7 +114,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     if (s == NULL) return fmi2Error;
     model_outputs(&s->m);
     for (size_t i = 0; i < n; i++) {
-        if (vr[i] >= MODEL_NV) return fail(s, "unknown value reference");
+        if (vr[i] > VR_COMPLETED_STEPS) return fail(s, "unknown value reference");
         value[i] = vr[i] == VR_TIME ? s->m.time : s->m.v[vr[i]];
     }
     return fmi2OK;
@@ -242,7 +242,10 @@ fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c)
 fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetPrior, fmi2Boolean *enterEventMode,
                                        fmi2Boolean *terminate)
 {
-    UNUSED(c); UNUSED(noSetPrior);
+    UNUSED(noSetPrior);
+    Instance *s = (Instance *)c;
+    if (s == NULL) return fmi2Error;
+    s->m.v[VR_COMPLETED_STEPS] += 1.0;
     *enterEventMode = fmi2False;
     *terminate = fmi2False;
     return fmi2OK;

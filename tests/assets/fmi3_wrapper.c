@@ -147,7 +147,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t 
     if (s == NULL || n != nvr) return fail(c, "fmi3GetFloat64: arrays are not supported");
     model_outputs(&s->m);
     for (size_t i = 0; i < nvr; i++) {
-        if (vr[i] >= MODEL_NV) return fail(c, "unknown value reference");
+        if (vr[i] > VR_COMPLETED_STEPS) return fail(c, "unknown value reference");
         values[i] = vr[i] == VR_TIME ? s->m.time : s->m.v[vr[i]];
     }
     return fmi3OK;
@@ -384,7 +384,10 @@ fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance c)
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance c, fmi3Boolean noSetPrior, fmi3Boolean *enterEventMode,
                                        fmi3Boolean *terminate)
 {
-    UNUSED(c); UNUSED(noSetPrior);
+    UNUSED(noSetPrior);
+    Instance *s = (Instance *)c;
+    if (s == NULL) return fmi3Error;
+    s->m.v[VR_COMPLETED_STEPS] += 1.0;
     *enterEventMode = fmi3False;
     *terminate = fmi3False;
     return fmi3OK;

@@ -5,7 +5,8 @@
  * model_check(), model_outputs() (derivatives and outputs from the states, inputs and time),
  * model_indicators() and model_event() (the discrete update at m->time, which also sets the next
  * time event).  The wrapper includes this file, then the model (MODEL_FILE), then defines
- * IQV_MODEL_GENERIC before including this file again. */
+ * IQV_MODEL_GENERIC before including this file again.  The wrappers add one variable after the
+ * model's: value reference MODEL_NV counts the calls of CompletedIntegratorStep (read-only). */
 #ifndef IQV_MODEL_H
 #define IQV_MODEL_H
 #include <math.h>
@@ -24,6 +25,7 @@ typedef struct {
 
 #if defined(IQV_MODEL_GENERIC) && !defined(IQV_MODEL_GENERIC_DONE)
 #define IQV_MODEL_GENERIC_DONE
+#define VR_COMPLETED_STEPS MODEL_NV
 
 static void model_init(ModelData *m, double t0)
 {
