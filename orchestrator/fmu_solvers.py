@@ -120,21 +120,31 @@ def _crossed(z0: np.ndarray, z1: np.ndarray) -> bool:
 
 
 class FixedStepIntegrator:
-    """Explicit RK4 or forward Euler on a fixed grid of ``substeps`` internal steps per communication step."""
+    """Explicit RK4 or forward Euler on a fixed grid of ``substeps`` internal steps per communication step.
+
+    The FMU is only told what changed: the time when it changes, the states of each stage; the
+    derivative at the start of a step is reused by the bisection that locates a state event.
+    """
 
     def __init__(self, model: ModelAccess, method: str, substeps: int) -> None:
         self.m, self.method, self.substeps = model, method, substeps
         nx, nz = model.nx, model.nz
-        self.x0, self.x, self.xt = np.zeros(nx), np.zeros(nx), np.zeros(nx)
+        self.x0, self.x, self.xt, self.tmp = np.zeros(nx), np.zeros(nx), np.zeros(nx), np.zeros(nx)
         self.k = [np.zeros(nx) for _ in range(4)]
         self.z0, self.z = np.zeros(nz), np.zeros(nz)
         p = lambda a: a.ctypes.data_as(POINTER(c_double))  # noqa: E731
-        self.px, self.pxt, self.pz0, self.pz = p(self.x), p(self.xt), p(self.z0), p(self.z)
+        self.px0, self.px, self.pxt, self.pz0, self.pz = p(self.x0), p(self.x), p(self.xt), p(self.z0), p(self.z)
         self.pk = [p(k) for k in self.k]
         self.grid = (0.0, 1.0)
+        self.fmu_t: float | None = None  # the time last given to the FMU (None: unknown)
+        self.synced = False              # x0 holds the FMU's states at the start of the next step
+        self.fmu_has_x0 = False          # the FMU holds x0 (not a stage's or a trial's states)
+        self.k1_valid = False            # k[0] is the derivative at (t, x0)
 
     def reset(self, t: float) -> None:
         """Restart at ``t`` from the FMU's current states (after an event or a change of inputs)."""
+        self.synced = self.k1_valid = False
+        self.fmu_t = None
         if self.m.nz:
             self.m.get_z(self.pz0, self.m.nz)
 
@@ -147,43 +157,66 @@ class FixedStepIntegrator:
         i = math.floor((t - t_start) / dt * (1 + 1e-12) + 1e-9) + 1
         return min(t_start + i * dt, t_end)
 
-    def _deriv(self, t: float, x: np.ndarray, px: Pointer, out: Pointer) -> None:
-        self.m.set_time(t)
-        self.m.set_x(px, self.m.nx)
-        self.m.get_dx(out, self.m.nx)
+    def _time(self, t: float) -> None:
+        if t != self.fmu_t:
+            self.m.set_time(t)
+            self.fmu_t = t
+
+    def _stage(self, t: float, c: float, k: np.ndarray, out: int) -> None:
+        """k[out] := f(t, x0 + c k) (the FMU keeps the stage's states)."""
+        np.multiply(k, c, out=self.xt)
+        self.xt += self.x0
+        self._time(t)
+        self.m.set_x(self.pxt, self.m.nx)
+        self.m.get_dx(self.pk[out], self.m.nx)
 
     def _step(self, t: float, dt: float) -> None:
-        """x := one step of length dt from x0 at t (the FMU is left at t + dt with x)."""
-        m, x0, k = self.m, self.x0, self.k
+        """x := one step of length dt from x0 at t; the FMU is left at t + dt with x."""
+        m, k = self.m, self.k
         if m.nx:
-            self.xt[:] = x0
-            self._deriv(t, self.xt, self.pxt, self.pk[0])
+            if not self.k1_valid:
+                if not self.fmu_has_x0:
+                    m.set_x(self.px0, m.nx)
+                    self.fmu_has_x0 = True
+                self._time(t)
+                m.get_dx(self.pk[0], m.nx)
+                self.k1_valid = True
             if self.method == "euler":
-                self.x[:] = x0 + dt * k[0]
+                np.multiply(k[0], dt, out=self.x)
             else:
-                self.xt[:] = x0 + 0.5 * dt * k[0]
-                self._deriv(t + 0.5 * dt, self.xt, self.pxt, self.pk[1])
-                self.xt[:] = x0 + 0.5 * dt * k[1]
-                self._deriv(t + 0.5 * dt, self.xt, self.pxt, self.pk[2])
-                self.xt[:] = x0 + dt * k[2]
-                self._deriv(t + dt, self.xt, self.pxt, self.pk[3])
-                self.x[:] = x0 + dt / 6.0 * (k[0] + 2.0 * k[1] + 2.0 * k[2] + k[3])
-        m.set_time(t + dt)
-        if m.nx:
+                self._stage(t + 0.5 * dt, 0.5 * dt, k[0], 1)
+                self._stage(t + 0.5 * dt, 0.5 * dt, k[1], 2)
+                self._stage(t + dt, dt, k[2], 3)
+                np.add(k[1], k[2], out=self.tmp)
+                self.tmp *= 2.0
+                self.tmp += k[0]
+                self.tmp += k[3]
+                np.multiply(self.tmp, dt / 6.0, out=self.x)
+            self.x += self.x0
             m.set_x(self.px, m.nx)
+            self.fmu_has_x0 = False
+        self._time(t + dt)
         if m.nz:
             m.get_z(self.pz, m.nz)
+
+    def _accept(self) -> None:
+        """The step just taken is the new start: x0 := x (which the FMU holds)."""
+        self.x0[:] = self.x
+        self.fmu_has_x0 = self.m.nx > 0
+        self.k1_valid = False
+        self.z0[:] = self.z
 
     def advance(self, t: float, t_stop: float) -> StepEnd:
         """One internal step from ``t`` to ``t_stop``, or to just past the first state event inside it."""
         m = self.m
-        if m.nx:
-            m.get_x(self.px, m.nx)
-            self.x0[:] = self.x
+        if not self.synced:
+            if m.nx:
+                m.get_x(self.px0, m.nx)
+            self.synced = self.fmu_has_x0 = True
         dt = t_stop - t
         self._step(t, dt)
         if not (m.nz and _crossed(self.z0, self.z)):
-            self.z0[:] = self.z
+            self._accept()
             return StepEnd(t_stop, False)
         lo, hi = 0.0, 1.0
         tol = 1e-12 * max(1.0, abs(t)) / dt
@@ -197,7 +230,7 @@ class FixedStepIntegrator:
             else:
                 lo = mid
         self._step(t, hi * dt)  # the FMU is left just past the crossing
-        self.z0[:] = self.z
+        self._accept()
         return StepEnd(t + hi * dt, True)
 
     def close(self) -> None:
