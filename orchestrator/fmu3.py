@@ -231,11 +231,14 @@ class Fmu3CoSimulation(Fmi3Participant):
             raise FmuError(f"{self.name} ({self.path.name}): the FMU asked to terminate the simulation at "
                            f"t = {t + h:.6g} s")
 
-    def reset(self) -> None:
-        """fmi3Reset: back to just instantiated (parameters at their start values); initialise next."""
+    def reset(self, start_time: float | None = None, stop_time: float | None = None) -> None:
+        """fmi3Reset: back to just instantiated (parameters at their start values; the experiment the same
+        unless times are given); initialise next."""
         self._call("fmi3Reset", self.slave.reset)
         self.initialised = False
         self.log.clear()
+        if start_time is not None:
+            self._experiment = (start_time, stop_time)
 
 
 class Fmu3ModelExchange(ModelExchangeParticipant, Fmi3Participant):
@@ -275,12 +278,16 @@ class Fmu3ModelExchange(ModelExchangeParticipant, Fmi3Participant):
         self._call("fmi3ExitInitializationMode", self.slave.exitInitializationMode)
         self._after_exit_initialization()
 
-    def reset(self) -> None:
-        """fmi3Reset: back to just instantiated (parameters at their start values); initialise next."""
+    def reset(self, start_time: float | None = None, stop_time: float | None = None) -> None:
+        """fmi3Reset: back to just instantiated (parameters at their start values; the experiment the same
+        unless times are given); initialise next."""
         self._discard_integrator()
         self._call("fmi3Reset", self.slave.reset)
         self.initialised = False
         self.log.clear()
+        if start_time is not None:
+            self._experiment = (start_time, stop_time)
+            self._t_start = start_time
         self._time, self._next_event, self._inputs_changed = self._t_start, None, False
 
     # -- the FMI 3.0 primitives -------------------------------------------------------

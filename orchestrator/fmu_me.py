@@ -332,12 +332,16 @@ class Fmu2ModelExchange(ModelExchangeParticipant, Fmi2Participant):
         self._call("fmi2ExitInitializationMode", self.slave.exitInitializationMode)
         self._after_exit_initialization()
 
-    def reset(self) -> None:
-        """fmi2Reset and the same experiment again (parameters back to their start values); initialise next."""
+    def reset(self, start_time: float | None = None, stop_time: float | None = None) -> None:
+        """fmi2Reset and the experiment again (the same one unless times are given; parameters back to
+        their start values); initialise next."""
         self._discard_integrator()
         self._call("fmi2Reset", self.slave.reset)
         self.initialised = False
         self.log.clear()
+        if start_time is not None:
+            self._experiment = (start_time, stop_time)
+            self._t_start = start_time
         self._time, self._next_event, self._inputs_changed = self._t_start, None, False
         self._setup_experiment()
 

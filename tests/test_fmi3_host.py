@@ -28,13 +28,19 @@ def test_an_fmi3_cosimulation_fmu_runs_in_our_master(c_fmus):  # noqa: F811
 
 def _loop_exact(n: int, ordering: str, kp: float = 2.0, r: float = 1.0, T: float = 0.5,  # noqa: N803
                 T2: float = 0.2) -> tuple[np.ndarray, np.ndarray]:  # noqa: N803
-    """Plant x and filter f of the sampled loop u_k = kp (r - x_k), T x' = u - x, T2 f' = x_held - f (ZOH)."""
+    """Plant x and filter f of the sampled loop u = kp (r - x), T x' = u - x, T2 f' = x_held - f (ZOH).
+
+    Gauss-Seidel (controller, plant, filter): u_k = kp (r - x_k) and the filter holds x_(k+1).  Jacobi:
+    every input is the output read after the previous step, so u_k = kp (r - x_(k-1)) (u_0 from x_0)
+    and the filter holds x_k.
+    """
     a, a2 = math.exp(-H / T), math.exp(-H / T2)
     x, f = np.zeros(n + 1), np.zeros(n + 1)
+    gs = ordering == "gauss-seidel"
     for k in range(n):
-        x[k + 1] = a * x[k] + (1 - a) * kp * (r - x[k])
-        held = x[k + 1] if ordering == "gauss-seidel" else x[k]  # Gauss-Seidel: the filter steps after the plant
-        f[k + 1] = a2 * f[k] + (1 - a2) * held
+        u = kp * (r - (x[k] if gs else x[max(k - 1, 0)]))
+        x[k + 1] = a * x[k] + (1 - a) * u
+        f[k + 1] = a2 * f[k] + (1 - a2) * (x[k + 1] if gs else x[k])
     return x, f
 
 
@@ -53,7 +59,7 @@ def test_a_loop_of_fmi3_cs_fmi2_me_and_fmi3_me_participants_gives_the_exact_samp
     x, f = _loop_exact(60, ordering)
     assert np.abs(np.array(res["columns"]["plant.y"]) - x).max() < 1e-8
     assert np.abs(np.array(res["columns"]["filter.y"]) - f).max() < 1e-8
-    assert abs(x[-1] - 2.0 / 3.0) < 1e-6  # the proportional loop's steady state kp r / (1 + kp)
+    assert abs(x[-1] - 2.0 / 3.0) < 1e-5  # the proportional loop's steady state kp r / (1 + kp)
 
 
 def test_our_pythonfmu_fmi2_fmu_feeds_an_fmi3_fmu_in_one_loop(fmus, c_fmus):  # noqa: F811

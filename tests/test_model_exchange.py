@@ -79,8 +79,9 @@ SOLVERS = {  # solver -> stated tolerance on event times [s] and on the states
 def test_the_ball_bounces_at_the_analytic_times_and_heights(c_fmus, fmi, solver):
     options, tol_t, tol_h = SOLVERS[solver]
     res = probe("me_probe", "loop", {"components": {"ball": me_fmu(c_fmus, "ball", fmi)}, "t_final": 2.5,
-                                     "h": 0.05, "solver": options})
+                                     "h": 0.05, "solver": options, "runs": 2})
     assert res["complete"], res["error"]
+    assert res["runs_equal"]  # a second run of the same CoSimulation (reset in between) repeats the first
     assert res["kinds"]["ball"]["class"] == ("Fmu2ModelExchange" if fmi == 2 else "Fmu3ModelExchange")
     assert res["kinds"]["ball"]["integration"]["solver"] == solver
     t, col = np.array(res["time"]), {k: np.array(v) for k, v in res["columns"].items()}

@@ -21,21 +21,24 @@ def _solver(solver: dict | None) -> SolverOptions | None:
 
 def loop(components: dict, t_final: float, h: float, parameters: dict | None = None,
          connections: list | None = None, solver: dict | None = None, ordering: str = "gauss-seidel",
-         record: dict | None = None) -> dict:
-    """Run ``components`` through CoSimulation; every recorded column, and what each participant is."""
+         record: dict | None = None, runs: int = 1) -> dict:
+    """Run ``components`` through CoSimulation (``runs`` times, the same object: reset between runs);
+    every recorded column of the last run, whether all runs gave the same, and what each participant is."""
     conns = [Connection(*c) for c in connections] if connections is not None else None
     try:
         cosim = CoSimulation(components, connections=conns, parameters=parameters, solver=_solver(solver))
     except IqvError as exc:
         return {"error": str(exc)}
     try:
-        res = cosim.run(t_final, h, ordering=ordering, record=record)
+        results = [cosim.run(t_final, h, ordering=ordering, record=record) for _ in range(runs)]
         kinds = {n: {"class": type(f).__name__, "integration": f.integration} for n, f in cosim.fmus.items()}
     finally:
         cosim.close()
+    res = results[-1]
+    same = all(r.values.shape == res.values.shape and (r.values == res.values).all() for r in results)
     return {"error": res.error, "complete": res.complete, "time": res.time.tolist(), "kinds": kinds,
             "unconnected": res.unconnected, "connections": [str(c) for c in res.connections],
-            "columns": {c: res[c].tolist() for c in res.columns}}
+            "columns": {c: res[c].tolist() for c in res.columns}, "runs_equal": same}
 
 
 def state_roundtrip(fmu: str, outputs: list[str], split: int, n: int, h: float, solver: dict | None = None,
