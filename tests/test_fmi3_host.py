@@ -90,3 +90,19 @@ def test_fmi3_cosimulation_state_save_restore_and_reset(c_fmus):  # noqa: F811
     t = np.arange(5, 21) * 0.1
     assert np.abs(np.array(res["a"])[:, 0] - lag_exact(t)).max() < 1e-9
     assert res["after_reset"] == [0.0, 0.0]
+
+
+def test_our_fmi3_plant_as_model_exchange_under_our_rk4_equals_the_fmi2_plant_in_the_paper_loop(fmus):
+    # The FMI 2.0 plant integrates each step with 10 RK4 substeps of its own; the FMI 3.0 plant's Model
+    # Exchange interface under our RK4 with 10 substeps and the inputs held must give the same run.
+    res = probe("me_probe", "scenario_plants", {"plants": ["cranger.fmu", "fmi3/cranger.fmu", "fmi3/cranger.fmu"],
+                                                "solvers": [None, None, {"method": "rk4", "substeps": 10}],
+                                                "t_final": 20.0})
+    cs2, cs3, me3 = res["0"], res["1"], res["2"]
+    assert [r["class"] for r in (cs2, cs3, me3)] == ["Fmu", "Fmu3CoSimulation", "Fmu3ModelExchange"]
+    for r in (cs2, cs3, me3):
+        assert r["complete"], r["error"]
+    for v, ref in cs2["states"].items():
+        ref = np.array(ref)
+        assert np.abs(np.array(cs3["states"][v]) - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max()), v
+        assert np.abs(np.array(me3["states"][v]) - ref).max() <= 1e-10 * max(1.0, np.abs(ref).max()), v

@@ -41,6 +41,26 @@ def loop(components: dict, t_final: float, h: float, parameters: dict | None = N
             "columns": {c: res[c].tolist() for c in res.columns}, "runs_equal": same}
 
 
+def scenario_plants(plants: list[str], solvers: list[dict | None], t_final: float) -> dict:
+    """The paper's default scenario with each plant (and solver for a Model Exchange one): plant states."""
+    from orchestrator.plan import ROLES, plan_scenario
+    from orchestrator.scenario import Scenario
+
+    out = {}
+    for i, (plant, solver) in enumerate(zip(plants, solvers, strict=True)):
+        p = plan_scenario(Scenario(plant=plant))
+        cosim = CoSimulation({r: p.paths[r] for r in ROLES}, parameters=p.parameters, plant="plant",
+                             aliases=p.aliases, descriptions=p.descriptions, solver=_solver(solver))
+        try:
+            res = cosim.run(t_final, 0.05)
+            kind = type(cosim.fmus["plant"]).__name__
+        finally:
+            cosim.close()
+        out[str(i)] = {"class": kind, "complete": res.complete, "error": res.error,
+                       "states": {v: res[f"plant.{v}"].tolist() for v in ("x", "y", "psi", "u", "v", "r")}}
+    return out
+
+
 def state_roundtrip(fmu: str, outputs: list[str], split: int, n: int, h: float, solver: dict | None = None,
                     interface: str = "auto") -> dict:
     """Step to ``split``, save (and serialize) the state, then run on three times from it: A, B (set_state), C."""
