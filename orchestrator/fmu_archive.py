@@ -38,7 +38,8 @@ from lxml import etree
 
 from .errors import FmuError
 
-__all__ = ["DEFAULT_LIMITS", "ArchiveLimits", "FmuArchive", "check_identifier", "parse_description"]
+__all__ = ["DEFAULT_LIMITS", "ArchiveLimits", "FmuArchive", "check_identifier", "parse_description",
+           "parse_untrusted_xml"]
 
 MIB = 2**20
 _ENV = {"max_description_bytes": "IQV_FMU_MAX_DESCRIPTION_MB", "max_extracted_bytes": "IQV_FMU_MAX_EXTRACTED_MB",
@@ -232,17 +233,26 @@ def _parser() -> etree.XMLParser:
                            attribute_defaults=False, huge_tree=False, remove_pis=True)
 
 
-def parse_description(path: Path | str, data: bytes) -> Any:
-    """Parse ``modelDescription.xml`` safely; returns the root element. A DOCTYPE is refused outright."""
-    refused = FmuError(f"{path}: modelDescription.xml declares a DTD (<!DOCTYPE ...>); DTDs and entities "
-                       "are not allowed in an FMU's description, refused")
+def parse_untrusted_xml(path: Path | str, data: bytes, what: str) -> Any:
+    """Parse XML from somebody else (``what`` names it in messages); returns the root element.
+
+    Entity expansion off, no network, no DTD loading, no processing instructions, no huge trees; a
+    document that declares a DTD at all is refused with one :class:`FmuError` line.
+    """
+    refused = FmuError(f"{path}: {what} declares a DTD (<!DOCTYPE ...>); DTDs and entities are not allowed, "
+                       "refused")
     try:
         root = etree.fromstring(data, parser=_parser())
     except etree.XMLSyntaxError as exc:
         if b"<!DOCTYPE" in data:  # e.g. an attribute that names an external entity: lxml stops there
             raise refused from None
-        raise FmuError(f"{path}: unreadable modelDescription.xml ({_first_line(exc)})") from None
+        raise FmuError(f"{path}: unreadable {what} ({_first_line(exc)})") from None
     info = root.getroottree().docinfo
     if info.doctype or info.internalDTD is not None or info.externalDTD is not None:
         raise refused
     return root
+
+
+def parse_description(path: Path | str, data: bytes) -> Any:
+    """Parse ``modelDescription.xml`` safely (:func:`parse_untrusted_xml`); returns the root element."""
+    return parse_untrusted_xml(path, data, "modelDescription.xml")
