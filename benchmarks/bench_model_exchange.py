@@ -2,7 +2,7 @@
 
 The loop: a proportional controller (native FMI 3.0 CS) and the first-order lag of tests/assets (native
 FMI 2.0), the lag run as co-simulation (its own RK4, 10 substeps), as Model Exchange with our RK4 (10
-substeps) and with CVode (rtol 1e-6).  The controller changes the lag's input every step, so every
+substeps) and with CVode (the default, rtol 1e-8).  The controller changes the lag's input every step, so every
 Model Exchange step starts with an input event and a solver restart.  Rounds are interleaved.
 
 Run: .venv/bin/python benchmarks/bench_model_exchange.py [--repeats 5] [--steps 4000]

@@ -177,7 +177,7 @@ def open_fmu(path: str | Path, name: str | None = None, echo: Callable[[str], No
     path, name, echo, description
         As for :class:`Fmu`.
     solver : SolverOptions, optional
-        How a Model Exchange participant is integrated (default: CVode, rtol 1e-6).
+        How a Model Exchange participant is integrated (default: CVode, rtol 1e-8).
     interface : {"auto", "CoSimulation", "ModelExchange"}
         ``auto``: Model Exchange when the FMU has only that interface, or has both and ``solver`` is
         given (so that a solver option is never silently ignored); co-simulation otherwise.

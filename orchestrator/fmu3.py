@@ -249,7 +249,7 @@ class Fmu3ModelExchange(ModelExchangeParticipant, Fmi3Participant):
     path, name, echo, description, limits
         As for :class:`orchestrator.fmu.Fmu`.
     solver : SolverOptions, optional
-        The integrator (default: CVode with rtol 1e-6; :mod:`orchestrator.fmu_solvers`).
+        The integrator (default: CVode with rtol 1e-8; :mod:`orchestrator.fmu_solvers`).
     """
 
     def __init__(self, path: str | Path, name: str | None = None, echo: Callable[[str], None] | None = None,

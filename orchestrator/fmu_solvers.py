@@ -9,8 +9,12 @@ for every stretch between two events or communication points, as FMPy's own ``si
     SUNDIALS CVODE (BDF, dense direct linear solver) as shipped with FMPy (``fmpy.sundials``), with
     its root finding on the event indicators and a stop time at every target, so that the model is
     never evaluated past a communication point or a time event.  Relative tolerance ``rtol``
-    (default 1e-6); absolute tolerance per state ``atol * nominal`` (default ``atol = rtol``: the rule
-    of FMPy's ``simulate_fmu``; nominal = 1 unless the FMU declares one).
+    (default 1e-8); absolute tolerance per state ``atol * nominal`` (default ``atol = rtol``: the rule
+    of FMPy's ``simulate_fmu``; nominal = 1 unless the FMU declares one).  Why 1e-8 and not FMPy's
+    1e-5: in a sampled loop every step starts with new inputs, so CVODE restarts every step, and in
+    the paper's closed loop (C-Ranger, BS-IQV, 80 s) the native plant's states stayed within
+    2.2e-3 of the co-simulation plant at rtol 1e-6, 1.6e-5 at 1e-8 and 2.5e-7 at 1e-10, for about
+    2.5 times the stepping time of 1e-6 at 1e-8.
 ``rk4``, ``euler``
     Fixed steps: each communication step h is cut into ``substeps`` equal internal steps
     (default 10, dt = h / 10), and a time event shortens the internal step that contains it.  A sign
@@ -36,7 +40,7 @@ from .errors import FmuError, ScenarioError
 __all__ = ["METHODS", "ModelAccess", "SolverOptions", "StepEnd", "make_integrator"]
 
 METHODS = ("cvode", "rk4", "euler")
-DEFAULT_RTOL = 1e-6
+DEFAULT_RTOL = 1e-8
 DEFAULT_SUBSTEPS = 10
 #: CVODE's internal steps allowed for one target (one communication step or the stretch to an event)
 CVODE_MAX_STEPS = 20_000
@@ -54,7 +58,7 @@ class SolverOptions:
     ----------
     method : {"cvode", "rk4", "euler"}
     rtol, atol : float, optional
-        CVODE's tolerances (default 1e-6 and ``rtol``); refused with a fixed-step method.
+        CVODE's tolerances (default 1e-8 and ``rtol``); refused with a fixed-step method.
     substeps : int, optional
         Internal steps per communication step of ``rk4`` and ``euler`` (default 10); refused with cvode.
     """

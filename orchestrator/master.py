@@ -209,7 +209,7 @@ class CoSimulation:
         Descriptions already read (the scenario layer reads each FMU's once per run).
     solver : SolverOptions, optional
         How Model Exchange participants are integrated (:mod:`orchestrator.fmu_solvers`; default
-        CVode, rtol 1e-6).  Given, it also makes an FMU with both interfaces run as Model Exchange
+        CVode, rtol 1e-8).  Given, it also makes an FMU with both interfaces run as Model Exchange
         (:func:`orchestrator.fmu.open_fmu`).
     limits : ArchiveLimits, optional
         Size limits for reading and extracting the FMU files (default: from the environment).

@@ -183,7 +183,7 @@ def test_solver_options_are_checked_with_one_line_each():
         with pytest.raises(ScenarioError, match=words.replace("(", r"\(")) as exc:
             SolverOptions(**kwargs)
         assert len(str(exc.value).splitlines()) == 1
-    assert SolverOptions().settings() == {"solver": "cvode", "rtol": 1e-6, "atol": 1e-6}
+    assert SolverOptions().settings() == {"solver": "cvode", "rtol": 1e-8, "atol": 1e-8}
     assert SolverOptions("rk4").settings() == {"solver": "rk4", "substeps": 10}
 
 
