@@ -234,3 +234,19 @@ def test_fmi1_and_no_binary_for_this_platform_are_refused_with_one_line(c_fmus, 
                         (nobin, "no linux64 binary binaries/linux64/ball2.so (platforms in the FMU: darwin64)")):
         res = probe("me_probe", "loop", {"components": {"x": str(path)}, "t_final": 1.0, "h": 0.1})
         assert words in res["error"] and len(res["error"].splitlines()) == 1, res["error"]
+
+
+def test_our_native_plant_as_model_exchange_follows_the_cs_plant_in_the_paper_loop(fmus):
+    # cranger_me.fmu (native C, FMI 2.0 ME + CS) run through its Model Exchange interface: under our RK4
+    # (10 substeps, the co-simulation plant's own scheme) it repeats the PythonFMU plant's run; under
+    # CVode at the default rtol (1e-8) it stays within 1e-4 (measured: 1.6e-5 m over the 80 s).
+    res = probe("me_probe", "scenario_plants", {"plants": ["cranger.fmu", "cranger_me.fmu", "cranger_me.fmu"],
+                                                "solvers": [None, {"method": "rk4"}, {}], "t_final": 80.0})
+    cs, rk4, cvode = res["0"], res["1"], res["2"]
+    assert [r["class"] for r in (cs, rk4, cvode)] == ["Fmu", "Fmu2ModelExchange", "Fmu2ModelExchange"]
+    for r in (cs, rk4, cvode):
+        assert r["complete"], r["error"]
+    for v, ref in cs["states"].items():
+        ref = np.array(ref)
+        assert np.abs(np.array(rk4["states"][v]) - ref).max() <= 1e-10 * max(1.0, np.abs(ref).max()), v
+        assert np.abs(np.array(cvode["states"][v]) - ref).max() <= 1e-4 * max(1.0, np.abs(ref).max()), v
