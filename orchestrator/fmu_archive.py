@@ -230,7 +230,7 @@ def _first_line(exc: BaseException) -> str:
 def _parser() -> etree.XMLParser:
     # Every protection spelled out instead of trusting the library's defaults.
     return etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False, dtd_validation=False,
-                           attribute_defaults=False, huge_tree=False, remove_pis=True)
+                           attribute_defaults=False, huge_tree=False, remove_pis=True, remove_comments=True)
 
 
 def parse_untrusted_xml(path: Path | str, data: bytes, what: str) -> Any:
