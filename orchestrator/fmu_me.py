@@ -10,8 +10,10 @@ hold), the way FMPy's ``simulate_fmu`` runs a Model Exchange FMU:
 2. integrate towards the next stop, which is the end of the step, the next time event the FMU
    announced, or (fixed-step solvers) the next internal grid point (:mod:`orchestrator.fmu_solvers`);
    a sign change of an event indicator stops the integration at the located crossing;
-3. after every integrator step ``completedIntegratorStep`` when the FMU needs it; a time event, a
-   state event or a step event asked for by the FMU triggers an event iteration and a restart;
+3. after every integrator step ``completedIntegratorStep`` when the FMU needs it (a fixed-step
+   solver's internal step; for CVode, as in FMPy, each call that reaches a stop, not each of CVODE's
+   internal steps); a time event, a state event or a step event asked for by the FMU there triggers
+   an event iteration and a restart;
 4. repeat until t + h; the outputs read next are those at t + h (after any event at t + h).
 
 A request to terminate, an event iteration that does not settle in :data:`MAX_EVENT_ITERATIONS`,

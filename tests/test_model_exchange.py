@@ -32,6 +32,8 @@ def c_fmus(tmp_path_factory) -> Path:
             build_test_fmu(model, fmi, (ME,), out)
             build_test_fmu(model, fmi, (CS,), out)
             build_test_fmu(model, fmi, (ME, CS), out)
+    for fmi in (2, 3):
+        build_test_fmu("switch", fmi, (ME,), out)
     return out
 
 
@@ -110,6 +112,23 @@ def test_completed_integrator_step_follows_every_integrator_step_and_only_when_a
         assert res["columns"]["ball.bounces"][-1] == 5
         assert res["columns"]["ball.completed_steps"][-1] == n, method
         assert res["columns"]["lag.completed_steps"][-1] == 0
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+@pytest.mark.parametrize("solver, t_switch", [("rk4", 0.35), ("cvode", 0.4)])
+def test_a_step_event_asked_for_by_completed_integrator_step_is_handled_there(c_fmus, fmi, solver, t_switch):
+    # x = 1 - exp(-t / T) crosses x_switch = 0.5 at T ln 2 = 0.3466 s; the FMU notices it after the first
+    # integrator step that ends later: rk4's grid point 0.35 s (h = 0.1 s, 10 substeps), CVode's 0.4 s
+    # (one CVode call per communication step here); then x decays from there with w = 0.
+    options, _, tol = SOLVERS[solver]
+    res = probe("me_probe", "loop", {"components": {"s": me_fmu(c_fmus, "switch", fmi)}, "t_final": 1.5,
+                                     "h": 0.1, "solver": options})
+    assert res["complete"], res["error"]
+    t, y, ts = (np.array(res["time"]), np.array(res["columns"]["s.y"]), np.array(res["columns"]["s.t_switch"]))
+    assert abs(ts[-1] - t_switch) < 1e-12 and np.all(np.array(res["columns"]["s.w"])[t >= t_switch] == 0.0)
+    x_s = 1.0 - math.exp(-t_switch / 0.5)
+    exact = np.where(t < t_switch, 1.0 - np.exp(-t / 0.5), x_s * np.exp(-(t - t_switch) / 0.5))
+    assert np.abs(y - exact).max() < tol
 
 
 def test_fmpys_own_model_exchange_run_agrees_with_ours(c_fmus):

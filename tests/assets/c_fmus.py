@@ -51,6 +51,20 @@ MODELS: dict[str, dict] = {
         ],
         "indicators": [],
     },
+    "switch": {
+        "description": "T x' = w - x; a step event (from CompletedIntegratorStep) drops w from 1 to 0 at x_switch",
+        "vars": [
+            ("time", 0, "independent", "continuous", None, None, None, "Simulation time"),
+            ("x", 1, "local", "continuous", "exact", 0.0, None, "State"),
+            ("der(x)", 2, "local", "continuous", "calculated", None, "x", "Derivative of x"),
+            ("w", 3, "output", "discrete", "exact", 1.0, None, "Set-point (1, then 0 after the switch)"),
+            ("T", 4, "parameter", "fixed", "exact", 0.5, None, "Time constant"),
+            ("x_switch", 5, "parameter", "fixed", "exact", 0.5, None, "Level at which the set-point drops"),
+            ("t_switch", 6, "output", "discrete", "exact", -1.0, None, "Time of the switch (-1: none yet)"),
+            ("y", 7, "output", "continuous", "calculated", None, None, "Output y = x"),
+        ],
+        "indicators": [],
+    },
     "gain": {
         "description": "Proportional controller u = Kp (r - y)",
         "vars": [
@@ -68,7 +82,7 @@ ME, CS = "ModelExchange", "CoSimulation"
 #: every model gets the wrappers' counter of CompletedIntegratorStep calls (value reference = number of variables)
 COUNTER = ("completed_steps", "local", "discrete", "calculated", None, None, "Calls of CompletedIntegratorStep")
 #: the models whose Model Exchange interface asks for CompletedIntegratorStep (the others say it is not needed)
-NEEDS_COMPLETED_STEP = {"ball"}
+NEEDS_COMPLETED_STEP = {"ball", "switch"}
 
 
 def variables(model: str) -> list:

@@ -246,7 +246,8 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetPrior, 
     Instance *s = (Instance *)c;
     if (s == NULL) return fmi2Error;
     s->m.v[VR_COMPLETED_STEPS] += 1.0;
-    *enterEventMode = fmi2False;
+    model_outputs(&s->m);
+    *enterEventMode = model_step_event(&s->m) ? fmi2True : fmi2False;
     *terminate = fmi2False;
     return fmi2OK;
 }

@@ -388,7 +388,8 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance c, fmi3Boolean noSetPrior, f
     Instance *s = (Instance *)c;
     if (s == NULL) return fmi3Error;
     s->m.v[VR_COMPLETED_STEPS] += 1.0;
-    *enterEventMode = fmi3False;
+    model_outputs(&s->m);
+    *enterEventMode = model_step_event(&s->m) ? fmi3True : fmi3False;
     *terminate = fmi3False;
     return fmi3OK;
 }

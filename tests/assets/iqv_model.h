@@ -27,6 +27,15 @@ typedef struct {
 #define IQV_MODEL_GENERIC_DONE
 #define VR_COMPLETED_STEPS MODEL_NV
 
+#ifndef MODEL_HAS_STEP_EVENT
+/* a model that never asks for Event Mode from CompletedIntegratorStep */
+static int model_step_event(ModelData *m)
+{
+    (void)m;
+    return 0;
+}
+#endif
+
 static void model_init(ModelData *m, double t0)
 {
     memset(m, 0, sizeof(*m));
@@ -100,7 +109,7 @@ static void model_cs_step(ModelData *m, double t, double h)
         if (target >= grid - eps) i++;
         model_outputs(m);
         model_indicators(m, z1);
-        if (model_crossed(z0, z1) || m->next_time <= m->time + eps) {
+        if (model_crossed(z0, z1) || m->next_time <= m->time + eps || model_step_event(m)) {
             model_event(m);
             model_outputs(m);
             model_indicators(m, z0);
