@@ -106,7 +106,7 @@ def load_binary(cls: type, fmu: Path, unzipdir: Path, platform_dir: str, identif
                        instanceName=instance_name, libraryPath=str(library))
     except AttributeError as exc:
         missing = str(exc).rsplit("undefined symbol:", 1)[-1].strip() if "undefined symbol" in str(exc) else str(exc)
-        raise FmuError(f"{fmu}: {rel} does not export {missing}, which FMI needs for {interface}") from None
+        raise FmuError(f"{fmu}: {rel} does not export {missing}, which {interface} needs") from None
     except Exception as exc:  # noqa: BLE001  (FMPy and ctypes raise plain Exception / OSError)
         text = str(exc).splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise FmuError(f"{fmu}: cannot load {rel}: {text.replace(str(library), rel)}") from None
