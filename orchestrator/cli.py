@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -29,6 +30,8 @@ from plant_fmu.vehicles import vehicle_names
 from . import __version__, interrupt
 from .animate import ANIMATION_FORMATS
 from .errors import IqvError, ScenarioError
+from .fmu_archive import ArchiveLimits
+from .fmu_solvers import DEFAULT_RTOL, DEFAULT_SUBSTEPS, METHODS
 from .mapping import number
 from .master import ORDERINGS
 from .plan import ROLES
@@ -39,6 +42,12 @@ from .summary import GLOSSARY, format_summary
 #: the FMU options' defaults (None in the parser, so that a given option can be told from a default)
 DEFAULT_FMUS = {role: getattr(Scenario, role) for role in ("plant", "controller", "reference", "disturbance")}
 #: options that --system does not use: the file says all of it (dest -> option as typed)
+#: size limits for untrusted FMU files (orchestrator.fmu_archive): option, environment variable, what it bounds
+LIMIT_FLAGS = (("--max-description-mb", "IQV_FMU_MAX_DESCRIPTION_MB", "modelDescription.xml is larger, in MiB",
+                ArchiveLimits.max_description_bytes / 2**20),
+               ("--max-extracted-mb", "IQV_FMU_MAX_EXTRACTED_MB", "members would extract to more, in MiB",
+                ArchiveLimits.max_extracted_bytes / 2**20),
+               ("--max-members", "IQV_FMU_MAX_MEMBERS", "archive has more members", ArchiveLimits.max_members))
 NOT_WITH_SYSTEM = {"plant": "--plant", "controller": "--controller", "reference": "--reference",
                    "disturbance": "--disturbance", "write_system": "--write-system", "scenario": "--scenario",
                    "trajectory": "--trajectory", "x0": "--x0", "no_disturbance": "--no-disturbance",
@@ -71,6 +80,8 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--controller", help=f"controller FMU (bsiqv, gismc, adsmc) [{DEFAULT_FMUS['controller']}]")
     g.add_argument("--reference", help=f"reference trajectory FMU [{DEFAULT_FMUS['reference']}]")
     g.add_argument("--disturbance", help=f"disturbance FMU [{DEFAULT_FMUS['disturbance']}]")
+    for flag, env, what, default in LIMIT_FLAGS:
+        g.add_argument(flag, type=float, metavar="N", help=f"refuse an FMU whose {what} (or set {env}) [{default:g}]")
     g.add_argument("--system", type=Path, metavar="FILE",
                    help="run an OspSystemStructure.xml or SystemStructure.ssd as written; of the options below only "
                         "--t-final, --step, --ordering and the output options apply (others are an error)")
@@ -90,6 +101,12 @@ def parser() -> argparse.ArgumentParser:
                    help=f"gain preset vehicle, one of {', '.join(vehicle_names())} "
                         "(default: recognised from the plant's parameters)")
     g.add_argument("--ordering", choices=ORDERINGS, help="master algorithm [gauss-seidel]")
+    g.add_argument("--solver", choices=METHODS,
+                   help="integrate Model Exchange FMUs with this solver (an FMU with both interfaces then runs as "
+                        "ME; default: co-simulation where the FMU has it, else cvode)")
+    g.add_argument("--rtol", type=float, help=f"cvode relative tolerance [{DEFAULT_RTOL:g}]")
+    g.add_argument("--atol", type=float, help="cvode absolute tolerance, times each state's nominal [rtol]")
+    g.add_argument("--substeps", type=int, help=f"rk4/euler internal steps per communication step [{DEFAULT_SUBSTEPS}]")
     g.add_argument("--map", dest="mapping", metavar="FILE",
                    help="mapping of a third-party FMU's variables to ours (component.ours = theirs [factor [offset]])")
     g.add_argument("--alias", action="append", default=[], dest="aliases", metavar="COMP.OURS=THEIRS [F [O]]",
@@ -124,7 +141,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     fields = dict(plant=args.plant, controller=args.controller, reference=args.reference,
                   disturbance=args.disturbance, trajectory=args.trajectory, t_final=args.t_final, h=args.h,
                   model_error=args.model_error, ordering=args.ordering, vehicle=args.vehicle,
-                  mapping=args.mapping)
+                  mapping=args.mapping, solver=args.solver, rtol=args.rtol, atol=args.atol, substeps=args.substeps)
     if args.x0:
         fields["x0"] = _x0(args.x0)
     if args.no_disturbance:
@@ -204,6 +221,13 @@ class Progress:
 def main(argv: list[str] | None = None) -> int:
     """Parse, run, report; SIGINT and SIGTERM end the run at the next step (exit 130 / 143, one line)."""
     args = parser().parse_args(argv)
+    for flag, env, _, _ in LIMIT_FLAGS:  # the limits apply to every FMU read in this process and its children
+        value = getattr(args, flag[2:].replace("-", "_"))
+        if value is not None:
+            if not (math.isfinite(value) and value > 0):
+                print(f"iqv-cosim: error: {flag} must be a positive number, not {value!r}", file=sys.stderr)
+                return 1
+            os.environ[env] = repr(value)
     with interrupt.deferred_signals():
         status = _main(args, argv)
     signum = interrupt.requested()
@@ -233,9 +257,12 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
                 raise ScenarioError(f"--system runs {args.system} as written and does not use {', '.join(ignored)}; "
                                     "put them into the file, or run the scenario without --system")
             out = args.out or Path("runs") / f"{args.system.stem}-{stamp}"
+            solver = Scenario(solver=args.solver, rtol=args.rtol, atol=args.atol,
+                              substeps=args.substeps).solver_options()
             outcome = run_system(args.system, out, t_final=args.t_final, h=args.h,
                                  ordering=args.ordering or "gauss-seidel", plots=plots,
-                                 overwrite=args.overwrite, progress=Progress(not args.quiet), command=command)
+                                 overwrite=args.overwrite, progress=Progress(not args.quiet), command=command,
+                                 solver=solver)
             if not args.quiet:
                 print(f"{args.system}: {outcome.metrics.get('t_end')} s; results in {out}")
                 print(format_summary(outcome.metrics))

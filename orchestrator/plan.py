@@ -72,7 +72,8 @@ class Plan:
     def cosimulation(self, echo: Any = None) -> CoSimulation:
         """The :class:`CoSimulation` of the plan (Gauss-Seidel order controller, plant, sources)."""
         return CoSimulation({r: self.paths[r] for r in ROLES}, parameters=self.parameters, plant="plant",
-                            echo=echo, aliases=self.aliases, descriptions=self.descriptions)
+                            echo=echo, aliases=self.aliases, descriptions=self.descriptions,
+                            solver=self.scenario.solver_options())
 
 
 def _target_name(p: Path, home: Path) -> str | None:

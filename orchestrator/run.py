@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .fmu_solvers import SolverOptions
 from .master import CoSimulation, SimulationResult
 from .metrics import tracking_metrics
 from .outputs import RunFolder, write_outputs
@@ -84,8 +85,10 @@ def run_scenario(sc: Scenario, out_dir: Path | None = None, plots: bool | Figure
 def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | None = None,
                h: float | None = None, ordering: str = "gauss-seidel", plots: bool | FigureOptions = True,
                overwrite: bool = False, progress: Callable[[float, float], None] | None = None,
-               command: list[str] | None = None) -> RunOutcome:
+               command: list[str] | None = None, solver: SolverOptions | None = None) -> RunOutcome:
     """Run an ``OspSystemStructure.xml`` or ``SystemStructure.ssd`` as written (connections, values, step).
+
+    ``solver`` integrates the Model Exchange FMUs among the components (:mod:`orchestrator.fmu_solvers`).
 
     The Gauss-Seidel order puts the controller(s) first, then the plant, then the
     rest, as for a scenario; components are recognised by their variable names.
@@ -95,7 +98,7 @@ def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | N
     spec = read_system(path)
     folder = RunFolder(out_dir, overwrite).claim() if out_dir is not None else None
     try:
-        cosim = CoSimulation(spec.components, spec.connections, spec.parameters)
+        cosim = CoSimulation(spec.components, spec.connections, spec.parameters, solver=solver)
     except BaseException:
         if folder is not None:
             folder.abandon()
@@ -143,7 +146,9 @@ def simulate(cosim: CoSimulation, info: dict[str, Any], t0: float, t_final: floa
     parts = roles(cosim)
     result = cosim.run(t_final, h, t0=t0, ordering=ordering, progress=progress)
     data = plant_view(result, parts)
-    info = dict(info, roles=parts)
+    info = dict(info, roles=parts, participants={
+        n: {"fmi_version": f.description.fmi_version, "interface": f.interface, "integration": f.integration}
+        for n, f in cosim.fmus.items()})
     limits = info["limits"]["tau_u_max"], info["limits"]["tau_r_max"]
     metrics: dict[str, Any] = {"complete": result.complete, "error": result.error,
                                "t_end": float(result.time[-1]) if len(result.time) else None}

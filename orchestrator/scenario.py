@@ -16,6 +16,7 @@ from controller_fmu.reference import FINAL_TIME
 from plant_fmu.initial_state import PAPER_INITIAL_STATE
 
 from .errors import ScenarioError
+from .fmu_solvers import SolverOptions
 
 
 @dataclasses.dataclass
@@ -38,6 +39,10 @@ class Scenario:
     sets: list[str] = dataclasses.field(default_factory=list)
     mapping: str | None = None             # mapping file for third-party FMUs (orchestrator.mapping)
     alias_lines: list[str] = dataclasses.field(default_factory=list)  # more mapping lines
+    solver: str | None = None              # Model Exchange FMUs: cvode (default), rk4, euler
+    rtol: float | None = None              # cvode's relative tolerance (default 1e-8)
+    atol: float | None = None              # cvode's absolute tolerance (default rtol, x each state's nominal)
+    substeps: int | None = None            # rk4/euler internal steps per communication step (default 10)
 
     @property
     def final_time(self) -> float:
@@ -87,5 +92,12 @@ class Scenario:
             v = getattr(self, name)
             if not (isinstance(v, list) and all(isinstance(e, str) for e in v)):
                 raise ScenarioError(f"{where}: {name} must be a list of strings like \"controller.k=1.2\", not {v!r}")
+        self.solver_options()  # raises with one line on a bad combination
+
+    def solver_options(self) -> SolverOptions | None:
+        """How Model Exchange participants are integrated, or None (CVode defaults; CS where possible)."""
+        if self.solver is None and self.rtol is None and self.atol is None and self.substeps is None:
+            return None
+        return SolverOptions(self.solver or "cvode", self.rtol, self.atol, self.substeps)
 
 

@@ -23,8 +23,9 @@ from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree as ET
 
-from .errors import ScenarioError
+from .errors import FmuError, ScenarioError
 from .fmu import describe_fmu, inspect_fmu
+from .fmu_archive import parse_untrusted_xml
 from .master import Connection
 
 OSP_NS = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
@@ -32,6 +33,8 @@ SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 OSPA_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+#: a system-structure file larger than this is refused before it is parsed [bytes]
+MAX_SYSTEM_FILE_BYTES = 16 * 2**20
 #: the one name of every component's parameter set in a written SSD: ecos applies the values of one
 #: named set only (``ecos simulate --parameterSet iqv-cosim``), libcosim applies them all
 PARAMETER_SET = "iqv-cosim"
@@ -237,10 +240,13 @@ def read_system(path: str | Path) -> SystemSpec:
                 break
     if not path.is_file():
         raise ScenarioError(f"{path}: no such system-structure file")
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as exc:
-        raise ScenarioError(f"{path}: not XML ({exc})") from None
+    if path.stat().st_size > MAX_SYSTEM_FILE_BYTES:
+        raise ScenarioError(f"{path}: {path.stat().st_size / 2**20:.1f} MiB is more than the "
+                            f"{MAX_SYSTEM_FILE_BYTES / 2**20:.0f} MiB a system-structure file may have")
+    try:  # untrusted XML: no entities, no DTD, no network (orchestrator.fmu_archive)
+        root = parse_untrusted_xml(path, path.read_bytes(), "system-structure file")
+    except FmuError as exc:
+        raise ScenarioError(str(exc)) from None
     base = path.parent
     kind = _local(root.tag)
     if kind in ("OspSystemStructure", "SystemStructureDescription"):
