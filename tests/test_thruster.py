@@ -107,3 +107,14 @@ def test_our_loop_with_the_thruster_approaches_the_loop_without_it_as_the_lag_go
     assert d["switches_u"] > 0 and d["switches_r"] > 0            # dead-band state events happened in the loop
     assert d["plant_gets_thrust"] == 0.0                          # the plant applies the thruster's output
     assert d["max_dev"] > 0.05 and d["final_error"] < 0.2, d
+
+
+def test_the_thruster_takes_part_as_model_exchange_with_its_switches_located(fmus, thruster):
+    # the same loop with the thruster integrated by our master (CVode, root finding on its dead-band
+    # indicators) and with its closed-form co-simulation step: the same trajectory, the same switch times
+    res = probe("thruster_probe", "me_loop_vs_cs_loop", {"thruster": str(thruster)})
+    assert res["interfaces"] == ["CoSimulation", "ModelExchange"]
+    assert res["switch_times_cs"] and len(res["switch_times_me"]) == len(res["switch_times_cs"])
+    assert max(abs(a - b) for a, b in zip(res["switch_times_me"], res["switch_times_cs"])) < 1e-6
+    for col, diff in res["max_diff"].items():
+        assert diff < 1e-5, (col, diff)

@@ -15,6 +15,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from orchestrator.fmu_solvers import SolverOptions
 from orchestrator.master import Connection, CoSimulation
 from orchestrator.plan import ROLES, build_cosimulation
 from orchestrator.scenario import Scenario
@@ -39,8 +40,12 @@ def thruster_connections(connections: list[Connection]) -> list[Connection]:
 
 def thruster_cosimulation(sc: Scenario, thruster: str | Path,
                           thruster_parameters: Mapping[str, float] | None = None,
-                          ) -> tuple[CoSimulation, dict[str, Any]]:
-    """The scenario's :class:`CoSimulation` with the thruster FMU inserted (see the module docstring)."""
+                          solver: SolverOptions | None = None) -> tuple[CoSimulation, dict[str, Any]]:
+    """The scenario's :class:`CoSimulation` with the thruster FMU inserted (see the module docstring).
+
+    With ``solver`` the thruster (which has both interfaces) takes part as a Model Exchange FMU that
+    our master integrates, locating its dead-band switches as state events; without, as co-simulation.
+    """
     base, info = build_cosimulation(sc)
     try:
         connections = thruster_connections(list(base.connections))
@@ -52,5 +57,5 @@ def thruster_cosimulation(sc: Scenario, thruster: str | Path,
                   "reference": paths["reference"], "disturbance": paths["disturbance"]}
     if thruster_parameters:
         parameters["thruster"] = dict(thruster_parameters)
-    cosim = CoSimulation(components, connections, parameters, plant="plant", aliases=info["aliases"])
+    cosim = CoSimulation(components, connections, parameters, plant="plant", aliases=info["aliases"], solver=solver)
     return cosim, info

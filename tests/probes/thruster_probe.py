@@ -93,6 +93,33 @@ def loop_with_thruster(thruster: str, lags: list, t_final: float = 80.0, plant: 
     return out
 
 
+def me_loop_vs_cs_loop(thruster: str, t_final: float = 40.0, rtol: float = 1e-10) -> dict:
+    """The loop with the thruster's default parameters, the thruster once as co-simulation (its closed-form
+    step) and once as Model Exchange under our master's CVode: the largest differences and the switches."""
+    from interop.thruster.loop import thruster_cosimulation
+    from orchestrator.fmu_solvers import SolverOptions
+    from orchestrator.scenario import Scenario
+
+    sc = Scenario(t_final=t_final)
+    runs = {}
+    for label, solver in (("cs", None), ("me", SolverOptions("cvode", rtol))):
+        cosim, _ = thruster_cosimulation(sc, thruster, solver=solver)
+        interface = cosim.fmus["thruster"].interface
+        record = {n: [v for v in f.names("output") if f.variable(v).type == "Real"] for n, f in cosim.fmus.items()}
+        try:
+            r = cosim.run(t_final, sc.h, record=record)
+        finally:
+            cosim.close()
+        assert r.complete, r.error
+        runs[label] = (r, interface)
+    (cs, cs_if), (me, me_if) = runs["cs"], runs["me"]
+    cols = ["plant.x", "plant.y", "plant.psi", "thruster.tau_u", "thruster.tau_r"]
+    return {"interfaces": [cs_if, me_if],
+            "max_diff": {c: float(np.abs(me[c] - cs[c]).max()) for c in cols},
+            "switch_times_cs": sorted(set(cs["thruster.t_switch_u"].tolist()) - {-1.0}),
+            "switch_times_me": sorted(set(me["thruster.t_switch_u"].tolist()) - {-1.0})}
+
+
 if __name__ == "__main__":
     from orchestrator.fmu import exit_process
 
