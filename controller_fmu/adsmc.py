@@ -90,8 +90,8 @@ cannot see f_d (15 N forward) and leaves a steady velocity error ~ f/(m c) (C-Ra
 RMS ~ 1.6-2 m instead of the paper's 0.20 m).  With 0 and a plant equal to the design model
 the reaching law holds exactly (up to the sampling).
 
-Gains (paper §7.1; presets in ``controller_fmu/data/paper_results.json``, "adsmc")
------------------------------------------------------------------------------------
+Gains (paper §7.1; presets in ``controller_fmu/data/gains.json``, "adsmc")
+---------------------------------------------------------------------------
 k1        along-track gain of u_d on x_e [1/s]
 k2        lateral gain: q = k2 y_e + v, the approach speed per metre of lateral error [1/s]
 k3        heading-error gain of r_d [1/s]
@@ -107,40 +107,244 @@ numbers (a switching authority of one full-scale command per second).  The filte
 follow the measured velocities and stay bounded with them.  ``antiwindup`` = 0 integrates
 freely (the command is still saturated).
 
-Sampling: common.py interface -- command from the sample at t_k (the integrated-control
+Sampling: the contract of controller_fmu/contract.py -- command from the sample at t_k (the integrated-control
 state tau(t_k)), all states advanced by explicit Euler over h, h = 0 leaves them unchanged.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
-from .common import body_errors, check_setup, wrap_angle
+from .common import reference_kinematics, tracking_errors, wrap_angle
+from .contract import LawBase
 
 try:  # inside an FMU the packages are siblings under a private root package
-    from ..plant_fmu.model import saturate
+    from ..plant_fmu.compiled import jit
+    from ..plant_fmu.kernels import saturate
 except ImportError:  # installed as top-level packages
-    from plant_fmu.model import saturate
+    from plant_fmu.compiled import jit
+    from plant_fmu.kernels import saturate
 
-#: u_r^2 below this is a standstill reference (zero-speed guard) [m^2/s^2]
-SPEED2_EPS = 1e-12
+
+class Constants(NamedTuple):
+    """Everything the kernels need that is fixed at construction."""
+
+    k1: float               #: gains (module docstring)
+    k2: float
+    k3: float
+    c1: float
+    c2: float
+    ks1: float
+    ks2: float
+    ws1: float
+    ws2: float
+    m11: float              #: diagonal design model of the nominal vehicle
+    m22: float
+    m33: float
+    X_u: float
+    X_uu: float
+    X_ru: float
+    Y_v: float
+    Y_vv: float
+    Y_rv: float
+    N_r: float
+    N_vr: float
+    N_rr: float
+    N_ur: float
+    Tf: float               #: dirty-derivative time constant [s] (0: design-model accelerations)
+    approach: bool          #: guidance = 1
+    use_sgn: bool           #: switching = 1
+    antiwindup: bool        #: antiwindup = 1
+    tau_u_max: float        #: nominal thrust limits
+    tau_r_max: float
+    w1_max: float           #: bounds of w_hat with anti-windup: tau_u_max/m11, tau_r_max/m33
+    w2_max: float
+
+
+class Terms(NamedTuple):
+    """The intermediate quantities of one evaluation (:func:`evaluate`)."""
+
+    x_e: float
+    y_e: float
+    psi_e: float
+    u_r: float
+    r_r: float
+    x_e_dot: float
+    y_e_dot: float
+    psi_e_dot: float
+    a_u: float              #: accelerations used (filtered measurement or design model)
+    a_v: float
+    a_r: float
+    F_u: float              #: design-model forces
+    F_v: float
+    F_r: float
+    alpha: float            #: approach angle and derivatives (0 with guidance = 0)
+    alpha_dot: float
+    alpha_ddot: float
+    u_d: float              #: virtual velocities and derivatives
+    r_d: float
+    u_d_dot: float
+    r_d_dot: float
+    u_d_ddot: float
+    r_d_ddot: float
+    u_e: float
+    r_e: float
+    u_e_dot: float
+    r_e_dot: float
+    sigma1: float           #: dynamic sliding functions (monitors S1, S2)
+    sigma2: float
+    F_u_dot: float
+    F_r_dot: float
+    tau_u_dot: float        #: the control derivative (reaching law)
+    tau_r_dot: float
+    tau_u: float            #: the commands: the integrated control at t_k, saturated
+    tau_r: float
+
 
 #: Names (in order) of the intermediate quantities returned by :meth:`Law.terms`.
-TERM_NAMES = (
-    "x_e", "y_e", "psi_e", "u_r", "r_r", "x_e_dot", "y_e_dot", "psi_e_dot", "a_u", "a_v", "a_r",
-    "F_u", "F_v", "F_r", "alpha", "alpha_dot", "alpha_ddot",
-    "u_d", "r_d", "u_d_dot", "r_d_dot", "u_d_ddot", "r_d_ddot", "u_e", "r_e", "u_e_dot", "r_e_dot",
-    "sigma1", "sigma2", "F_u_dot", "F_r_dot", "tau_u_dot", "tau_r_dot", "tau_u", "tau_r",
-)
+TERM_NAMES = Terms._fields
 
 
+@jit
 def _sgn(x: float) -> float:
     return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
-class Law:
+@jit
+def evaluate(c: Any, meas: tuple[float, ...], ref: tuple[float, ...], state: tuple[float, ...]) -> Terms:
+    """The law on one sample (``c``: the numbers of :class:`Constants`)."""
+    (k1, k2, k3, c1, c2, ks1, ks2, ws1, ws2, m11, m22, m33,
+     X_u, X_uu, X_ru, Y_v, Y_vv, Y_rv, N_r, N_vr, N_rr, N_ur,
+     Tf, approach, use_sgn, antiwindup, tau_u_max, tau_r_max, w1_max, w2_max) = c
+    x, y, psi, u, v, r = meas
+    x_d, y_d, xd_dot, yd_dot, xd_ddot, yd_ddot = ref
+    tau_u, tau_r, w1_hat, w2_hat, z_u, z_v, z_r, latched = state
+
+    # reference speed, heading, yaw rate and derivatives (jerk-free; zero-speed guard), tracking errors
+    rk = reference_kinematics(psi, xd_dot, yd_dot, xd_ddot, yd_ddot)
+    moving = rk.moving
+    u_r, r_r, u_r_dot, u_r_ddot, r_r_dot, r_r_ddot = rk.u_r, rk.r_r, rk.u_r_dot, rk.u_r_ddot, rk.r_r_dot, rk.r_r_ddot
+    U2 = xd_dot * xd_dot + yd_dot * yd_dot
+    te = tracking_errors(meas, ref, rk)
+    x_e, y_e, psi_e, ce, se = te.x_e, te.y_e, te.psi_e, te.cos_psi_e, te.sin_psi_e
+    x_e_dot, y_e_dot, psi_e_dot = te.x_e_dot, te.y_e_dot, te.psi_e_dot
+
+    # diagonal design model
+    au, av, ar = abs(u), abs(v), abs(r)
+    d11 = X_u + X_uu * au + X_ru * ar
+    d22 = Y_v + Y_vv * av + Y_rv * ar
+    d33 = N_r + N_vr * av + N_rr * ar + N_ur * au
+    F_u = m22 * v * r - d11 * u
+    F_v = -m11 * u * r - d22 * v
+    F_r = (m11 - m22) * u * v - d33 * r
+
+    # accelerations: dirty derivative of the measurements, or the design model with the current tau
+    if Tf > 0.0 and latched:
+        a_u, a_v, a_r = (u - z_u) / Tf, (v - z_v) / Tf, (r - z_r) / Tf
+    else:
+        a_u, a_v, a_r = (F_u + tau_u) / m11, F_v / m22, (F_r + tau_r) / m33
+    psi_e_ddot = a_r - r_r_dot
+    x_e_ddot = a_u - u_r_dot * ce + u_r * se * psi_e_dot + a_r * y_e + r * y_e_dot
+    y_e_ddot = a_v + u_r_dot * se + u_r * ce * psi_e_dot - a_r * x_e - r * x_e_dot
+
+    # virtual surge velocity and its derivatives
+    u_d = u_r * ce - k1 * x_e
+    u_d_dot = u_r_dot * ce - u_r * se * psi_e_dot - k1 * x_e_dot
+    u_d_ddot = (u_r_ddot * ce - 2.0 * u_r_dot * se * psi_e_dot - u_r * ce * psi_e_dot * psi_e_dot
+                - u_r * se * psi_e_ddot - k1 * x_e_ddot)
+
+    # virtual yaw rate and its derivatives
+    alpha = alpha_dot = alpha_ddot = 0.0
+    if approach:
+        if moving:
+            # alpha = atan2(q, u_r), q = k2 y_e + v; in its derivatives v is frozen (see the docstring)
+            q = k2 * y_e + v
+            q_dot = k2 * y_e_dot
+            q_ddot = k2 * y_e_ddot
+            D = U2 + q * q
+            num = u_r * q_dot - q * u_r_dot
+            alpha = math.atan2(q, u_r)
+            alpha_dot = num / D
+            alpha_ddot = ((u_r * q_ddot - q * u_r_ddot) * D - 2.0 * num * (u_r * u_r_dot + q * q_dot)) / (D * D)
+        r_d = r_r - alpha_dot - k3 * wrap_angle(psi_e + alpha)
+        r_d_dot = r_r_dot - alpha_ddot - k3 * (psi_e_dot + alpha_dot)
+        r_d_ddot = r_r_ddot - k3 * (psi_e_ddot + alpha_ddot)          # third derivative of alpha neglected
+    else:
+        r_d = r_r - k2 * u_r * y_e - k3 * se
+        r_d_dot = r_r_dot - k2 * (u_r_dot * y_e + u_r * y_e_dot) - k3 * ce * psi_e_dot
+        r_d_ddot = (r_r_ddot - k2 * (u_r_ddot * y_e + 2.0 * u_r_dot * y_e_dot + u_r * y_e_ddot)
+                    - k3 * (ce * psi_e_ddot - se * psi_e_dot * psi_e_dot))
+
+    # dynamic sliding functions
+    u_e = u - u_d
+    r_e = r - r_d
+    u_e_dot = a_u - u_d_dot
+    r_e_dot = a_r - r_d_dot
+    sigma1 = u_e_dot + c1 * u_e
+    sigma2 = r_e_dot + c2 * r_e
+
+    # time derivatives of the design-model forces, and the reaching law through tau_dot
+    F_u_dot = (m22 * (a_v * r + v * a_r) - (X_u + 2.0 * X_uu * au + X_ru * ar) * a_u
+               - X_ru * _sgn(r) * a_r * u)
+    F_r_dot = ((m11 - m22) * (a_u * v + u * a_v) - (N_r + N_vr * av + 2.0 * N_rr * ar + N_ur * au) * a_r
+               - (N_vr * _sgn(v) * a_v + N_ur * _sgn(u) * a_u) * r)
+    if use_sgn:
+        sw1, sw2 = _sgn(sigma1), _sgn(sigma2)
+    else:
+        sw1, sw2 = math.tanh(sigma1), math.tanh(sigma2)
+    tau_u_dot = m11 * (u_d_ddot - c1 * u_e_dot - ks1 * sigma1 - w1_hat * sw1) - F_u_dot
+    tau_r_dot = m33 * (r_d_ddot - c2 * r_e_dot - ks2 * sigma2 - w2_hat * sw2) - F_r_dot
+    # the commands: the integrated control at t_k, saturated
+    tau_u = saturate(tau_u, tau_u_max)
+    tau_r = saturate(tau_r, tau_r_max)
+    return Terms(x_e, y_e, psi_e, u_r, r_r, x_e_dot, y_e_dot, psi_e_dot, a_u, a_v, a_r, F_u, F_v, F_r,
+                 alpha, alpha_dot, alpha_ddot, u_d, r_d, u_d_dot, r_d_dot, u_d_ddot, r_d_ddot, u_e, r_e,
+                 u_e_dot, r_e_dot, sigma1, sigma2, F_u_dot, F_r_dot, tau_u_dot, tau_r_dot, tau_u, tau_r)
+
+
+@jit
+def step_kernel(c: Any, meas: tuple[float, ...], ref: tuple[float, ...], state: tuple[float, ...],
+                h: float) -> tuple[float, float, tuple[float, ...], tuple[float, ...]]:
+    """The command for [t_k, t_k + h], the state at t_k + h and the monitors at t_k (contract kernel).
+
+    Explicit Euler of the integrated control (d tau/dt = tau_dot), of dw_hat/dt = ws |sigma| and of
+    the acceleration filter; with ``antiwindup`` the integrated control is clamped to the limits,
+    w_hat frozen while its channel is clamped and bounded by w1_max, w2_max.
+    """
+    (k1, k2, k3, c1, c2, ks1, ks2, ws1, ws2, m11, m22, m33,
+     X_u, X_uu, X_ru, Y_v, Y_vv, Y_rv, N_r, N_vr, N_rr, N_ur,
+     Tf, approach, use_sgn, antiwindup, tau_u_max, tau_r_max, w1_max, w2_max) = c
+    x, y, psi, u, v, r = meas
+    t = evaluate(c, meas, ref, state)
+    tau_u, tau_r, w1_hat, w2_hat, z_u, z_v, z_r, latched = state
+    monitors = (t.x_e, t.y_e, t.psi_e, t.u_d, t.r_d, t.sigma1, t.sigma2, w1_hat, w2_hat)
+    if h:
+        tu = tau_u + h * t.tau_u_dot
+        tr = tau_r + h * t.tau_r_dot
+        w1 = w1_hat + h * ws1 * abs(t.sigma1)
+        w2 = w2_hat + h * ws2 * abs(t.sigma2)
+        if antiwindup:
+            if tu > tau_u_max or tu < -tau_u_max:
+                tu = saturate(tu, tau_u_max)
+                w1 = w1_hat
+            if tr > tau_r_max or tr < -tau_r_max:
+                tr = saturate(tr, tau_r_max)
+                w2 = w2_hat
+            w1 = min(w1, w1_max)
+            w2 = min(w2, w2_max)
+        if Tf > 0.0:
+            if not latched:      # first estimate = the design model's acceleration
+                z_u, z_v, z_r = u - Tf * t.a_u, v - Tf * t.a_v, r - Tf * t.a_r
+            a = h / Tf if h < Tf else 1.0
+            z_u += a * (u - z_u)
+            z_v += a * (v - z_v)
+            z_r += a * (r - z_r)
+        tau_u, tau_r, w1_hat, w2_hat, latched = tu, tr, w1, w2, 1.0
+    return t.tau_u, t.tau_r, (tau_u, tau_r, w1_hat, w2_hat, z_u, z_v, z_r, latched), monitors
+
+
+class Law(LawBase):
     """ADSMC baseline (reconstructed dynamical sliding mode control, see the module docstring), sampled.
 
     Parameters
@@ -204,188 +408,23 @@ class Law:
         "w2_hat": "adaptive switching gain of the yaw reaching law [rad/s3]",
     }
 
-    def __init__(self, nominal: Any, gains: Mapping[str, float], W: float = 0.2, s23: int = 1,
-                 **options: int) -> None:
-        g, W, s23, opts = check_setup(self, gains, W, s23, options, positive=("k1", "k2", "k3", "c1", "c2"),
-                                      nonnegative=("ks1", "ks2", "ws1", "ws2"),
-                                      allowed={"accel_filter_ms": range(0, 1001)})
+    POSITIVE = ("k1", "k2", "k3", "c1", "c2")
+    NONNEGATIVE = ("ks1", "ks2", "ws1", "ws2")
+    ALLOWED = {"accel_filter_ms": range(0, 1001)}
+    kernel = staticmethod(step_kernel)
+    evaluate = staticmethod(evaluate)
 
-        self.nominal = nominal
-        self.gains = g
-        self.W = W
-        self.s23 = int(s23)
-        self.options = opts
-        p = nominal
+    def setup(self) -> Constants:
+        g, p, opts = self.gains, self.nominal, self.options
         m11, m33 = float(p.m11), float(p.m33)
+        #: dirty-derivative time constant [s]
         self.Tf = opts["accel_filter_ms"] / 1000.0
         self.tau_max = (float(p.tau_u_max), float(p.tau_r_max))
         self.w_max = (float(p.tau_u_max) / m11, float(p.tau_r_max) / m33)
-        self._c = (
-            g["k1"], g["k2"], g["k3"], g["c1"], g["c2"], g["ks1"], g["ks2"],
-            m11, float(p.m22), m33,
-            float(p.X_u), float(p.X_uu), float(p.X_ru), float(p.Y_v), float(p.Y_vv), float(p.Y_rv),
-            float(p.N_r), float(p.N_vr), float(p.N_rr), float(p.N_ur),
-            self.Tf, opts["guidance"] == 1, opts["switching"] == 1,
-        )
-
-    def initial_state(self) -> tuple[float, ...]:
-        """(tau_u, tau_r, w1_hat, w2_hat, z_u, z_v, z_r, latched) at t = 0: all zero (tau(0) = 0)."""
-        return (0.0,) * 8
-
-    def _evaluate(self, meas: Sequence[float], ref: Sequence[float], state: Sequence[float]) -> tuple[float, ...]:
-        """The law on one sample; returns the values of :data:`TERM_NAMES`."""
-        (k1, k2, k3, c1, c2, ks1, ks2, m11, m22, m33,
-         X_u, X_uu, X_ru, Y_v, Y_vv, Y_rv, N_r, N_vr, N_rr, N_ur,
-         Tf, approach, use_sgn) = self._c
-        psi, u, v, r = meas[2], meas[3], meas[4], meas[5]
-        xd, yd, xdd, ydd = ref[2], ref[3], ref[4], ref[5]
-        tau_u, tau_r, w1_hat, w2_hat, z_u, z_v, z_r, latched = state
-
-        # reference speed, heading, yaw rate and derivatives (jerk-free; zero-speed guard)
-        U2 = xd * xd + yd * yd
-        moving = U2 > SPEED2_EPS
-        if moving:
-            u_r = math.sqrt(U2)
-            psi_r = math.atan2(yd, xd)
-            r_r = (xd * ydd - yd * xdd) / U2
-            u_r_dot = (xd * xdd + yd * ydd) / u_r
-            u_r_ddot = (xdd * xdd + ydd * ydd - u_r_dot * u_r_dot) / u_r
-            r_r_dot = -2.0 * r_r * u_r_dot / u_r
-            r_r_ddot = -2.0 * ((r_r_dot * u_r_dot + r_r * u_r_ddot) / u_r - r_r * u_r_dot * u_r_dot / U2)
-        else:
-            u_r = r_r = u_r_dot = u_r_ddot = r_r_dot = r_r_ddot = 0.0
-            psi_r = psi
-        x_e, y_e = body_errors(meas, ref)
-        psi_e = wrap_angle(psi - psi_r)
-        ce, se = math.cos(psi_e), math.sin(psi_e)
-        pe_d = r - r_r
-        xe_d = u - u_r * ce + r * y_e
-        ye_d = v + u_r * se - r * x_e
-
-        # diagonal design model
-        au, av, ar = abs(u), abs(v), abs(r)
-        d11 = X_u + X_uu * au + X_ru * ar
-        d22 = Y_v + Y_vv * av + Y_rv * ar
-        d33 = N_r + N_vr * av + N_rr * ar + N_ur * au
-        F_u = m22 * v * r - d11 * u
-        F_v = -m11 * u * r - d22 * v
-        F_r = (m11 - m22) * u * v - d33 * r
-
-        # accelerations: dirty derivative of the measurements, or the design model with the current tau
-        if Tf > 0.0 and latched:
-            a_u, a_v, a_r = (u - z_u) / Tf, (v - z_v) / Tf, (r - z_r) / Tf
-        else:
-            a_u, a_v, a_r = (F_u + tau_u) / m11, F_v / m22, (F_r + tau_r) / m33
-        pe_dd = a_r - r_r_dot
-        xe_dd = a_u - u_r_dot * ce + u_r * se * pe_d + a_r * y_e + r * ye_d
-        ye_dd = a_v + u_r_dot * se + u_r * ce * pe_d - a_r * x_e - r * xe_d
-
-        # virtual surge velocity and its derivatives
-        u_d = u_r * ce - k1 * x_e
-        u_d_dot = u_r_dot * ce - u_r * se * pe_d - k1 * xe_d
-        u_d_ddot = (u_r_ddot * ce - 2.0 * u_r_dot * se * pe_d - u_r * ce * pe_d * pe_d - u_r * se * pe_dd
-                    - k1 * xe_dd)
-
-        # virtual yaw rate and its derivatives
-        if approach:
-            alpha = alpha_dot = alpha_ddot = 0.0
-            if moving:
-                # alpha = atan2(q, u_r), q = k2 y_e + v; in its derivatives v is frozen (see the docstring)
-                q = k2 * y_e + v
-                q_dot = k2 * ye_d
-                q_ddot = k2 * ye_dd
-                D = U2 + q * q
-                num = u_r * q_dot - q * u_r_dot
-                alpha = math.atan2(q, u_r)
-                alpha_dot = num / D
-                alpha_ddot = ((u_r * q_ddot - q * u_r_ddot) * D - 2.0 * num * (u_r * u_r_dot + q * q_dot)) / (D * D)
-            r_d = r_r - alpha_dot - k3 * wrap_angle(psi_e + alpha)
-            r_d_dot = r_r_dot - alpha_ddot - k3 * (pe_d + alpha_dot)
-            r_d_ddot = r_r_ddot - k3 * (pe_dd + alpha_ddot)          # third derivative of alpha neglected
-        else:
-            r_d = r_r - k2 * u_r * y_e - k3 * se
-            r_d_dot = r_r_dot - k2 * (u_r_dot * y_e + u_r * ye_d) - k3 * ce * pe_d
-            r_d_ddot = (r_r_ddot - k2 * (u_r_ddot * y_e + 2.0 * u_r_dot * ye_d + u_r * ye_dd)
-                        - k3 * (ce * pe_dd - se * pe_d * pe_d))
-
-        # dynamic sliding functions
-        u_e = u - u_d
-        r_e = r - r_d
-        u_e_dot = a_u - u_d_dot
-        r_e_dot = a_r - r_d_dot
-        sigma1 = u_e_dot + c1 * u_e
-        sigma2 = r_e_dot + c2 * r_e
-
-        # time derivatives of the design-model forces, and the reaching law through tau_dot
-        F_u_dot = (m22 * (a_v * r + v * a_r) - (X_u + 2.0 * X_uu * au + X_ru * ar) * a_u
-                   - X_ru * _sgn(r) * a_r * u)
-        F_r_dot = ((m11 - m22) * (a_u * v + u * a_v) - (N_r + N_vr * av + 2.0 * N_rr * ar + N_ur * au) * a_r
-                   - (N_vr * _sgn(v) * a_v + N_ur * _sgn(u) * a_u) * r)
-        if use_sgn:
-            sw1, sw2 = _sgn(sigma1), _sgn(sigma2)
-        else:
-            sw1, sw2 = math.tanh(sigma1), math.tanh(sigma2)
-        tau_u_dot = m11 * (u_d_ddot - c1 * u_e_dot - ks1 * sigma1 - w1_hat * sw1) - F_u_dot
-        tau_r_dot = m33 * (r_d_ddot - c2 * r_e_dot - ks2 * sigma2 - w2_hat * sw2) - F_r_dot
-        return (x_e, y_e, psi_e, u_r, r_r, xe_d, ye_d, pe_d, a_u, a_v, a_r, F_u, F_v, F_r,
-                alpha if approach else 0.0, alpha_dot if approach else 0.0, alpha_ddot if approach else 0.0,
-                u_d, r_d, u_d_dot, r_d_dot, u_d_ddot, r_d_ddot, u_e, r_e, u_e_dot, r_e_dot,
-                sigma1, sigma2, F_u_dot, F_r_dot, tau_u_dot, tau_r_dot,
-                saturate(tau_u, self.tau_max[0]), saturate(tau_r, self.tau_max[1]))
-
-    def step(self, meas: Sequence[float], ref: Sequence[float], state: Sequence[float],
-             h: float) -> tuple[float, float, tuple[float, ...], tuple[float, ...]]:
-        """The command for [t_k, t_k + h] from the sample at t_k, and the state advanced to t_k + h.
-
-        Parameters
-        ----------
-        meas : (x, y, psi, u, v, r) [m, m, rad, m/s, m/s, rad/s]
-        ref : (x_d, y_d, xd_dot, yd_dot, xd_ddot, yd_ddot), earth frame
-        state : the 8 values of :attr:`STATES` at t_k
-        h : step [s]; 0 returns the state unchanged (initialisation)
-
-        Returns
-        -------
-        tau_u [N], tau_r [N m] (the integrated control at t_k, saturated), the new state, and the
-        :attr:`MONITORS` at t_k.
-        """
-        t = self._evaluate(meas, ref, state)
-        tau_u, tau_r, w1_hat, w2_hat, z_u, z_v, z_r, latched = state
-        sigma1, sigma2 = t[27], t[28]
-        if h:
-            g = self.gains
-            tu = tau_u + h * t[31]
-            tr = tau_r + h * t[32]
-            w1 = w1_hat + h * g["ws1"] * abs(sigma1)
-            w2 = w2_hat + h * g["ws2"] * abs(sigma2)
-            if self.options["antiwindup"]:
-                tu_max, tr_max = self.tau_max
-                if tu > tu_max or tu < -tu_max:
-                    tu = saturate(tu, tu_max)
-                    w1 = w1_hat
-                if tr > tr_max or tr < -tr_max:
-                    tr = saturate(tr, tr_max)
-                    w2 = w2_hat
-                w1 = min(w1, self.w_max[0])
-                w2 = min(w2, self.w_max[1])
-            Tf = self.Tf
-            if Tf > 0.0:
-                u, v, r = meas[3], meas[4], meas[5]
-                if not latched:      # first estimate = the design model's acceleration (t[8:11])
-                    z_u, z_v, z_r = u - Tf * t[8], v - Tf * t[9], r - Tf * t[10]
-                a = h / Tf if h < Tf else 1.0
-                z_u += a * (u - z_u)
-                z_v += a * (v - z_v)
-                z_r += a * (r - z_r)
-            new_state = (tu, tr, w1, w2, z_u, z_v, z_r, 1.0)
-        else:
-            new_state = tuple(float(s) for s in state)
-        monitors = (t[0], t[1], t[2], t[17], t[18], sigma1, sigma2, float(w1_hat), float(w2_hat))
-        return t[33], t[34], new_state, monitors
-
-    def terms(self, meas: Sequence[float], ref: Sequence[float], state: Sequence[float]) -> dict[str, float]:
-        """Every intermediate quantity of one evaluation, by name (:data:`TERM_NAMES`; diagnostics, tests).
-
-        ``tau_u``/``tau_r`` are the (saturated) commands :meth:`step` returns.
-        """
-        return dict(zip(TERM_NAMES, self._evaluate(meas, ref, state)))
+        return Constants(
+            k1=g["k1"], k2=g["k2"], k3=g["k3"], c1=g["c1"], c2=g["c2"], ks1=g["ks1"], ks2=g["ks2"],
+            ws1=g["ws1"], ws2=g["ws2"], m11=m11, m22=p.m22, m33=m33, X_u=p.X_u, X_uu=p.X_uu, X_ru=p.X_ru,
+            Y_v=p.Y_v, Y_vv=p.Y_vv, Y_rv=p.Y_rv, N_r=p.N_r, N_vr=p.N_vr, N_rr=p.N_rr, N_ur=p.N_ur,
+            Tf=self.Tf, approach=opts["guidance"] == 1, use_sgn=opts["switching"] == 1,
+            antiwindup=bool(opts["antiwindup"]), tau_u_max=self.tau_max[0], tau_r_max=self.tau_max[1],
+            w1_max=self.w_max[0], w2_max=self.w_max[1])

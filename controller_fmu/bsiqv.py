@@ -33,10 +33,10 @@ which gives sigma_dot = -(S(r) + K) sigma + Pi [zeta1e; zeta3e] (eq. 34).
 with the gain functions Lambda1, Lambda2 of eqs. (50)-(51) and the adaptive
 estimates dw1_hat/dt = |S1|/mu1, dw2c_hat/dt = |S2|/mu2 (eq. 46).
 
-Sampled implementation (per :mod:`controller_fmu.common`): :meth:`Law.step`
-computes the command from the sample at t_k (algorithm of docs/design.md §4.3,
-steps 1-6) and advances the controller state [int zeta1e, int zeta3e, w1_hat,
-w2c_hat] by explicit Euler over h (step 7).
+Sampled implementation (the contract of :mod:`controller_fmu.contract`): :func:`evaluate`
+computes the command from the sample at t_k (algorithm of docs/design.md §4.3, steps 1-6) and
+:func:`step_kernel` advances the controller state [int zeta1e, int zeta3e, w1_hat, w2c_hat] by
+explicit Euler over h (step 7); both are compiled-path kernels (:mod:`plant_fmu.compiled`).
 
 Ambiguity resolutions (docs/design.md §7)
 ------------------------------------------
@@ -103,25 +103,261 @@ Gain checks: k > 0 (Theorem 1 of [42]), delta > 0, mu1, mu2 > 0; g1, g2, beta1, 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
-from .common import check_setup
+from .contract import LawBase
 
 try:  # inside an FMU the packages are siblings under a private root package
-    from ..plant_fmu.model import iqv_coefficients, saturate
+    from ..plant_fmu.compiled import jit
+    from ..plant_fmu.kernels import saturate
+    from ..plant_fmu.model import iqv_coefficients
+    from ..plant_fmu.vehicles import DRAG_NAMES
 except ImportError:  # installed as top-level packages
-    from plant_fmu.model import iqv_coefficients, saturate
+    from plant_fmu.compiled import jit
+    from plant_fmu.kernels import saturate
+    from plant_fmu.model import iqv_coefficients
+    from plant_fmu.vehicles import DRAG_NAMES
+
+
+class Constants(NamedTuple):
+    """Everything the kernels need that is fixed at construction (gains, nominal model, bounds)."""
+
+    g1: float               #: gains (eqs. 33, 36-37, 48-51)
+    g2: float
+    k: float
+    beta1: float
+    beta2: float
+    rho1: float
+    rho2: float
+    Delta1: float           #: Delta = [Delta1, 0] (eq. 27, A7)
+    inv_Pi22: float         #: 1 / Pi22, Pi22 = -Delta1
+    Phi13: float            #: IQV of the nominal model (eqs. 5-8)
+    Phi23: float
+    N1: float
+    inv_N2: float
+    N3: float
+    m11: float              #: nominal inertia for H_hat (A3)
+    m22: float
+    m23: float
+    s23m13: float
+    X_u: float              #: nominal drag (A4)
+    X_uu: float
+    X_ru: float
+    X_r: float
+    X_rr: float
+    X_ur: float
+    Y_v: float
+    Y_vv: float
+    Y_rv: float
+    Y_r: float
+    Y_vr: float
+    Y_rr: float
+    N_u: float
+    N_uu: float
+    N_vu: float
+    N_ru: float
+    N_v: float
+    N_vv: float
+    N_rv: float
+    N_uv: float
+    N_r: float
+    N_vr: float
+    N_rr: float
+    N_ur: float
+    W: float                #: bounds (A11): m_bar = W |m_hat|, N_bar = W N_hat
+    mb22: float
+    mb23: float
+    N_bar1: float
+    N_bar3: float
+    cL_uv: float            #: coefficients of Lambda2 (eq. 51, A10)
+    cL_vr: float
+    cL_ur: float
+    cL_rr: float
+    P13: float
+    P23: float
+    method_a: bool          #: zeta_dot_method = 0 (option (a), A12)
+    Lambda2_exact: bool     #: the |zeta3d_dot| fixed point of option (a) is unique
+    kappa: float            #: Phi23 / Pi22
+    inv_q: float            #: 1 / (1 + kappa)
+    tau_u_max: float        #: nominal thrust limits (step 6, A13)
+    tau_r_max: float
+    inv_mu1: float          #: 1 / mu1, 1 / mu2 (eq. 46)
+    inv_mu2: float
+    anti_windup: bool       #: the anti_windup option (A14, extension)
+
+
+class Terms(NamedTuple):
+    """The intermediate quantities of one evaluation (:func:`evaluate`), named as in the paper."""
+
+    x_e: float              #: v_p = J1^T (eta1 - eta1d) = [x_e, y_e] (eq. 27) [m]
+    y_e: float
+    sigma1: float           #: sigma = v_p - Delta [m]
+    sigma2: float
+    w1: float               #: w = J1^T eta1d_dot [m/s] (A8)
+    w2: float
+    zeta1: float            #: quasi-velocities (eq. 5)
+    zeta3: float
+    zeta1_d: float          #: desired quasi-velocities (eq. 33)
+    zeta3_d: float
+    zeta1e: float           #: zeta - zeta_d (eq. 30)
+    zeta3e: float
+    S1: float               #: sliding surfaces (eqs. 36-37)
+    S2: float
+    H1: float               #: nominal H_hat (eqs. 12-14)
+    H2: float
+    H3: float
+    sigma1_dot: float
+    sigma2_dot: float
+    zeta1d_dot: float       #: desired quasi-accelerations (A12)
+    zeta3d_dot: float
+    Lambda1: float          #: gain functions (eqs. 50-51)
+    Lambda2: float
+    tau_u: float            #: eq. (48), before saturation [N]
+    tau_zeta3: float        #: eq. (49) [N m]
+    tau_u_sat: float        #: the command (A13) [N]
+    tau_r: float            #: Remark 2, before saturation [N m]
+    tau_r_sat: float        #: the command [N m]
+
 
 #: Names (in order) of the intermediate quantities returned by :meth:`Law.terms`.
-TERM_NAMES = (
-    "x_e", "y_e", "sigma1", "sigma2", "w1", "w2", "zeta1", "zeta3", "zeta1_d", "zeta3_d",
-    "zeta1e", "zeta3e", "S1", "S2", "H1", "H2", "H3", "sigma1_dot", "sigma2_dot",
-    "zeta1d_dot", "zeta3d_dot", "Lambda1", "Lambda2", "tau_u", "tau_zeta3", "tau_u_sat", "tau_r", "tau_r_sat",
-)
+TERM_NAMES = Terms._fields
 
 
-class Law:
+@jit
+def evaluate(c: Any, meas: tuple[float, ...], ref: tuple[float, ...], state: tuple[float, ...]) -> Terms:
+    """Steps 1-6 of docs/design.md §4.3 on one sample (``c``: the numbers of :class:`Constants`)."""
+    (g1, g2, k, beta1, beta2, rho1, rho2,
+     Delta1, inv_Pi22,
+     Phi13, Phi23, N1, inv_N2, N3,
+     m11, m22, m23, s23m13,
+     X_u, X_uu, X_ru, X_r, X_rr, X_ur,
+     Y_v, Y_vv, Y_rv, Y_r, Y_vr, Y_rr,
+     N_u, N_uu, N_vu, N_ru, N_v, N_vv, N_rv, N_uv, N_r, N_vr, N_rr, N_ur,
+     W, mb22, mb23, N_bar1, N_bar3, cL_uv, cL_vr, cL_ur, cL_rr, P13, P23,
+     method_a, Lambda2_exact, kappa, inv_q,
+     tau_u_max, tau_r_max, inv_mu1, inv_mu2, anti_windup) = c
+    x, y, psi, u, v, r = meas
+    x_d, y_d, xd_dot, yd_dot, xd_ddot, yd_ddot = ref
+    int_zeta1e, int_zeta3e, w1_hat, w2c_hat = state
+
+    # step 1: quasi-velocities (eq. 5)
+    zeta1 = u - Phi13 * r
+    zeta3 = r
+    # step 2: v_p = J1^T (eta1 - eta1d), sigma = v_p - Delta, w = J1^T eta1d_dot (eq. 27, A8)
+    cs, sn = math.cos(psi), math.sin(psi)
+    e_x, e_y = x - x_d, y - y_d
+    x_e = cs * e_x + sn * e_y
+    y_e = -sn * e_x + cs * e_y
+    sigma1 = x_e - Delta1
+    sigma2 = y_e
+    w1 = cs * xd_dot + sn * yd_dot
+    w2 = -sn * xd_dot + cs * yd_dot
+    # step 3: desired quasi-velocities (eq. 33, explicit form of §4.1)
+    zeta3_d = (-k * sigma2 - v + w2) * inv_Pi22
+    zeta1_d = -k * sigma1 + w1 - Phi13 * zeta3_d
+    zeta1e = zeta1 - zeta1_d                      # eq. (30)
+    zeta3e = zeta3 - zeta3_d
+    S1 = g1 * int_zeta1e + zeta1e                 # eq. (36)
+    S2 = g2 * int_zeta3e + zeta3e                 # eq. (37)
+
+    # nominal drag coefficients (Appendix A, A4) and H_hat (eqs. 12-14, A3)
+    au, av, ar = abs(u), abs(v), abs(r)
+    d11 = X_u + X_uu * au + X_ru * ar
+    d13 = X_r + X_rr * ar + X_ur * au
+    d22 = Y_v + Y_vv * av + Y_rv * ar
+    d23 = Y_r + Y_vr * av + Y_rr * ar
+    d31 = N_u + N_uu * au + N_vu * av + N_ru * ar
+    d32 = N_v + N_vv * av + N_rv * ar + N_uv * au
+    d33 = N_r + N_vr * av + N_rr * ar + N_ur * au
+    a = m22 * v + m23 * r                         # = -c13
+    b = m11 * u + s23m13 * r                      # = c23
+    H1 = a * r - d11 * u - d13 * r
+    H2 = -b * r - d22 * v - d23 * r
+    H3 = (-a * u + b * v + Phi13 * a * r - Phi23 * b * r
+          - (Phi13 * d11 + d31) * u - (Phi23 * d22 + d32) * v
+          - (Phi13 * d13 + Phi23 * d23 + d33) * r)
+
+    # step 4: zeta_dot_d = Pi^-1 (-K sigma_dot - [0; v_dot] + w_dot) (A12)
+    sigma1_dot = r * y_e + u - w1                 # sigma_dot = -S(r) v_p + nu1 - w
+    sigma2_dot = -r * x_e + v - w2
+    w1_dot = r * w2 + cs * xd_ddot + sn * yd_ddot  # w_dot = -S(r) w + J1^T eta1d_ddot
+    w2_dot = -r * w1 - sn * xd_ddot + cs * yd_ddot
+    zeta2_dot = H2 * inv_N2                       # nominal, disturbance unknown (eq. 10)
+    B3 = (-k * sigma2_dot - zeta2_dot + w2_dot) * inv_Pi22
+    B1 = -k * sigma1_dot + w1_dot - Phi13 * B3
+
+    # step 5: gain functions (eqs. 50-51, A10, A11) and step 6: controls (eqs. 48-49)
+    tanh_S1 = math.tanh(S1)
+    tanh_S2 = math.tanh(S2)
+    Lambda2_0 = (cL_uv * abs(u * v) + cL_vr * abs(v * r) + cL_ur * abs(u * r) + cL_rr * r * r
+                 + W * ((d31 + P13 * d11) * au + (d32 + P23 * d22) * av + (d33 + P13 * d13 + P23 * d23) * ar)
+                 + g2 * N_bar3 * abs(zeta3e) + rho2)
+    G2_0 = Lambda2_0 + w2c_hat + beta2
+    if method_a:
+        # N3 zeta3_dot = [N3 B3 - N3 g2 zeta3e - (Lambda2 + w2c_hat + beta2) tanh S2] / q and
+        # zeta3d_dot = B3 - kappa zeta3_dot (A12), where Lambda2 holds N_bar3 |zeta3d_dot|:
+        # zeta3d_dot = z0 + c_fp |zeta3d_dot|, solved exactly when unique (|c_fp| <= W |kappa/q| < 1)
+        R = N3 * B3 - N3 * g2 * zeta3e - G2_0 * tanh_S2
+        z0 = B3 - kappa * R * inv_q / N3
+        if Lambda2_exact:
+            c_fp = kappa * W * tanh_S2 * inv_q                     # N_bar3 / N3 = W
+            abs_zeta3d_dot = abs(z0 / (1.0 - c_fp) if z0 >= 0.0 else z0 / (1.0 + c_fp))
+        else:
+            abs_zeta3d_dot = abs(z0)
+        Lambda2 = Lambda2_0 + N_bar3 * abs_zeta3d_dot               # (51)
+        N3_zeta3_dot = (R - N_bar3 * abs_zeta3d_dot * tanh_S2) * inv_q   # = H3_hat + tau_zeta3 (49)
+        tau_zeta3 = N3_zeta3_dot - H3
+        zeta3d_dot = B3 - kappa * N3_zeta3_dot / N3
+        zeta1d_dot = B1 + Phi13 * kappa * N3_zeta3_dot / N3
+    else:
+        zeta3d_dot = B3
+        zeta1d_dot = B1
+        Lambda2 = Lambda2_0 + N_bar3 * abs(zeta3d_dot)
+        tau_zeta3 = -H3 + N3 * zeta3d_dot - N3 * g2 * zeta3e - (Lambda2 + w2c_hat + beta2) * tanh_S2  # (49)
+    Lambda1 = (mb22 * abs(v * r) + mb23 * r * r + W * (d11 * au + d13 * ar)
+               + N_bar1 * abs(zeta1d_dot) + g1 * N_bar1 * abs(zeta1e) + rho1)                      # (50)
+    tau_u = -H1 + N1 * zeta1d_dot - N1 * g1 * zeta1e - (Lambda1 + w1_hat + beta1) * tanh_S1          # (48)
+    tau_u_sat = saturate(tau_u, tau_u_max)        # A13: saturate tau_u first
+    tau_r = tau_zeta3 - Phi13 * tau_u_sat         # Remark 2
+    tau_r_sat = saturate(tau_r, tau_r_max)
+    return Terms(x_e, y_e, sigma1, sigma2, w1, w2, zeta1, zeta3, zeta1_d, zeta3_d,
+                 zeta1e, zeta3e, S1, S2, H1, H2, H3, sigma1_dot, sigma2_dot,
+                 zeta1d_dot, zeta3d_dot, Lambda1, Lambda2, tau_u, tau_zeta3, tau_u_sat, tau_r, tau_r_sat)
+
+
+@jit
+def step_kernel(c: Any, meas: tuple[float, ...], ref: tuple[float, ...], state: tuple[float, ...],
+                h: float) -> tuple[float, float, tuple[float, float, float, float], tuple[float, ...]]:
+    """The command for [t_k, t_k + h], the state at t_k + h and the monitors at t_k (contract kernel).
+
+    The state advances by explicit Euler of d/dt(int zeta1e, int zeta3e, w1_hat, w2c_hat) =
+    (zeta1e, zeta3e, |S1|/mu1, |S2|/mu2) (eqs. 36, 37, 46); with ``anti_windup`` a channel whose
+    command saturates keeps its integral and estimate (A14).
+    """
+    (g1, g2, k, beta1, beta2, rho1, rho2,
+     Delta1, inv_Pi22,
+     Phi13, Phi23, N1, inv_N2, N3,
+     m11, m22, m23, s23m13,
+     X_u, X_uu, X_ru, X_r, X_rr, X_ur,
+     Y_v, Y_vv, Y_rv, Y_r, Y_vr, Y_rr,
+     N_u, N_uu, N_vu, N_ru, N_v, N_vv, N_rv, N_uv, N_r, N_vr, N_rr, N_ur,
+     W, mb22, mb23, N_bar1, N_bar3, cL_uv, cL_vr, cL_ur, cL_rr, P13, P23,
+     method_a, Lambda2_exact, kappa, inv_q,
+     tau_u_max, tau_r_max, inv_mu1, inv_mu2, anti_windup) = c
+    t = evaluate(c, meas, ref, state)
+    int_zeta1e, int_zeta3e, w1_hat, w2c_hat = state
+    monitors = (t.x_e, t.y_e, t.S1, t.S2, t.zeta1_d, t.zeta3_d, w1_hat, w2c_hat)
+    if h:
+        if not (anti_windup and t.tau_u != t.tau_u_sat):     # tau_u saturated: freeze the surge channel
+            int_zeta1e = int_zeta1e + h * t.zeta1e
+            w1_hat = w1_hat + h * abs(t.S1) * inv_mu1
+        if not (anti_windup and t.tau_r != t.tau_r_sat):     # tau_r saturated: freeze the zeta3 channel
+            int_zeta3e = int_zeta3e + h * t.zeta3e
+            w2c_hat = w2c_hat + h * abs(t.S2) * inv_mu2
+    return t.tau_u_sat, t.tau_r_sat, (int_zeta1e, int_zeta3e, w1_hat, w2c_hat), monitors
+
+
+class Law(LawBase):
     """BS-IQV tracking controller (Herman 2025, §4), sampled with explicit-Euler controller states.
 
     Parameters
@@ -192,20 +428,16 @@ class Law:
         "w2_hat": "adaptive estimate w2c_hat of the zeta3 channel (eq. 46)",
     }
 
-    def __init__(self, nominal: Any, gains: Mapping[str, float], W: float = 0.2, s23: int = 1,
-                 **options: int) -> None:
-        g, W, s23, opts = check_setup(self, gains, W, s23, options, positive=("k", "delta", "mu1", "mu2"),
-                                      nonnegative=("g1", "g2", "beta1", "beta2", "rho1", "rho2"),
-                                      allowed={"delta_sign": (1, -1)})
+    POSITIVE = ("k", "delta", "mu1", "mu2")
+    NONNEGATIVE = ("g1", "g2", "beta1", "beta2", "rho1", "rho2")
+    ALLOWED = {"delta_sign": (1, -1)}
+    kernel = staticmethod(step_kernel)
+    evaluate = staticmethod(evaluate)
 
-        self.nominal = nominal
-        self.gains = g
-        self.W = W
-        self.s23 = int(s23)
-        self.options = opts
-
+    def setup(self) -> Constants:
+        g, W, opts, p = self.gains, self.W, self.options, self.nominal
         # IQV quantities of the nominal model (eqs. 5-8)
-        q = iqv_coefficients(nominal)
+        q = iqv_coefficients(p)
         self.Phi13, self.Phi23 = q.Phi13, q.Phi23
         self.N1, self.N2, self.N3 = q.N1, q.N2, q.N3
         # Delta and Pi (eqs. 27, 32; A7)
@@ -222,7 +454,6 @@ class Law:
         #: True: Lambda2 holds the exact |zeta3d_dot| (fixed point unique, W |kappa| < |q|); False: |z0|
         self.Lambda2_exact = W * abs(self.kappa) < abs(self.q)
         # bounds (A11)
-        p = nominal
         self.m_bar = {n: W * abs(getattr(p, n)) for n in ("m11", "m22", "m13", "m23")}
         self.N_bar1, self.N_bar3 = W * self.N1, W * self.N3
         mb11, mb22, mb13, mb23 = (self.m_bar[n] for n in ("m11", "m22", "m13", "m23"))
@@ -234,182 +465,16 @@ class Law:
             P13, P23 = abs(self.Phi13), abs(self.Phi23)
             c_uv = mb11 + mb22
         self.Lambda2_coeffs = (c_uv, mb13 + P13 * mb22, mb23 + P23 * mb11, P23 * mb13 + P13 * mb23, P13, P23)
-
-        self._euler = (1.0 / g["mu1"], 1.0 / g["mu2"], bool(opts["anti_windup"]))
-        # everything the hot path needs, unpacked in one go in _evaluate
-        self._c = (
-            # gains
-            g["g1"], g["g2"], g["k"], g["beta1"], g["beta2"], g["rho1"], g["rho2"],
-            # kinematics
-            self.Delta1, 1.0 / self.Pi22,
-            # IQV
-            self.Phi13, self.Phi23, self.N1, 1.0 / self.N2, self.N3,
-            # nominal inertia for H_hat (A3)
-            p.m11, p.m22, p.m23, self.s23 * p.m13,
-            # nominal drag (A4)
-            p.X_u, p.X_uu, p.X_ru, p.X_r, p.X_rr, p.X_ur,
-            p.Y_v, p.Y_vv, p.Y_rv, p.Y_r, p.Y_vr, p.Y_rr,
-            p.N_u, p.N_uu, p.N_vu, p.N_ru, p.N_v, p.N_vv, p.N_rv, p.N_uv, p.N_r, p.N_vr, p.N_rr, p.N_ur,
-            # bounds
-            W, mb22, mb23, self.N_bar1, self.N_bar3, *self.Lambda2_coeffs,
-            # option (a)
-            opts["zeta_dot_method"] == 0, self.Lambda2_exact, self.kappa, 1.0 / self.q if self.q else 0.0,
-            # limits (step 6)
-            float(p.tau_u_max), float(p.tau_r_max),
-        )
-
-    def initial_state(self) -> tuple[float, float, float, float]:
-        """The controller state at t = 0: (int zeta1e, int zeta3e, w1_hat, w2c_hat) = 0 (A14)."""
-        return (0.0, 0.0, 0.0, 0.0)
-
-    def _evaluate(self, meas: Sequence[float], ref: Sequence[float], state: Sequence[float]) -> tuple[float, ...]:
-        """Steps 1-6 of docs/design.md §4.3 on one sample; returns the values of :data:`TERM_NAMES`."""
-        (g1, g2, k, beta1, beta2, rho1, rho2,
-         Delta1, inv_Pi22,
-         Phi13, Phi23, N1, inv_N2, N3,
-         m11, m22, m23, s23m13,
-         X_u, X_uu, X_ru, X_r, X_rr, X_ur,
-         Y_v, Y_vv, Y_rv, Y_r, Y_vr, Y_rr,
-         N_u, N_uu, N_vu, N_ru, N_v, N_vv, N_rv, N_uv, N_r, N_vr, N_rr, N_ur,
-         W, mb22, mb23, N_bar1, N_bar3, cL_uv, cL_vr, cL_ur, cL_rr, P13, P23,
-         method_a, Lambda2_exact, kappa, inv_q,
-         tau_u_max, tau_r_max) = self._c
-        x, y, psi, u, v, r = meas
-        x_d, y_d, xd_dot, yd_dot, xd_ddot, yd_ddot = ref
-        int_zeta1e, int_zeta3e, w1_hat, w2c_hat = state
-
-        # step 1: quasi-velocities (eq. 5)
-        zeta1 = u - Phi13 * r
-        zeta3 = r
-        # step 2: v_p = J1^T (eta1 - eta1d), sigma = v_p - Delta, w = J1^T eta1d_dot (eq. 27, A8)
-        c, s = math.cos(psi), math.sin(psi)
-        e_x, e_y = x - x_d, y - y_d
-        v_p1 = c * e_x + s * e_y
-        v_p2 = -s * e_x + c * e_y
-        sigma1 = v_p1 - Delta1
-        sigma2 = v_p2
-        w1 = c * xd_dot + s * yd_dot
-        w2 = -s * xd_dot + c * yd_dot
-        # step 3: desired quasi-velocities (eq. 33, explicit form of §4.1)
-        zeta3_d = (-k * sigma2 - v + w2) * inv_Pi22
-        zeta1_d = -k * sigma1 + w1 - Phi13 * zeta3_d
-        zeta1e = zeta1 - zeta1_d                      # eq. (30)
-        zeta3e = zeta3 - zeta3_d
-        S1 = g1 * int_zeta1e + zeta1e                 # eq. (36)
-        S2 = g2 * int_zeta3e + zeta3e                 # eq. (37)
-
-        # nominal drag coefficients (Appendix A, A4) and H_hat (eqs. 12-14, A3)
-        au, av, ar = abs(u), abs(v), abs(r)
-        d11 = X_u + X_uu * au + X_ru * ar
-        d13 = X_r + X_rr * ar + X_ur * au
-        d22 = Y_v + Y_vv * av + Y_rv * ar
-        d23 = Y_r + Y_vr * av + Y_rr * ar
-        d31 = N_u + N_uu * au + N_vu * av + N_ru * ar
-        d32 = N_v + N_vv * av + N_rv * ar + N_uv * au
-        d33 = N_r + N_vr * av + N_rr * ar + N_ur * au
-        a = m22 * v + m23 * r                         # = -c13
-        b = m11 * u + s23m13 * r                      # = c23
-        H1 = a * r - d11 * u - d13 * r
-        H2 = -b * r - d22 * v - d23 * r
-        H3 = (-a * u + b * v + Phi13 * a * r - Phi23 * b * r
-              - (Phi13 * d11 + d31) * u - (Phi23 * d22 + d32) * v
-              - (Phi13 * d13 + Phi23 * d23 + d33) * r)
-
-        # step 4: zeta_dot_d = Pi^-1 (-K sigma_dot - [0; v_dot] + w_dot) (A12)
-        sigma1_dot = r * v_p2 + u - w1                # sigma_dot = -S(r) v_p + nu1 - w
-        sigma2_dot = -r * v_p1 + v - w2
-        w1_dot = r * w2 + c * xd_ddot + s * yd_ddot   # w_dot = -S(r) w + J1^T eta1d_ddot
-        w2_dot = -r * w1 - s * xd_ddot + c * yd_ddot
-        zeta2_dot = H2 * inv_N2                       # nominal, disturbance unknown (eq. 10)
-        B3 = (-k * sigma2_dot - zeta2_dot + w2_dot) * inv_Pi22
-        B1 = -k * sigma1_dot + w1_dot - Phi13 * B3
-
-        # step 5: gain functions (eqs. 50-51, A10, A11) and step 6: controls (eqs. 48-49)
-        tanh_S1 = math.tanh(S1)
-        tanh_S2 = math.tanh(S2)
-        Lambda2_0 = (cL_uv * abs(u * v) + cL_vr * abs(v * r) + cL_ur * abs(u * r) + cL_rr * r * r
-                     + W * ((d31 + P13 * d11) * au + (d32 + P23 * d22) * av + (d33 + P13 * d13 + P23 * d23) * ar)
-                     + g2 * N_bar3 * abs(zeta3e) + rho2)
-        G2_0 = Lambda2_0 + w2c_hat + beta2
-        if method_a:
-            # N3 zeta3_dot = [N3 B3 - N3 g2 zeta3e - (Lambda2 + w2c_hat + beta2) tanh S2] / q and
-            # zeta3d_dot = B3 - kappa zeta3_dot (A12), where Lambda2 holds N_bar3 |zeta3d_dot|:
-            # zeta3d_dot = z0 + c_fp |zeta3d_dot|, solved exactly when unique (|c_fp| <= W |kappa/q| < 1)
-            R = N3 * B3 - N3 * g2 * zeta3e - G2_0 * tanh_S2
-            z0 = B3 - kappa * R * inv_q / N3
-            if Lambda2_exact:
-                c_fp = kappa * W * tanh_S2 * inv_q                     # N_bar3 / N3 = W
-                abs_zeta3d_dot = abs(z0 / (1.0 - c_fp) if z0 >= 0.0 else z0 / (1.0 + c_fp))
-            else:
-                abs_zeta3d_dot = abs(z0)
-            Lambda2 = Lambda2_0 + N_bar3 * abs_zeta3d_dot               # (51)
-            N3_zeta3_dot = (R - N_bar3 * abs_zeta3d_dot * tanh_S2) * inv_q   # = H3_hat + tau_zeta3 (49)
-            tau_zeta3 = N3_zeta3_dot - H3
-            zeta3d_dot = B3 - kappa * N3_zeta3_dot / N3
-            zeta1d_dot = B1 + Phi13 * kappa * N3_zeta3_dot / N3
-        else:
-            zeta3d_dot = B3
-            zeta1d_dot = B1
-            Lambda2 = Lambda2_0 + N_bar3 * abs(zeta3d_dot)
-            tau_zeta3 = -H3 + N3 * zeta3d_dot - N3 * g2 * zeta3e - (Lambda2 + w2c_hat + beta2) * tanh_S2  # (49)
-        Lambda1 = (mb22 * abs(v * r) + mb23 * r * r + W * (d11 * au + d13 * ar)
-                   + N_bar1 * abs(zeta1d_dot) + g1 * N_bar1 * abs(zeta1e) + rho1)                      # (50)
-        tau_u = -H1 + N1 * zeta1d_dot - N1 * g1 * zeta1e - (Lambda1 + w1_hat + beta1) * tanh_S1          # (48)
-        tau_u_sat = saturate(tau_u, tau_u_max)        # A13: saturate tau_u first
-        tau_r = tau_zeta3 - Phi13 * tau_u_sat         # Remark 2
-        tau_r_sat = saturate(tau_r, tau_r_max)
-        return (v_p1, v_p2, sigma1, sigma2, w1, w2, zeta1, zeta3, zeta1_d, zeta3_d,
-                zeta1e, zeta3e, S1, S2, H1, H2, H3, sigma1_dot, sigma2_dot,
-                zeta1d_dot, zeta3d_dot, Lambda1, Lambda2, tau_u, tau_zeta3, tau_u_sat, tau_r, tau_r_sat)
-
-    def step(self, meas: Sequence[float], ref: Sequence[float], state: Sequence[float],
-             h: float) -> tuple[float, float, tuple[float, float, float, float], tuple[float, ...]]:
-        """The command for [t_k, t_k + h] from the sample at t_k, and the state advanced to t_k + h.
-
-        Parameters
-        ----------
-        meas : sequence of 6 floats
-            (x, y, psi, u, v, r) [m, m, rad, m/s, m/s, rad/s].
-        ref : sequence of 6 floats
-            (x_d, y_d, xd_dot, yd_dot, xd_ddot, yd_ddot), earth frame.
-        state : sequence of 4 floats
-            (int zeta1e [m], int zeta3e [rad], w1_hat [N], w2c_hat [N m]) at t_k.
-        h : float
-            Step [s]; 0 returns the state unchanged (initialisation).
-
-        Returns
-        -------
-        tau_u, tau_r : float
-            Saturated surge force [N] and yaw moment [N m] (A13).
-        new_state : tuple of 4 floats
-            Explicit Euler of d/dt(int zeta1e, int zeta3e, w1_hat, w2c_hat) = (zeta1e, zeta3e,
-            |S1|/mu1, |S2|/mu2) (eqs. 36, 37, 46).
-        monitors : tuple of 8 floats
-            Values of :attr:`MONITORS` at t_k.
-        """
-        t = self._evaluate(meas, ref, state)      # indices: see TERM_NAMES
-        int_zeta1e, int_zeta3e, w1_hat, w2c_hat = state
-        zeta1e, zeta3e, S1, S2 = t[10], t[11], t[12], t[13]
-        if h:
-            inv_mu1, inv_mu2, anti_windup = self._euler
-            if anti_windup and t[23] != t[25]:       # tau_u saturated: freeze the surge channel
-                int_zeta1e_new, w1_hat_new = float(int_zeta1e), float(w1_hat)
-            else:
-                int_zeta1e_new, w1_hat_new = int_zeta1e + h * zeta1e, w1_hat + h * abs(S1) * inv_mu1
-            if anti_windup and t[26] != t[27]:       # tau_r saturated: freeze the zeta3 channel
-                int_zeta3e_new, w2c_hat_new = float(int_zeta3e), float(w2c_hat)
-            else:
-                int_zeta3e_new, w2c_hat_new = int_zeta3e + h * zeta3e, w2c_hat + h * abs(S2) * inv_mu2
-            new_state = (int_zeta1e_new, int_zeta3e_new, w1_hat_new, w2c_hat_new)
-        else:
-            new_state = (float(int_zeta1e), float(int_zeta3e), float(w1_hat), float(w2c_hat))
-        monitors = (t[0], t[1], S1, S2, t[8], t[9], float(w1_hat), float(w2c_hat))
-        return t[25], t[27], new_state, monitors
-
-    def terms(self, meas: Sequence[float], ref: Sequence[float], state: Sequence[float]) -> dict[str, float]:
-        """Every intermediate quantity of one evaluation, by name (:data:`TERM_NAMES`; diagnostics, tests).
-
-        ``tau_u``/``tau_r`` are the values before saturation, ``tau_u_sat``/``tau_r_sat`` the
-        commands :meth:`step` returns; ``H1..H3`` are the nominal H_hat of eqs. (12)-(14).
-        """
-        return dict(zip(TERM_NAMES, self._evaluate(meas, ref, state)))
+        cL_uv, cL_vr, cL_ur, cL_rr, _, _ = self.Lambda2_coeffs
+        drag = {n: getattr(p, n) for n in DRAG_NAMES}
+        return Constants(
+            g1=g["g1"], g2=g["g2"], k=g["k"], beta1=g["beta1"], beta2=g["beta2"], rho1=g["rho1"], rho2=g["rho2"],
+            Delta1=self.Delta1, inv_Pi22=1.0 / self.Pi22,
+            Phi13=self.Phi13, Phi23=self.Phi23, N1=self.N1, inv_N2=1.0 / self.N2, N3=self.N3,
+            m11=p.m11, m22=p.m22, m23=p.m23, s23m13=self.s23 * p.m13, **drag,
+            W=W, mb22=mb22, mb23=mb23, N_bar1=self.N_bar1, N_bar3=self.N_bar3,
+            cL_uv=cL_uv, cL_vr=cL_vr, cL_ur=cL_ur, cL_rr=cL_rr, P13=P13, P23=P23,
+            method_a=opts["zeta_dot_method"] == 0, Lambda2_exact=self.Lambda2_exact, kappa=self.kappa,
+            inv_q=1.0 / self.q if self.q else 0.0,
+            tau_u_max=float(p.tau_u_max), tau_r_max=float(p.tau_r_max),
+            inv_mu1=1.0 / g["mu1"], inv_mu2=1.0 / g["mu2"], anti_windup=bool(opts["anti_windup"]))

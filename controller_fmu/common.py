@@ -1,39 +1,43 @@
-"""What the three tracking controllers (BS-IQV, GISMC, ADSMC) share.
+"""Signal names and the kinematics the tracking laws share: reference speed and heading, tracking errors.
 
-Every control law is a class with the same shape, so that a reader who knows
-one can read the others and the FMU wrapper (:mod:`controller_fmu.controller_slave`)
-serves all three:
-
-``GAINS``     gain names (FMU parameters, paper symbols), with ``GAIN_UNITS``/``GAIN_DOC``
-``OPTIONS``   ``{name: (default, description)}`` integer switches (e.g. ``delta_sign``)
-``STATES``    names of the internal states (integrals, adaptive estimates)
-``MONITORS``  names of extra outputs a user looks at (``x_e``, ``y_e``, ``S1``, ...), with ``MONITOR_UNITS``
-``__init__(nominal, gains, W=0.2, s23=1, **options)``  precompute everything constant
-``initial_state()``  the state at t = 0
-``step(meas, ref, state, h) -> (tau_u, tau_r, new_state, monitors)``
-    the command for the interval [t_k, t_k + h] from the sample at t_k, the
-    state advanced to t_k + h (explicit Euler of the controller's own ODEs,
-    the zero-order-hold discretisation of a sampled controller), and the
-    monitor values at t_k.  ``meas = (x, y, psi, u, v, r)``,
-    ``ref = (x_d, y_d, xd_dot, yd_dot, xd_ddot, yd_ddot)``.
-
-Laws are pure: ``step`` reads nothing but its arguments and the constants
-fixed at construction, so the FMU and an in-process loop give identical
-numbers.  The hot path uses floats, not numpy arrays.
+The contract every law follows is in :mod:`controller_fmu.contract`; this module holds what the
+laws compute alike.  :func:`reference_kinematics` and :func:`tracking_errors` are written once here
+for the two sliding-mode baselines (GISMC, ADSMC, docs/design.md §5.2 and §6); they are kernels of
+the compiled path (:mod:`plant_fmu.compiled`), callable from Python as well.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from typing import Any, NamedTuple
+from typing import NamedTuple
+
+try:  # inside an FMU the packages are siblings under a private root package
+    from ..plant_fmu.compiled import jit
+except ImportError:  # installed as top-level packages
+    from plant_fmu.compiled import jit
 
 MEAS_NAMES = ("x", "y", "psi", "u", "v", "r")
 MEAS_UNITS = ("m", "m", "rad", "m/s", "m/s", "rad/s")
+MEAS_DOC = ("measured x position", "measured y position", "measured heading", "measured surge velocity",
+            "measured sway velocity", "measured yaw rate")
 REF_NAMES = ("x_d", "y_d", "xd_dot", "yd_dot", "xd_ddot", "yd_ddot")
 REF_UNITS = ("m", "m", "m/s", "m/s", "m/s2", "m/s2")
 REF_DOC = ("desired x position", "desired y position", "desired x velocity", "desired y velocity",
            "desired x acceleration", "desired y acceleration")
+
+#: u_r^2 below this is a standstill reference (zero-speed guard) [m^2/s^2]
+SPEED2_EPS = 1e-12
+
+
+class Measurement(NamedTuple):
+    """The plant's pose (earth frame) and body velocity, as sampled at t_k."""
+
+    x: float
+    y: float
+    psi: float
+    u: float
+    v: float
+    r: float
 
 
 class Reference(NamedTuple):
@@ -47,67 +51,75 @@ class Reference(NamedTuple):
     yd_ddot: float
 
 
+class ReferenceKinematics(NamedTuple):
+    """Speed, heading and yaw rate of the desired point and their derivatives (docs/design.md §5.2)."""
+
+    u_r: float          #: sqrt(xd_dot^2 + yd_dot^2) [m/s]
+    psi_r: float        #: atan2(yd_dot, xd_dot) [rad]; the current heading for a standstill reference
+    r_r: float          #: (xd_dot yd_ddot - yd_dot xd_ddot) / u_r^2 [rad/s]
+    u_r_dot: float      #: (xd_dot xd_ddot + yd_dot yd_ddot) / u_r [m/s^2]
+    u_r_ddot: float     #: (xd_ddot^2 + yd_ddot^2 - u_r_dot^2) / u_r [m/s^3] (jerk-free reference)
+    r_r_dot: float      #: -2 r_r u_r_dot / u_r [rad/s^2] (jerk-free reference)
+    r_r_ddot: float     #: its derivative, -2 ((r_r_dot u_r_dot + r_r u_r_ddot)/u_r - r_r u_r_dot^2/u_r^2)
+    moving: bool        #: u_r^2 > SPEED2_EPS; when False every rate above is 0
+
+
+class TrackingErrors(NamedTuple):
+    """Body-frame position errors, the wrapped heading error and their rates (docs/design.md §5.2)."""
+
+    x_e: float          #: [x_e, y_e] = J1^T(psi)([x, y] - [x_d, y_d]) (eq. 27) [m]
+    y_e: float
+    psi_e: float        #: wrap(psi - psi_r) in (-pi, pi] (A15) [rad]
+    cos_psi_e: float
+    sin_psi_e: float
+    x_e_dot: float      #: u - u_r cos(psi_e) + r y_e [m/s]
+    y_e_dot: float      #: v + u_r sin(psi_e) - r x_e [m/s]
+    psi_e_dot: float    #: r - r_r [rad/s]
+
+
+@jit
 def wrap_angle(a: float) -> float:
     """Wrap an angle to (-pi, pi] (ambiguity A15)."""
-    a = math.fmod(a + math.pi, 2.0 * math.pi)
+    # Python's float % is C fmod followed by "+ 2 pi" for a negative remainder (and +0.0 for a zero one),
+    # in numba as in CPython; the branch below then maps 0 to 2 pi, so the result lies in (-pi, pi]
+    a = (a + math.pi) % (2.0 * math.pi)
     if a <= 0.0:
         a += 2.0 * math.pi
     return a - math.pi
 
 
-def body_errors(meas: Any, ref: Any) -> tuple[float, float]:
-    """Body-frame position errors [x_e, y_e] = J1^T(psi)(eta1 - eta1d) (paper §5.4, eq. 27) [m]."""
-    c, s = math.cos(meas[2]), math.sin(meas[2])
-    ex, ey = meas[0] - ref[0], meas[1] - ref[1]
-    return c * ex + s * ey, -s * ex + c * ey
+@jit
+def reference_kinematics(psi: float, xd_dot: float, yd_dot: float, xd_ddot: float,
+                         yd_ddot: float) -> ReferenceKinematics:
+    """Reference speed, heading and yaw rate with derivatives; ``psi`` is the heading used at a standstill."""
+    U2 = xd_dot * xd_dot + yd_dot * yd_dot
+    moving = U2 > SPEED2_EPS
+    if moving:
+        u_r = math.sqrt(U2)
+        psi_r = math.atan2(yd_dot, xd_dot)
+        r_r = (xd_dot * yd_ddot - yd_dot * xd_ddot) / U2
+        u_r_dot = (xd_dot * xd_ddot + yd_dot * yd_ddot) / u_r
+        u_r_ddot = (xd_ddot * xd_ddot + yd_ddot * yd_ddot - u_r_dot * u_r_dot) / u_r
+        r_r_dot = -2.0 * r_r * u_r_dot / u_r
+        r_r_ddot = -2.0 * ((r_r_dot * u_r_dot + r_r * u_r_ddot) / u_r - r_r * u_r_dot * u_r_dot / U2)
+    else:
+        u_r = r_r = u_r_dot = u_r_ddot = r_r_dot = r_r_ddot = 0.0
+        psi_r = psi
+    return ReferenceKinematics(u_r, psi_r, r_r, u_r_dot, u_r_ddot, r_r_dot, r_r_ddot, moving)
 
 
-def check_gains(names: tuple[str, ...], gains: Mapping[str, float], law: str) -> dict[str, float]:
-    """All ``names`` present and finite; returns them as floats (``ValueError`` names the culprit)."""
-    out = {}
-    for n in names:
-        if n not in gains:
-            raise ValueError(f"{law}: gain {n} missing")
-        val = float(gains[n])
-        if not math.isfinite(val):
-            raise ValueError(f"{law}: gain {n} = {val!r} is not finite")
-        out[n] = val
-    return out
-
-
-def check_setup(law: Any, gains: Mapping[str, float], W: float, s23: int, options: Mapping[str, int],
-                positive: tuple[str, ...], nonnegative: tuple[str, ...],
-                allowed: Mapping[str, Any] | None = None) -> tuple[dict[str, float], float, int, dict[str, int]]:
-    """Validate what every law's ``__init__`` receives; ``ValueError`` names the culprit.
-
-    ``positive``/``nonnegative`` list gains that must be > 0 / >= 0.  ``allowed`` maps an
-    option to its admissible integers (a tuple, or a ``range``); options not listed take 0 or 1.
-    Returns (gains as floats, W, s23, options with defaults filled in).
-    """
-    title = law.TITLE
-    g = check_gains(law.GAINS, gains, title)
-    for name in positive:
-        if not g[name] > 0.0:
-            raise ValueError(f"{title}: gain {name} = {g[name]!r} must be > 0")
-    for name in nonnegative:
-        if not g[name] >= 0.0:
-            raise ValueError(f"{title}: gain {name} = {g[name]!r} must be >= 0")
-    W = float(W)
-    if not (math.isfinite(W) and W >= 0.0):
-        raise ValueError(f"{title}: W = {W!r} must be a finite number >= 0")
-    if s23 not in (1, -1):
-        raise ValueError(f"{title}: s23 = {s23!r} must be +1 or -1")
-    opts = {name: default for name, (default, _doc) in law.OPTIONS.items()}
-    for name, val in options.items():
-        if name not in law.OPTIONS:
-            raise ValueError(f"{title}: unknown option {name!r} (have {', '.join(law.OPTIONS)})")
-        opts[name] = val
-    for name, val in opts.items():
-        vals = (allowed or {}).get(name, (0, 1))
-        ok = not isinstance(val, bool) and isinstance(val, (int, float)) and int(val) == val and int(val) in vals
-        if not ok:
-            what = (f"an integer in {vals.start}..{vals.stop - 1}" if isinstance(vals, range)
-                    else f"one of {', '.join(map(str, vals))}")
-            raise ValueError(f"{title}: option {name} = {val!r} must be {what}")
-        opts[name] = int(val)
-    return g, W, int(s23), opts
+@jit
+def tracking_errors(meas: tuple[float, ...], ref: tuple[float, ...], rk: ReferenceKinematics) -> TrackingErrors:
+    """Position and heading errors of the sample (``meas``, ``ref``) and their rates along the kinematics."""
+    x, y, psi, u, v, r = meas
+    x_d, y_d, xd_dot, yd_dot, xd_ddot, yd_ddot = ref
+    c, s = math.cos(psi), math.sin(psi)
+    ex, ey = x - x_d, y - y_d
+    x_e = c * ex + s * ey
+    y_e = -s * ex + c * ey
+    psi_e = wrap_angle(psi - rk.psi_r)
+    cos_psi_e, sin_psi_e = math.cos(psi_e), math.sin(psi_e)
+    x_e_dot = u - rk.u_r * cos_psi_e + r * y_e
+    y_e_dot = v + rk.u_r * sin_psi_e - r * x_e
+    psi_e_dot = r - rk.r_r
+    return TrackingErrors(x_e, y_e, psi_e, cos_psi_e, sin_psi_e, x_e_dot, y_e_dot, psi_e_dot)

@@ -1,5 +1,8 @@
 """One PythonFMU wrapper for every control law of :mod:`controller_fmu` (thin by design).
 
+It serves any class that follows :class:`controller_fmu.contract.ControlLaw`: the variables below
+are derived from the law's declarations, and the per-step work is one ``law.step``.
+
 Variables (units in the model description):
 
 * inputs: the measurement ``x, y, psi, u, v, r`` and the reference
@@ -18,17 +21,20 @@ steps the controller before the plant (Gauss-Seidel) applies it with no extra
 delay; a Jacobi master (libcosim) applies it one step later.  At the end of
 initialisation the outputs already hold the command for the initial inputs.
 
-The law's internal state is serialised with the FMU state; ``fmi2Reset``
-restores the initial state (and the parameters' start values).
+The law's internal state (its ``STATES``) is serialised with the FMU state and checked by
+``law.state_from`` when it is set again; ``fmi2Reset`` restores the initial state
+(``law.reset()``) and the parameters' start values.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from pythonfmu.default_experiment import DefaultExperiment
 
-from .common import MEAS_NAMES, MEAS_UNITS, REF_DOC, REF_NAMES, REF_UNITS
+from .common import MEAS_DOC, MEAS_NAMES, MEAS_UNITS, REF_DOC, REF_NAMES, REF_UNITS
+from .contract import COMMANDS, INPUTS
 from .laws import gain_preset, law_class
 
 try:  # inside an FMU the packages are siblings under a private root package
@@ -51,9 +57,6 @@ except ImportError:  # installed as top-level packages
         load_vehicle,
         vehicle_from_dict,
     )
-
-MEAS_DOC = ("measured x position", "measured y position", "measured heading", "measured surge velocity",
-            "measured sway velocity", "measured yaw rate")
 
 
 class ControllerSlave(IqvSlave):
@@ -82,14 +85,13 @@ class ControllerSlave(IqvSlave):
         self.s23 = 1
         for n, val in nominal.numeric().items():
             setattr(self, n, val)
-        for n in MEAS_NAMES + REF_NAMES:
+        for n in INPUTS + COMMANDS:
             setattr(self, n, 0.0)
-        self.tau_u = 0.0
-        self.tau_r = 0.0
         for n in L.MONITORS:
             setattr(self, n, 0.0)
         self.law: Any = None
-        self.xc: list[float] = []
+        #: the law's state (its STATES), serialised with the FMU state; None until the first start()
+        self.xc: tuple[float, ...] | None = None
 
         for n, unit, doc in zip(MEAS_NAMES, MEAS_UNITS, MEAS_DOC):
             self.declare(n, INPUT, unit, doc)
@@ -122,33 +124,45 @@ class ControllerSlave(IqvSlave):
         except (ParameterError, ValueError) as exc:
             self.law = None
             self.fail(str(exc))
+            return
+        if self.xc is not None:  # a state being restored (fmi2SetFMUstate), or the last run's before start()
+            try:
+                self.xc = self.law.state_from(self.xc)
+            except (TypeError, ValueError) as exc:
+                self.fail(f"FMU state: {exc}")
 
     def start(self) -> None:
-        self.xc = list(self.law.initial_state())
+        self.xc = self.law.reset()
 
-    def _sample(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        return (tuple(getattr(self, n) for n in MEAS_NAMES), tuple(getattr(self, n) for n in REF_NAMES))
+    def _sample(self) -> tuple[tuple[float, ...], tuple[float, ...]] | None:
+        """The inputs (measurement, reference), or None after :meth:`fail` naming a non-finite one."""
+        meas = (self.x, self.y, self.psi, self.u, self.v, self.r)
+        ref = (self.x_d, self.y_d, self.xd_dot, self.yd_dot, self.xd_ddot, self.yd_ddot)
+        if not math.isfinite(sum(meas) + sum(ref)) and not self.check_finite(INPUTS, "input"):
+            return None
+        return meas, ref
+
+    def _publish(self, tau_u: float, tau_r: float, monitors: tuple[float, ...]) -> None:
+        self.tau_u, self.tau_r = tau_u, tau_r
+        for n, val in zip(self.law_class.MONITORS, monitors):
+            setattr(self, n, val)
 
     def compute_outputs(self) -> None:
         # the command for the current inputs, without advancing the state (initialisation)
-        if not self.check_finite(MEAS_NAMES + REF_NAMES, "input"):
-            return
-        meas, ref = self._sample()
-        self.tau_u, self.tau_r, _, monitors = self.law.step(meas, ref, tuple(self.xc), 0.0)
-        for n, val in zip(self.law_class.MONITORS, monitors):
-            setattr(self, n, val)
+        sample = self._sample()
+        if sample is not None:
+            out = self.law.step(*sample, self.xc, 0.0)
+            self._publish(out.tau_u, out.tau_r, out.monitors)
 
     def advance(self, current_time: float, step_size: float) -> bool:
-        if not self.check_finite(MEAS_NAMES + REF_NAMES, "input"):
+        sample = self._sample()
+        if sample is None:
             return False
-        meas, ref = self._sample()
-        tau_u, tau_r, xc, monitors = self.law.step(meas, ref, tuple(self.xc), step_size)
-        values = (tau_u, tau_r, *xc, *monitors)
-        if not all(v == v and abs(v) != float("inf") for v in values):
+        out = self.law.step(*sample, self.xc, step_size)
+        values = (out.tau_u, out.tau_r, *out.state, *out.monitors)
+        if not math.isfinite(sum(values)) and not all(math.isfinite(v) for v in values):
             return self.fail(f"the control law produced a non-finite value at t = {current_time:.6g} s "
-                             f"(tau_u={tau_u!r}, tau_r={tau_r!r}, state={list(xc)})")
-        self.tau_u, self.tau_r = tau_u, tau_r
-        self.xc = list(xc)
-        for n, val in zip(self.law_class.MONITORS, monitors):
-            setattr(self, n, val)
+                             f"(tau_u={out.tau_u!r}, tau_r={out.tau_r!r}, state={dict(out.state._asdict())})")
+        self.xc = out.state
+        self._publish(out.tau_u, out.tau_r, out.monitors)
         return True

@@ -85,8 +85,8 @@ Choices where the sources are silent (each an inference, documented here)
 * Zero-speed guard: where u_r^2 <= 1e-12 (a standstill reference) the reference heading
   is taken as the current heading (psi_e = 0), and r_r = u_r_dot = r_r_dot = 0; no
   division by u_r occurs.
-* Sampled, zero-order-hold controller (common.py): command from the sample at t_k, states
-  advanced by explicit Euler over h.  The first sample with h > 0 latches u_e(0), r_e(0).
+* Sampled, zero-order-hold controller (controller_fmu/contract.py): command from the sample
+  at t_k, states advanced by explicit Euler over h.  The first sample with h > 0 latches u_e(0), r_e(0).
 * Saturation and anti-windup (option ``antiwindup`` = 1, default): tau is clipped to the
   nominal vehicle's tau_u_max / tau_r_max inside the law.  While a channel is saturated
   its integral (int u_e or int r_e) and its adaptive estimate are frozen (conditional
@@ -102,28 +102,176 @@ Choices where the sources are silent (each an inference, documented here)
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
-from .common import body_errors, check_setup, wrap_angle
+from .common import reference_kinematics, tracking_errors
+from .contract import LawBase
 
 try:  # inside an FMU the packages are siblings under a private root package
-    from ..plant_fmu.model import saturate
+    from ..plant_fmu.compiled import jit
+    from ..plant_fmu.kernels import saturate
 except ImportError:  # installed as top-level packages
-    from plant_fmu.model import saturate
+    from plant_fmu.compiled import jit
+    from plant_fmu.kernels import saturate
 
-#: u_r^2 below this is a standstill reference (zero-speed guard) [m^2/s^2]
-SPEED2_EPS = 1e-12
+
+class Constants(NamedTuple):
+    """Everything the kernels need that is fixed at construction."""
+
+    kx: float               #: gains (module docstring)
+    kpsi: float
+    lambda1: float
+    lambda2: float
+    Gamma1: float
+    Gamma2: float
+    beta1: float
+    beta2: float
+    W: float                #: relative model inaccuracy scaling the switching gains
+    m11: float              #: diagonal design model of the nominal vehicle
+    m22: float
+    m33: float
+    X_u: float
+    X_uu: float
+    X_ru: float
+    N_r: float
+    N_vr: float
+    N_rr: float
+    N_ur: float
+    use_sgn: bool           #: option switching = 1
+    antiwindup: bool        #: option antiwindup = 1
+    tau_u_max: float        #: nominal thrust limits
+    tau_r_max: float
+
+
+class Terms(NamedTuple):
+    """The intermediate quantities of one evaluation (:func:`evaluate`)."""
+
+    x_e: float
+    y_e: float
+    psi_e: float
+    u_r: float
+    psi_r: float
+    r_r: float
+    u_r_dot: float
+    r_r_dot: float
+    x_e_dot: float
+    y_e_dot: float
+    psi_e_dot: float
+    u_d: float              #: virtual velocities and their analytic derivatives
+    r_d: float
+    u_d_dot: float
+    r_d_dot: float
+    u_e: float              #: velocity errors
+    r_e: float
+    u_e0: float             #: their values latched at the first sample
+    r_e0: float
+    S1: float               #: global integral sliding surfaces
+    S2: float
+    d11: float              #: diagonal drag at the sample
+    d33: float
+    tau_u_eq: float         #: equivalent control on the design model
+    tau_r_eq: float
+    n1: float               #: switching gains
+    n2: float
+    tau_u: float            #: before saturation [N]
+    tau_r: float            #: [N m]
+    tau_u_sat: float        #: the commands
+    tau_r_sat: float
+
 
 #: Names (in order) of the intermediate quantities returned by :meth:`Law.terms`.
-TERM_NAMES = (
-    "x_e", "y_e", "psi_e", "u_r", "psi_r", "r_r", "u_r_dot", "r_r_dot", "x_e_dot", "y_e_dot", "psi_e_dot",
-    "u_d", "r_d", "u_d_dot", "r_d_dot", "u_e", "r_e", "u_e0", "r_e0", "S1", "S2", "d11", "d33",
-    "tau_u_eq", "tau_r_eq", "n1", "n2", "tau_u", "tau_r", "tau_u_sat", "tau_r_sat",
-)
+TERM_NAMES = Terms._fields
 
 
-class Law:
+@jit
+def evaluate(c: Any, meas: tuple[float, ...], ref: tuple[float, ...], state: tuple[float, ...]) -> Terms:
+    """The law on one sample (``c``: the numbers of :class:`Constants`)."""
+    (kx, kpsi, lambda1, lambda2, Gamma1, Gamma2, beta1, beta2, W,
+     m11, m22, m33, X_u, X_uu, X_ru, N_r, N_vr, N_rr, N_ur,
+     use_sgn, antiwindup, tau_u_max, tau_r_max) = c
+    x, y, psi, u, v, r = meas
+    x_d, y_d, xd_dot, yd_dot, xd_ddot, yd_ddot = ref
+    int_ue, int_re, u_e0, r_e0, latched, w1_hat, w2_hat = state
+
+    # reference speed, heading, yaw rate and their derivatives (zero-speed guard), tracking errors
+    rk = reference_kinematics(psi, xd_dot, yd_dot, xd_ddot, yd_ddot)
+    u_r, psi_r, r_r, u_r_dot, r_r_dot = rk.u_r, rk.psi_r, rk.r_r, rk.u_r_dot, rk.r_r_dot
+    te = tracking_errors(meas, ref, rk)
+    x_e, y_e, psi_e, x_e_dot, y_e_dot, psi_e_dot = te.x_e, te.y_e, te.psi_e, te.x_e_dot, te.y_e_dot, te.psi_e_dot
+    ce, se = te.cos_psi_e, te.sin_psi_e
+
+    # virtual velocities and their analytic derivatives
+    u_d = u_r * ce - kx * x_e
+    r_d = r_r - u_r * y_e - kpsi * psi_e
+    u_d_dot = u_r_dot * ce - u_r * se * psi_e_dot - kx * x_e_dot
+    r_d_dot = r_r_dot - u_r_dot * y_e - u_r * y_e_dot - kpsi * psi_e_dot
+
+    # velocity errors and global integral sliding surfaces (S(0) = 0 by the latch)
+    u_e = u - u_d
+    r_e = r - r_d
+    if not latched:
+        u_e0, r_e0 = u_e, r_e
+    S1 = u_e + lambda1 * int_ue - u_e0
+    S2 = r_e + lambda2 * int_re - r_e0
+
+    # equivalent control on the diagonal design model + switching part
+    au, av, ar = abs(u), abs(v), abs(r)
+    d11 = X_u + X_uu * au + X_ru * ar
+    d33 = N_r + N_vr * av + N_rr * ar + N_ur * au
+    tau_u_eq = m11 * (u_d_dot - lambda1 * u_e) - m22 * v * r + d11 * u
+    tau_r_eq = m33 * (r_d_dot - lambda2 * r_e) - (m11 - m22) * u * v + d33 * r
+    n1 = W * (m22 * abs(v * r) + d11 * au + m11 * abs(u_d_dot) + lambda1 * m11 * abs(u_e)) + m11 * Gamma1 + w1_hat
+    n2 = (W * (abs(m11 - m22) * abs(u * v) + d33 * ar + m33 * abs(r_d_dot) + lambda2 * m33 * abs(r_e))
+          + m33 * Gamma2 + w2_hat)
+    if use_sgn:
+        sw1 = float((S1 > 0.0) - (S1 < 0.0))
+        sw2 = float((S2 > 0.0) - (S2 < 0.0))
+    else:
+        sw1 = math.tanh(S1)
+        sw2 = math.tanh(S2)
+    tau_u = tau_u_eq - n1 * sw1
+    tau_r = tau_r_eq - n2 * sw2
+    tau_u_sat = saturate(tau_u, tau_u_max)
+    tau_r_sat = saturate(tau_r, tau_r_max)
+    return Terms(x_e, y_e, psi_e, u_r, psi_r, r_r, u_r_dot, r_r_dot, x_e_dot, y_e_dot, psi_e_dot,
+                 u_d, r_d, u_d_dot, r_d_dot, u_e, r_e, u_e0, r_e0, S1, S2, d11, d33,
+                 tau_u_eq, tau_r_eq, n1, n2, tau_u, tau_r, tau_u_sat, tau_r_sat)
+
+
+@jit
+def step_kernel(c: Any, meas: tuple[float, ...], ref: tuple[float, ...], state: tuple[float, ...],
+                h: float) -> tuple[float, float, tuple[float, ...], tuple[float, ...]]:
+    """The command for [t_k, t_k + h], the state at t_k + h and the monitors at t_k (contract kernel).
+
+    Explicit Euler of d/dt(int u_e, int r_e, w1_hat, w2_hat) = (u_e, r_e, beta1 |S1|, beta2 |S2|);
+    the first sample latches u_e(0), r_e(0).  With ``antiwindup`` a saturated channel keeps its
+    integral and estimate, and w_hat never exceeds the channel's thrust limit.
+    """
+    (kx, kpsi, lambda1, lambda2, Gamma1, Gamma2, beta1, beta2, W,
+     m11, m22, m33, X_u, X_uu, X_ru, N_r, N_vr, N_rr, N_ur,
+     use_sgn, antiwindup, tau_u_max, tau_r_max) = c
+    t = evaluate(c, meas, ref, state)
+    int_ue, int_re, u_e0, r_e0, latched, w1_hat, w2_hat = state
+    monitors = (t.x_e, t.y_e, t.psi_e, t.u_d, t.r_d, t.S1, t.S2, w1_hat, w2_hat)
+    if h:
+        w1_new = w1_hat + h * beta1 * abs(t.S1)
+        w2_new = w2_hat + h * beta2 * abs(t.S2)
+        d_iu, d_ir = h * t.u_e, h * t.r_e
+        if antiwindup:
+            if t.tau_u != t.tau_u_sat:
+                w1_new, d_iu = w1_hat, 0.0
+            if t.tau_r != t.tau_r_sat:
+                w2_new, d_ir = w2_hat, 0.0
+            w1_new = min(w1_new, tau_u_max)
+            w2_new = min(w2_new, tau_r_max)
+        int_ue = int_ue + d_iu
+        int_re = int_re + d_ir
+        u_e0, r_e0, latched = t.u_e0, t.r_e0, 1.0
+        w1_hat, w2_hat = w1_new, w2_new
+    return t.tau_u_sat, t.tau_r_sat, (int_ue, int_re, u_e0, r_e0, latched, w1_hat, w2_hat), monitors
+
+
+class Law(LawBase):
     """GISMC baseline tracking controller (Jiang-Guo-Yu design, docs/design.md §5), sampled.
 
     Parameters
@@ -180,137 +328,17 @@ class Law:
         "w2_hat": "adaptive disturbance-bound estimate of the yaw channel",
     }
 
-    def __init__(self, nominal: Any, gains: Mapping[str, float], W: float = 0.2, s23: int = 1,
-                 **options: int) -> None:
-        g, W, s23, opts = check_setup(self, gains, W, s23, options, positive=("kx", "kpsi", "lambda1", "lambda2"),
-                                      nonnegative=("Gamma1", "Gamma2", "beta1", "beta2"))
+    POSITIVE = ("kx", "kpsi", "lambda1", "lambda2")
+    NONNEGATIVE = ("Gamma1", "Gamma2", "beta1", "beta2")
+    kernel = staticmethod(step_kernel)
+    evaluate = staticmethod(evaluate)
 
-        self.nominal = nominal
-        self.gains = g
-        self.W = W
-        self.s23 = int(s23)
-        self.options = opts
-        p = nominal
-        self._c = (
-            g["kx"], g["kpsi"], g["lambda1"], g["lambda2"], g["Gamma1"], g["Gamma2"], W,
-            float(p.m11), float(p.m22), float(p.m33),
-            float(p.X_u), float(p.X_uu), float(p.X_ru),
-            float(p.N_r), float(p.N_vr), float(p.N_rr), float(p.N_ur),
-            opts["switching"] == 1,
-            float(p.tau_u_max), float(p.tau_r_max),
-        )
-
-    def initial_state(self) -> tuple[float, ...]:
-        """(int u_e, int r_e, u_e(0), r_e(0), latched, w1_hat, w2_hat) at t = 0: all zero, not latched."""
-        return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-
-    def _evaluate(self, meas: Sequence[float], ref: Sequence[float], state: Sequence[float]) -> tuple[float, ...]:
-        """The law on one sample; returns the values of :data:`TERM_NAMES`."""
-        (kx, kpsi, lam1, lam2, Gam1, Gam2, W,
-         m11, m22, m33, X_u, X_uu, X_ru, N_r, N_vr, N_rr, N_ur,
-         use_sgn, tau_u_max, tau_r_max) = self._c
-        psi, u, v, r = meas[2], meas[3], meas[4], meas[5]
-        xd_dot, yd_dot, xd_ddot, yd_ddot = ref[2], ref[3], ref[4], ref[5]
-        int_ue, int_re, ue0, re0, latched, w1_hat, w2_hat = state
-
-        # reference speed, heading, yaw rate and their derivatives (zero-speed guard)
-        U2 = xd_dot * xd_dot + yd_dot * yd_dot
-        if U2 > SPEED2_EPS:
-            u_r = math.sqrt(U2)
-            psi_r = math.atan2(yd_dot, xd_dot)
-            r_r = (xd_dot * yd_ddot - yd_dot * xd_ddot) / U2
-            u_r_dot = (xd_dot * xd_ddot + yd_dot * yd_ddot) / u_r
-            r_r_dot = -2.0 * r_r * u_r_dot / u_r            # jerk-free reference
-        else:
-            u_r = psi_r = r_r = u_r_dot = r_r_dot = 0.0
-            psi_r = psi
-        x_e, y_e = body_errors(meas, ref)
-        psi_e = wrap_angle(psi - psi_r)
-        ce, se = math.cos(psi_e), math.sin(psi_e)
-        x_e_dot = u - u_r * ce + r * y_e
-        y_e_dot = v + u_r * se - r * x_e
-        psi_e_dot = r - r_r
-
-        # virtual velocities and their analytic derivatives
-        u_d = u_r * ce - kx * x_e
-        r_d = r_r - u_r * y_e - kpsi * psi_e
-        u_d_dot = u_r_dot * ce - u_r * se * psi_e_dot - kx * x_e_dot
-        r_d_dot = r_r_dot - u_r_dot * y_e - u_r * y_e_dot - kpsi * psi_e_dot
-
-        # velocity errors and global integral sliding surfaces (S(0) = 0 by the latch)
-        u_e = u - u_d
-        r_e = r - r_d
-        if not latched:
-            ue0, re0 = u_e, r_e
-        S1 = u_e + lam1 * int_ue - ue0
-        S2 = r_e + lam2 * int_re - re0
-
-        # equivalent control on the diagonal design model + switching part
-        au, av, ar = abs(u), abs(v), abs(r)
-        d11 = X_u + X_uu * au + X_ru * ar
-        d33 = N_r + N_vr * av + N_rr * ar + N_ur * au
-        tau_u_eq = m11 * (u_d_dot - lam1 * u_e) - m22 * v * r + d11 * u
-        tau_r_eq = m33 * (r_d_dot - lam2 * r_e) - (m11 - m22) * u * v + d33 * r
-        n1 = W * (m22 * abs(v * r) + d11 * au + m11 * abs(u_d_dot) + lam1 * m11 * abs(u_e)) + m11 * Gam1 + w1_hat
-        n2 = (W * (abs(m11 - m22) * abs(u * v) + d33 * ar + m33 * abs(r_d_dot) + lam2 * m33 * abs(r_e))
-              + m33 * Gam2 + w2_hat)
-        if use_sgn:
-            sw1 = (S1 > 0.0) - (S1 < 0.0)
-            sw2 = (S2 > 0.0) - (S2 < 0.0)
-        else:
-            sw1 = math.tanh(S1)
-            sw2 = math.tanh(S2)
-        tau_u = tau_u_eq - n1 * sw1
-        tau_r = tau_r_eq - n2 * sw2
-        return (x_e, y_e, psi_e, u_r, psi_r, r_r, u_r_dot, r_r_dot, x_e_dot, y_e_dot, psi_e_dot,
-                u_d, r_d, u_d_dot, r_d_dot, u_e, r_e, ue0, re0, S1, S2, d11, d33,
-                tau_u_eq, tau_r_eq, n1, n2, tau_u, tau_r,
-                saturate(tau_u, tau_u_max), saturate(tau_r, tau_r_max))
-
-    def step(self, meas: Sequence[float], ref: Sequence[float], state: Sequence[float],
-             h: float) -> tuple[float, float, tuple[float, ...], tuple[float, ...]]:
-        """The command for [t_k, t_k + h] from the sample at t_k, and the state advanced to t_k + h.
-
-        Parameters
-        ----------
-        meas : (x, y, psi, u, v, r) [m, m, rad, m/s, m/s, rad/s]
-        ref : (x_d, y_d, xd_dot, yd_dot, xd_ddot, yd_ddot), earth frame
-        state : the 7 values of :attr:`STATES` at t_k
-        h : step [s]; 0 returns the state unchanged (initialisation)
-
-        Returns
-        -------
-        tau_u [N], tau_r [N m] (saturated), the new state, and the :attr:`MONITORS` at t_k.
-        """
-        t = self._evaluate(meas, ref, state)
-        int_ue, int_re, _ue0, _re0, _latched, w1_hat, w2_hat = state
-        u_e, r_e, ue0, re0, S1, S2 = t[15], t[16], t[17], t[18], t[19], t[20]
-        tau_u, tau_r, tau_u_sat, tau_r_sat = t[27], t[28], t[29], t[30]
-        if h:
-            g = self.gains
-            w1_new = w1_hat + h * g["beta1"] * abs(S1)
-            w2_new = w2_hat + h * g["beta2"] * abs(S2)
-            d_iu, d_ir = h * u_e, h * r_e
-            if self.options["antiwindup"]:
-                c = self._c
-                sat_u = tau_u != tau_u_sat
-                sat_r = tau_r != tau_r_sat
-                if sat_u:
-                    w1_new, d_iu = w1_hat, 0.0
-                if sat_r:
-                    w2_new, d_ir = w2_hat, 0.0
-                w1_new = min(w1_new, c[18])
-                w2_new = min(w2_new, c[19])
-            new_state = (int_ue + d_iu, int_re + d_ir, ue0, re0, 1.0, w1_new, w2_new)
-        else:
-            new_state = tuple(float(s) for s in state)
-        monitors = (t[0], t[1], t[2], t[11], t[12], S1, S2, float(w1_hat), float(w2_hat))
-        return tau_u_sat, tau_r_sat, new_state, monitors
-
-    def terms(self, meas: Sequence[float], ref: Sequence[float], state: Sequence[float]) -> dict[str, float]:
-        """Every intermediate quantity of one evaluation, by name (:data:`TERM_NAMES`; diagnostics, tests).
-
-        ``tau_u``/``tau_r`` are the values before saturation, ``tau_u_sat``/``tau_r_sat`` the
-        commands :meth:`step` returns.
-        """
-        return dict(zip(TERM_NAMES, self._evaluate(meas, ref, state)))
+    def setup(self) -> Constants:
+        g, p = self.gains, self.nominal
+        return Constants(
+            kx=g["kx"], kpsi=g["kpsi"], lambda1=g["lambda1"], lambda2=g["lambda2"], Gamma1=g["Gamma1"],
+            Gamma2=g["Gamma2"], beta1=g["beta1"], beta2=g["beta2"], W=self.W,
+            m11=p.m11, m22=p.m22, m33=p.m33, X_u=p.X_u, X_uu=p.X_uu, X_ru=p.X_ru,
+            N_r=p.N_r, N_vr=p.N_vr, N_rr=p.N_rr, N_ur=p.N_ur,
+            use_sgn=self.options["switching"] == 1, antiwindup=bool(self.options["antiwindup"]),
+            tau_u_max=p.tau_u_max, tau_r_max=p.tau_r_max)

@@ -23,7 +23,8 @@ Two implementations of the right-hand side exist on purpose:
 :func:`rhs` builds M, C, D as matrices and solves with numpy (the readable
 reference, used with scipy's ``solve_ivp`` in the tests), and
 :class:`VesselDynamics` is the allocation-free scalar form that the plant FMU
-steps with fixed-step RK4.  The tests hold them to each other.
+steps with fixed-step RK4 (the kernels of :mod:`plant_fmu.kernels`, compiled by
+numba when it is installed).  The tests hold them to each other.
 """
 
 from __future__ import annotations
@@ -33,6 +34,9 @@ from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
+
+from . import kernels
+from .compiled import kernel_constants, python_of
 
 
 def rotation(psi: float) -> np.ndarray:
@@ -171,9 +175,9 @@ def iqv_forces(p: Any, nu: Sequence[float], s23: int = 1) -> tuple[float, float,
     return H1, H2, H3
 
 
-def saturate(value: float, limit: float) -> float:
-    """Clip ``value`` to [-limit, limit] (the thrust limits of §5 live in the plant)."""
-    return limit if value > limit else (-limit if value < -limit else value)
+#: Clip a value to [-limit, limit] (the thrust limits of §5 live in the plant); the pure-Python form of
+#: :func:`plant_fmu.kernels.saturate`, for callers outside the compiled kernels.
+saturate = python_of(kernels.saturate)
 
 
 def rhs(t: float, state: Sequence[float], p: Any, tau: Sequence[float],
@@ -211,8 +215,9 @@ def rhs(t: float, state: Sequence[float], p: Any, tau: Sequence[float],
 class VesselDynamics:
     """Allocation-free scalar form of eqs. (1)-(2) with fixed-step RK4 (the plant FMU's hot path).
 
-    Everything that depends only on the parameters (M^-1, coefficients) is
-    computed once in the constructor; :meth:`step` uses plain floats.
+    Everything that depends only on the parameters (M^-1, coefficients) is computed once in the
+    constructor (:func:`plant_fmu.kernels.vessel_constants`); :meth:`step` and :meth:`observe` call
+    the kernels of :mod:`plant_fmu.kernels` (compiled when numba is installed).
 
     Parameters
     ----------
@@ -225,45 +230,11 @@ class VesselDynamics:
     def __init__(self, p: Any, s23: int = 1) -> None:
         self.p = p
         self.s23 = float(s23)
-        Minv = np.linalg.inv(inertia_matrix(p))
-        (self.i11, self.i12, self.i13), (_, self.i22, self.i23), (_, _, self.i33) = Minv.tolist()
         self.iqv = iqv_coefficients(p)
-        self.derivatives = self._make_derivatives()
-
-    def _make_derivatives(self):  # noqa: ANN202  (a closure: every constant is a cell, read fast)
-        p = self.p
-        Xu, Xuu, Xru, Xr, Xrr, Xur = (float(getattr(p, k)) for k in ("X_u", "X_uu", "X_ru", "X_r", "X_rr", "X_ur"))
-        Yv, Yvv, Yrv, Yr, Yvr, Yrr = (float(getattr(p, k)) for k in ("Y_v", "Y_vv", "Y_rv", "Y_r", "Y_vr", "Y_rr"))
-        Nu, Nuu, Nvu, Nru = (float(getattr(p, k)) for k in ("N_u", "N_uu", "N_vu", "N_ru"))
-        Nv, Nvv, Nrv, Nuv = (float(getattr(p, k)) for k in ("N_v", "N_vv", "N_rv", "N_uv"))
-        Nr, Nvr, Nrr, Nur = (float(getattr(p, k)) for k in ("N_r", "N_vr", "N_rr", "N_ur"))
-        m11, m22, m13, m23 = float(p.m11), float(p.m22), float(p.m13), float(p.m23)
-        s23m13 = self.s23 * m13
-        i11, i12, i13, i22, i23, i33 = self.i11, self.i12, self.i13, self.i22, self.i23, self.i33
-        cos, sin = math.cos, math.sin
-
-        def derivatives(psi: float, u: float, v: float, r: float,
-                        X: float, Y: float, Nz: float) -> tuple[float, ...]:
-            """(x_dot, y_dot, psi_dot, u_dot, v_dot, r_dot) for total forces X, Y [N] and moment Nz [N m]."""
-            au, av, ar = abs(u), abs(v), abs(r)
-            d11 = Xu + Xuu * au + Xru * ar
-            d13 = Xr + Xrr * ar + Xur * au
-            d22 = Yv + Yvv * av + Yrv * ar
-            d23 = Yr + Yvr * av + Yrr * ar
-            d31 = Nu + Nuu * au + Nvu * av + Nru * ar
-            d32 = Nv + Nvv * av + Nrv * ar + Nuv * au
-            d33 = Nr + Nvr * av + Nrr * ar + Nur * au
-            c13 = -m22 * v - m23 * r
-            c23 = m11 * u + s23m13 * r
-            b1 = X - c13 * r - d11 * u - d13 * r
-            b2 = Y - c23 * r - d22 * v - d23 * r
-            b3 = Nz + c13 * u + c23 * v - d31 * u - d32 * v - d33 * r
-            c, s = cos(psi), sin(psi)
-            return (c * u - s * v, s * u + c * v, r,
-                    i11 * b1 + i12 * b2 + i13 * b3,
-                    i12 * b1 + i22 * b2 + i23 * b3,
-                    i13 * b1 + i23 * b2 + i33 * b3)
-        return derivatives
+        #: the kernels' constants, by name
+        self.constants = kernels.vessel_constants(p, s23)
+        #: the same numbers as the kernels take them (see :func:`kernel_constants`)
+        self.kernel_constants = kernel_constants(self.constants)
 
     def step(self, state: Sequence[float], X: float, Y: float, Nz: float,
              h: float, n_sub: int = 10) -> tuple[float, ...]:
@@ -273,29 +244,8 @@ class VesselDynamics:
         constant over the step (zero-order hold of the communication step).
         """
         x, y, psi, u, v, r = state
-        dt = h / n_sub
-        f = self.derivatives
-        for _ in range(n_sub):
-            k1 = f(psi, u, v, r, X, Y, Nz)
-            hd = 0.5 * dt
-            k2 = f(psi + hd * k1[2], u + hd * k1[3], v + hd * k1[4], r + hd * k1[5], X, Y, Nz)
-            k3 = f(psi + hd * k2[2], u + hd * k2[3], v + hd * k2[4], r + hd * k2[5], X, Y, Nz)
-            k4 = f(psi + dt * k3[2], u + dt * k3[3], v + dt * k3[4], r + dt * k3[5], X, Y, Nz)
-            w = dt / 6.0
-            x += w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
-            y += w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
-            psi += w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
-            u += w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
-            v += w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
-            r += w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5])
-        return x, y, psi, u, v, r
+        return kernels.vessel_step(self.kernel_constants, x, y, psi, u, v, r, X, Y, Nz, h, n_sub)
 
     def observe(self, u: float, v: float, r: float) -> tuple[float, ...]:
         """(zeta1, zeta2, zeta3, K, K1, K2, K3) for the current velocity (eqs. 5, Section 6)."""
-        q = self.iqv
-        z1 = u - q.Phi13 * r
-        z2 = v - q.Phi23 * r
-        K1 = 0.5 * q.N1 * z1 * z1
-        K2 = 0.5 * q.N2 * z2 * z2
-        K3 = 0.5 * q.N3 * r * r
-        return z1, z2, r, K1 + K2 + K3, K1, K2, K3
+        return kernels.vessel_observe(self.kernel_constants, u, v, r)

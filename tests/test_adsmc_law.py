@@ -20,13 +20,11 @@ from controller_fmu.reference import reference
 from orchestrator.inprocess import simulate_inprocess
 from plant_fmu.disturbance import paper_disturbance
 from plant_fmu.model import VesselDynamics
-from plant_fmu.slave_base import UNITS
 from plant_fmu.vehicles import load_vehicle
 
 CR = load_vehicle("cranger")
 GAINS = gain_preset("adsmc", "cranger", "linear")
 BSIQV_MIAC_TAU_U = 59.611                                   # paper Table 2, C-Ranger linear [N]
-INPUT_NAMES = {"x", "y", "psi", "u", "v", "r", "x_d", "y_d", "xd_dot", "yd_dot", "xd_ddot", "yd_ddot"}
 
 MEAS = (1.3, 0.4, 0.9, 0.25, -0.05, 0.03)
 REF = (1.0, 0.8, 0.2, 0.1, 0.03, -0.02)
@@ -59,19 +57,8 @@ def propagate(meas, ref, dt, nu_dot=(0.0, 0.0, 0.0)):
     return m, rf
 
 
-def test_interface_matches_the_fmu_wrapper():
+def test_law_specific_gain_and_option_checks():
     L = adsmc.Law
-    assert L.TITLE == "ADSMC"
-    assert L.GAINS == ("k1", "k2", "k3", "c1", "c2", "ks1", "ks2", "ws1", "ws2")
-    assert L.MONITORS == ("x_e", "y_e", "psi_e", "u_d", "r_d", "S1", "S2", "w1_hat", "w2_hat")
-    assert set(L.GAIN_UNITS) == set(L.GAINS) == set(L.GAIN_DOC)
-    assert set(L.MONITOR_UNITS) == set(L.MONITORS) == set(L.MONITOR_DOC)
-    assert all(unit in UNITS for unit in (*L.GAIN_UNITS.values(), *L.MONITOR_UNITS.values()))
-    assert not (set(L.MONITORS) & (INPUT_NAMES | {"tau_u", "tau_r"}))
-    law = L(CR, GAINS)
-    assert len(law.initial_state()) == len(L.STATES)
-    out = law.step(MEAS, REF, law.initial_state(), 0.05)
-    assert len(out[2]) == len(L.STATES) and len(out[3]) == len(L.MONITORS)
     with pytest.raises(ValueError, match="k2"):
         L(CR, {**GAINS, "k2": 0.0})
     with pytest.raises(ValueError, match="ws1"):
@@ -80,13 +67,19 @@ def test_interface_matches_the_fmu_wrapper():
         L(CR, GAINS, guidance=3)
     with pytest.raises(ValueError, match="accel_filter_ms"):
         L(CR, GAINS, accel_filter_ms=-5)
-    with pytest.raises(ValueError, match="unknown option"):
-        L(CR, GAINS, gamma=1)
+    L(CR, GAINS, accel_filter_ms=1000)
 
 
-def test_one_sample_against_hand_derived_values():
+#: gains with no two alike (the C-Ranger preset has ks1 = ks2 and ws1 = ws2), so that a swapped pair
+#: changes the numbers
+DISTINCT = {"k1": 0.4, "k2": 0.7, "k3": 0.15, "c1": 0.25, "c2": 0.6, "ks1": 0.12, "ks2": 0.35, "ws1": 0.8,
+            "ws2": 2.5}
+
+
+@pytest.mark.parametrize("gains", [GAINS, DISTINCT], ids=["preset", "distinct"])
+def test_one_sample_against_hand_derived_values(gains):
     p = CR.replace(tau_u_max=1e6, tau_r_max=1e6)
-    g = GAINS
+    g = gains
     law = adsmc.Law(p, g)
     t = law.terms(MEAS, REF, STATE)
     x, y, psi, u, v, r = MEAS
@@ -134,14 +127,15 @@ def test_one_sample_against_hand_derived_values():
     assert (est["a_u"], est["a_v"], est["a_r"]) == pytest.approx((0.1, 0.0, 0.02), rel=1e-9, abs=1e-12)
 
 
+@pytest.mark.parametrize("gains", [GAINS, DISTINCT], ids=["preset", "distinct"])
 @pytest.mark.parametrize("guidance", [1, 0])
-def test_tau_dot_imposes_the_reaching_law_on_the_design_model(guidance):
+def test_tau_dot_imposes_the_reaching_law_on_the_design_model(guidance, gains):
     # One sample, central differences along the design model driven by the law's own tau_dot and w_hat
     # dynamics (accel_filter_ms = 0, so sigma is a function of the state): sigma_dot = -ks sigma - w tanh sigma.
     # Holds exactly for sigma1 (both guidances) and for sigma2 with the Lyapunov placeholder (guidance 0);
     # with the approach angle (guidance 1) the neglected third derivative of alpha remains in sigma2_dot.
     p = CR.replace(tau_u_max=1e6, tau_r_max=1e6)
-    g = GAINS
+    g = gains
     law = adsmc.Law(p, g, accel_filter_ms=0, guidance=guidance)
     t = law.terms(MEAS, REF, STATE)
     nu_dot = design_model_accel(p, MEAS[3:], STATE[0], STATE[1])
@@ -209,21 +203,16 @@ def test_heading_error_wrap_zero_speed_and_purity():
     law = adsmc.Law(CR, GAINS)
     ref = (0.0, 0.0, -0.2 * math.cos(0.0416), -0.2 * math.sin(0.0416), 0.0, 0.0)
     meas = (0.1, -0.2, 3.1, 0.1, 0.0, 0.0)
-    mon = law.step(meas, ref, law.initial_state(), 0.05)[3]
+    mon = law.step(meas, ref, law.reset(), 0.05)[3]
     assert mon[2] == pytest.approx(3.1 - math.atan2(ref[3], ref[2]) - 2 * math.pi, abs=1e-12)
     # zero-velocity reference: finite, and no rotation is commanded
     still = (1.0, 2.0, 0.0, 0.0, 0.0, 0.0)
-    out = law.step((0.5, 1.5, 2.0, 0.0, 0.0, 0.0), still, law.initial_state(), 0.05)
+    out = law.step((0.5, 1.5, 2.0, 0.0, 0.0, 0.0), still, law.reset(), 0.05)
     assert all(math.isfinite(v) for v in (out[0], out[1], *out[2], *out[3]))
     assert out[3][2] == 0.0 and out[3][4] == 0.0
     d = simulate_inprocess(CR, law, t_final=20.0, reference_fn=lambda t: still)
     assert all(np.all(np.isfinite(d[c])) for c in ("x", "y", "tau_u", "tau_r", "S1", "S2"))
-    # h = 0 leaves the state alone; purity
-    st = law.step(meas, ref, law.initial_state(), 0.05)[2]
-    before = dict(vars(law))
-    assert law.step(meas, ref, st, 0.0)[2] == st
-    assert law.step(meas, ref, st, 0.05) == law.step(meas, ref, st, 0.05)
-    assert vars(law) == before
+    # (h = 0 and purity: tests/test_law_contract.py)
 
 
 def test_anti_windup_keeps_the_integrated_control_and_gains_bounded_with_tiny_thrust_limits():
@@ -235,7 +224,7 @@ def test_anti_windup_keeps_the_integrated_control_and_gains_bounded_with_tiny_th
         law = adsmc.Law(tiny, GAINS, antiwindup=aw)
         dyn = VesselDynamics(tiny)
         x = (0.7, 0.7, math.pi / 4, 0.0, 0.0, 0.0)
-        xc = law.initial_state()
+        xc = law.reset()
         states = [xc]
         for k in range(6000):
             t = k * 0.05

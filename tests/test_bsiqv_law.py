@@ -7,7 +7,6 @@ differences, the plant's iqv_forces, and the paper's Tables 2-3 (with stated fac
 
 from __future__ import annotations
 
-import copy
 import math
 
 import numpy as np
@@ -19,7 +18,6 @@ from controller_fmu.laws import gain_preset
 from controller_fmu.reference import reference
 from orchestrator.inprocess import simulate_inprocess
 from plant_fmu import model
-from plant_fmu.slave_base import UNITS
 from plant_fmu.vehicles import load_vehicle
 
 # C-Ranger from the paper (Table 1 / §5.2), typed here on purpose as the independent truth
@@ -37,25 +35,18 @@ def law_for(vehicle: str, trajectory: str = "linear", plant=None, **kw) -> Law:
 # interface
 # ---------------------------------------------------------------------------------------------
 
-def test_interface_names_units_and_defaults():
+def test_option_defaults_are_the_papers_reading():
+    # the names, units and generic checks are held for every law in tests/test_law_contract.py
     assert Law.TITLE == "BS-IQV"
-    assert Law.GAINS == ("g1", "g2", "k", "delta", "mu1", "mu2", "beta1", "beta2", "rho1", "rho2")
-    assert Law.STATES == ("int_zeta1e", "int_zeta3e", "w1_hat", "w2c_hat")
-    assert Law.MONITORS == ("x_e", "y_e", "S1", "S2", "zeta1_d", "zeta3_d", "w1_hat", "w2_hat")
-    assert set(Law.GAIN_UNITS) == set(Law.GAINS) == set(Law.GAIN_DOC)
-    assert set(Law.MONITOR_UNITS) == set(Law.MONITORS) == set(Law.MONITOR_DOC)
-    assert all(u in UNITS for u in (*Law.GAIN_UNITS.values(), *Law.MONITOR_UNITS.values()))
-    assert Law.OPTIONS["delta_sign"][0] == 1
-    assert Law.OPTIONS["lambda2_literal"][0] == 0
-    assert Law.OPTIONS["zeta_dot_method"][0] == 0
-    assert all(isinstance(d, int) and isinstance(doc, str) and doc for d, doc in Law.OPTIONS.values())
-    assert law_for("cranger").initial_state() == (0.0, 0.0, 0.0, 0.0)
+    assert {n: d for n, (d, _doc) in Law.OPTIONS.items()} == {
+        "delta_sign": 1, "lambda2_literal": 0, "zeta_dot_method": 0, "anti_windup": 0}
+    law = law_for("cranger")
+    assert law.reset() == (0.0, 0.0, 0.0, 0.0) and law.Delta1 == 0.05 and law.Pi22 == -0.05
 
 
 @pytest.mark.parametrize("bad, match", [
     ({"delta": 0.0}, "delta"), ({"delta": -0.05}, "delta"), ({"mu1": 0.0}, "mu1"), ({"mu2": -1.0}, "mu2"),
     ({"k": 0.0}, "gain k"), ({"g2": -0.1}, "g2"), ({"beta1": -1.0}, "beta1"), ({"rho2": -1.0}, "rho2"),
-    ({"g1": float("nan")}, "g1"),
 ])
 def test_bad_gains_are_rejected_naming_the_gain(bad, match):
     gains = {**gain_preset("bsiqv", "cranger", "linear"), **bad}
@@ -63,20 +54,11 @@ def test_bad_gains_are_rejected_naming_the_gain(bad, match):
         Law(load_vehicle("cranger"), gains)
 
 
-def test_missing_gain_bad_W_s23_and_options_are_rejected():
+def test_delta_sign_is_plus_or_minus_one():
     p, gains = load_vehicle("cranger"), gain_preset("bsiqv", "cranger", "linear")
-    with pytest.raises(ValueError, match="rho1"):
-        Law(p, {k: v for k, v in gains.items() if k != "rho1"})
-    with pytest.raises(ValueError, match="W"):
-        Law(p, gains, W=-0.1)
-    with pytest.raises(ValueError, match="s23"):
-        Law(p, gains, s23=0)
-    for name, val in (("delta_sign", 0), ("delta_sign", 2), ("lambda2_literal", -1), ("zeta_dot_method", 2),
-                      ("anti_windup", 3), ("delta_sign", 1.5)):
-        with pytest.raises(ValueError, match=name):
-            Law(p, gains, **{name: val})
-    with pytest.raises(ValueError, match="no_such_option"):
-        Law(p, gains, no_such_option=1)
+    for val in (0, 2, 1.5):
+        with pytest.raises(ValueError, match="delta_sign"):
+            Law(p, gains, delta_sign=val)
 
 
 def test_option_a_singularity_is_rejected():
@@ -317,32 +299,43 @@ def test_option_b_equals_option_a_without_sway_yaw_inertia_coupling():
 # state update, purity
 # ---------------------------------------------------------------------------------------------
 
-def test_explicit_euler_state_update_h0_and_purity():
-    law = law_for("ropos_c1")
-    before = copy.deepcopy(vars(law))
+#: gains with no two alike, so that a swapped pair (g1/g2, mu1/mu2, beta1/beta2, rho1/rho2) changes the numbers
+DISTINCT = {"g1": 3.0, "g2": 7.0, "k": 0.6, "delta": 0.08, "mu1": 4.0, "mu2": 25.0, "beta1": 1.5, "beta2": 0.4,
+            "rho1": 2.0, "rho2": 0.3}
+
+
+@pytest.mark.parametrize("vehicle", ["cranger", "ropos_c1"])
+def test_state_update_against_a_hand_computed_step(vehicle):
+    """One explicit-Euler step of (int zeta1e, int zeta3e, w1_hat, w2c_hat), eqs. (36), (37), (46), by hand.
+
+    zeta1e, zeta3e from eq. (33) written out (zeta_d_by_hand), the surfaces S = g int + zeta_e, and
+    dw1_hat/dt = |S1|/mu1, dw2c_hat/dt = |S2|/mu2 with mu1 != mu2 (the preset has mu1 = mu2 = 10)."""
+    p = load_vehicle(vehicle).replace(tau_u_max=1e9, tau_r_max=1e9)
+    law = Law(p, DISTINCT)
+    q = model.iqv_coefficients(p)
     meas, ref, h = (1.0, 0.4, 0.9, 0.15, 0.02, -0.03), reference("linear", 3.0), 0.05
-    signs = set()
-    for state in ((-0.2, -10.0, 2.0, 3.0), (0.05, -0.01, 2.0, 3.0)):
-        out = law.step(meas, ref, state, h)
-        _, _, new_state, mon = out
-        S1, S2, zeta1_d, zeta3_d = mon[2], mon[3], mon[4], mon[5]
-        zeta1e = meas[3] - law.Phi13 * meas[5] - zeta1_d
+    for state in ((-0.2, -10.0, 2.0, 3.0), (0.05, -0.01, 0.7, 0.1)):
+        zeta1_d, zeta3_d = zeta_d_by_hand(meas, ref, DISTINCT["k"], DISTINCT["delta"], q.Phi13)
+        zeta1e = meas[3] - q.Phi13 * meas[5] - zeta1_d
         zeta3e = meas[5] - zeta3_d
-        assert S1 == pytest.approx(10 * state[0] + zeta1e, rel=1e-12)          # g1 = 10
-        assert S2 == pytest.approx(0.7 * state[1] + zeta3e, rel=1e-12)         # g2 = 0.7
-        assert new_state == pytest.approx((state[0] + h * zeta1e, state[1] + h * zeta3e,
-                                           state[2] + h * abs(S1) / 10, state[3] + h * abs(S2) / 10), rel=1e-12)
-        assert mon[6:] == (2.0, 3.0)                                           # estimates at t_k
-        signs.add((S1 > 0, S2 > 0))
-    assert signs == {(False, False), (True, True)}, "both signs of S must be exercised"
-    # h = 0 leaves the state unchanged and gives the same command and monitors
-    out0 = law.step(meas, ref, state, 0.0)
-    assert out0[2] == state and out0[:2] == out[:2] and out0[3] == mon
-    # pure: same inputs, same outputs; nothing in the instance changed
-    for _ in range(3):
-        assert law.step(meas, ref, state, h) == out
-    assert vars(law) == before
-    assert all(type(v) is float for v in (*out[:2], *out[2], *out[3]))
+        S1 = DISTINCT["g1"] * state[0] + zeta1e
+        S2 = DISTINCT["g2"] * state[1] + zeta3e
+        out = law.step(meas, ref, state, h)
+        assert out.state.int_zeta1e == pytest.approx(state[0] + h * zeta1e, rel=1e-12)
+        assert out.state.int_zeta3e == pytest.approx(state[1] + h * zeta3e, rel=1e-12)
+        assert out.state.w1_hat == pytest.approx(state[2] + h * abs(S1) / DISTINCT["mu1"], rel=1e-12)
+        assert out.state.w2c_hat == pytest.approx(state[3] + h * abs(S2) / DISTINCT["mu2"], rel=1e-12)
+        m = out.monitors
+        assert (m.S1, m.S2, m.zeta1_d, m.zeta3_d) == pytest.approx((S1, S2, zeta1_d, zeta3_d), rel=1e-12)
+        assert (m.w1_hat, m.w2_hat) == (state[2], state[3])                   # the estimates at t_k
+        # and each estimate enters its own channel (eqs. 48-49): one newton more of w1_hat lowers tau_u by
+        # tanh(S1) and leaves tau_zeta3 alone; w2c_hat moves tau_zeta3
+        t0 = law.terms(meas, ref, state)
+        t1 = law.terms(meas, ref, (state[0], state[1], state[2] + 1.0, state[3]))
+        t2 = law.terms(meas, ref, (state[0], state[1], state[2], state[3] + 1.0))
+        assert t1["tau_u"] - t0["tau_u"] == pytest.approx(-math.tanh(S1), rel=1e-9)
+        assert t1["tau_zeta3"] == t0["tau_zeta3"]
+        assert abs(t2["tau_zeta3"] - t0["tau_zeta3"]) > 0.1 * abs(math.tanh(S2))
 
 
 def test_anti_windup_freezes_the_saturated_channels_only():

@@ -19,14 +19,12 @@ from controller_fmu.reference import reference
 from orchestrator.inprocess import simulate_inprocess
 from plant_fmu.disturbance import paper_disturbance
 from plant_fmu.model import VesselDynamics
-from plant_fmu.slave_base import UNITS
 from plant_fmu.vehicles import load_vehicle
 
 CR = load_vehicle("cranger")
 GAINS = gain_preset("gismc", "cranger", "linear")
 #: BS-IQV's MIAC tau_u on C-Ranger (paper Table 2, linear path) [N]
 BSIQV_MIAC_TAU_U = 59.611
-INPUT_NAMES = {"x", "y", "psi", "u", "v", "r", "x_d", "y_d", "xd_dot", "yd_dot", "xd_ddot", "yd_ddot"}
 
 MEAS = (1.3, 0.4, 0.9, 0.25, -0.05, 0.03)
 REF = (1.0, 0.8, 0.2, 0.1, 0.03, -0.02)
@@ -72,21 +70,6 @@ def propagate(meas, ref, dt):
     return m, rf
 
 
-def test_interface_matches_the_fmu_wrapper():
-    L = gismc.Law
-    assert L.TITLE == "GISMC"
-    assert L.GAINS == ("kx", "kpsi", "lambda1", "lambda2", "Gamma1", "Gamma2", "beta1", "beta2")
-    assert L.MONITORS == ("x_e", "y_e", "psi_e", "u_d", "r_d", "S1", "S2", "w1_hat", "w2_hat")
-    assert set(L.GAIN_UNITS) == set(L.GAINS) == set(L.GAIN_DOC)
-    assert set(L.MONITOR_UNITS) == set(L.MONITORS) == set(L.MONITOR_DOC)
-    assert all(unit in UNITS for unit in (*L.GAIN_UNITS.values(), *L.MONITOR_UNITS.values()))
-    assert not (set(L.MONITORS) & (INPUT_NAMES | {"tau_u", "tau_r"}))
-    law = L(CR, GAINS)
-    assert len(law.initial_state()) == len(L.STATES)
-    tau_u, tau_r, new_state, monitors = law.step(MEAS, REF, law.initial_state(), 0.05)
-    assert len(new_state) == len(L.STATES) and len(monitors) == len(L.MONITORS)
-
-
 def test_bad_gains_and_options_are_rejected():
     with pytest.raises(ValueError, match="kx"):
         gismc.Law(CR, {**GAINS, "kx": 0.0})
@@ -102,11 +85,18 @@ def test_bad_gains_and_options_are_rejected():
         gismc.Law(CR, GAINS, W=-0.1)
 
 
-def test_one_sample_against_hand_derived_values():
+#: gains with no two alike (the C-Ranger preset has lambda1 = lambda2 and beta1 = beta2), so that a swapped
+#: pair changes the numbers
+DISTINCT = {"kx": 2.0, "kpsi": 0.3, "lambda1": 0.15, "lambda2": 0.4, "Gamma1": 1.2, "Gamma2": 0.5,
+            "beta1": 0.2, "beta2": 0.05}
+
+
+@pytest.mark.parametrize("gains", [GAINS, DISTINCT], ids=["preset", "distinct"])
+def test_one_sample_against_hand_derived_values(gains):
     p = CR.replace(tau_u_max=1e6, tau_r_max=1e6)              # compare the unsaturated law
-    law = gismc.Law(p, GAINS, W=0.2)
+    law = gismc.Law(p, gains, W=0.2)
     t = law.terms(MEAS, REF, STATE)
-    hnd = hand_law(p, GAINS, MEAS, REF, STATE)
+    hnd = hand_law(p, gains, MEAS, REF, STATE)
     for k, val in hnd.items():
         assert t[k] == pytest.approx(val, rel=1e-12, abs=1e-14), k
 
@@ -117,7 +107,7 @@ def test_one_sample_against_hand_derived_values():
     assert t["r_d_dot"] == pytest.approx((plus["r_d"] - minus["r_d"]) / (2 * dt), rel=1e-6)
 
     # equivalent control and tanh switching part, written out
-    g, W = GAINS, 0.2
+    g, W = gains, 0.2
     x, y, psi, u, v, r = MEAS
     n1 = (W * (p.m22 * abs(v * r) + hnd["d11"] * abs(u) + p.m11 * abs(t["u_d_dot"])
                + g["lambda1"] * p.m11 * abs(hnd["u_e"])) + p.m11 * g["Gamma1"] + STATE[5])
@@ -138,7 +128,7 @@ def test_one_sample_against_hand_derived_values():
                                     STATE[5] + h * g["beta1"] * abs(hnd["S1"]),
                                     STATE[6] + h * g["beta2"] * abs(hnd["S2"])), rel=1e-12)
     # sgn option: the same law with sign(S)
-    out_sgn = gismc.Law(p, GAINS, switching=1).step(MEAS, REF, STATE, 0.05)
+    out_sgn = gismc.Law(p, gains, switching=1).step(MEAS, REF, STATE, 0.05)
     assert out_sgn[0] == pytest.approx(tau_u + n1 * math.tanh(hnd["S1"]) - n1 * math.copysign(1, hnd["S1"]))
 
 
@@ -172,25 +162,21 @@ def test_heading_error_is_wrapped_and_first_sample_latches_the_global_surfaces()
     ref = (0.0, 0.0, -0.2 * math.cos(0.0416), -0.2 * math.sin(0.0416), 0.0, 0.0)
     psi_r = math.atan2(ref[3], ref[2])
     meas = (0.1, -0.2, 3.1, 0.1, 0.0, 0.0)
-    _, _, state, mon = law.step(meas, ref, law.initial_state(), 0.05)
+    _, _, state, mon = law.step(meas, ref, law.reset(), 0.05)
     expected = 3.1 - psi_r - 2 * math.pi
     assert -math.pi < expected <= math.pi
     assert mon[2] == pytest.approx(expected, abs=1e-12)
     # S(0) = 0 and u_e(0), r_e(0) latched
     assert mon[5] == 0.0 and mon[6] == 0.0
-    t = law.terms(meas, ref, law.initial_state())
+    t = law.terms(meas, ref, law.reset())
     assert state[2:5] == (t["u_e"], t["r_e"], 1.0)
-    # h = 0 leaves the state alone; the law is pure (same answer twice, nothing in the object changes)
-    before = dict(vars(law))
-    assert law.step(meas, ref, state, 0.0)[2] == state
-    assert law.step(meas, ref, state, 0.05) == law.step(meas, ref, state, 0.05)
-    assert vars(law) == before
+    # (h = 0 and purity: tests/test_law_contract.py)
 
 
 def test_zero_speed_reference_gives_finite_commands():
     law = gismc.Law(CR, GAINS)
     ref = (1.0, 2.0, 0.0, 0.0, 0.0, 0.0)
-    out = law.step((0.5, 1.5, 2.0, 0.0, 0.0, 0.0), ref, law.initial_state(), 0.05)
+    out = law.step((0.5, 1.5, 2.0, 0.0, 0.0, 0.0), ref, law.reset(), 0.05)
     assert all(math.isfinite(v) for v in (out[0], out[1], *out[2], *out[3]))
     assert out[3][2] == 0.0                                  # psi_r := psi at a standstill reference
     d = simulate_inprocess(CR, law, t_final=20.0, reference_fn=lambda t: ref)
@@ -254,7 +240,7 @@ def _run_states(law, plant, T, h=0.05, ref_fn=None, disturbance=1.0):
     """Closed loop like simulate_inprocess, recording the law's states and whether each command saturated."""
     dyn = VesselDynamics(plant)
     x = (0.7, 0.7, math.pi / 4, 0.0, 0.0, 0.0)
-    xc = law.initial_state()
+    xc = law.reset()
     ref_fn = ref_fn or (lambda t: tuple(reference("linear", t)))
     states, sat = [xc], []
     for k in range(int(round(T / h))):

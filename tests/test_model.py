@@ -102,15 +102,26 @@ def test_power_balance_kinetic_energy_only_decreases_without_forces(name):
 
 
 @pytest.mark.parametrize("name", vehicle_names())
-def test_scalar_dynamics_equal_the_matrix_reference(name):
+@pytest.mark.parametrize("s23", [1, -1])
+def test_scalar_rk4_step_equals_rk4_on_the_matrix_reference(name, s23):
+    # one RK4 substep of the scalar kernel against the same RK4 step written on model.rhs (numpy
+    # matrices): the four derivative evaluations of the kernel agree with the matrix form to 1e-12
     p = load_vehicle(name)
-    dyn = model.VesselDynamics(p, s23=1)
+    dyn = model.VesselDynamics(p, s23=s23)
+    h = 0.05
     for nu in random_nu(p):
-        psi = rng.uniform(-math.pi, math.pi)
+        x0 = np.array([1.0, 2.0, rng.uniform(-math.pi, math.pi), *nu])
         tau = (rng.normal() * 80, 0.0, rng.normal() * 20)
         f = tuple(rng.normal(size=3) * [15, 5, 5])
-        ref = model.rhs(0.0, [1.0, 2.0, psi, *nu], p, tau, f)
-        fast = dyn.derivatives(psi, *nu, tau[0] + f[0], f[1], tau[2] + f[2])
+
+        def g(x, tau=tau, f=f):
+            return model.rhs(0.0, x, p, tau, f, s23=s23)
+        k1 = g(x0)
+        k2 = g(x0 + h / 2 * k1)
+        k3 = g(x0 + h / 2 * k2)
+        k4 = g(x0 + h * k3)
+        ref = x0 + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        fast = dyn.step(tuple(x0), tau[0] + f[0], f[1], tau[2] + f[2], h, n_sub=1)
         np.testing.assert_allclose(fast, ref, rtol=1e-12, atol=1e-13)
 
 
