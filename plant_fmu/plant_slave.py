@@ -1,10 +1,11 @@
 """The vessel plant as a PythonFMU co-simulation slave (one FMU per vehicle).
 
-The slave is a thin wrapper around :class:`plant_fmu.model.VesselDynamics`:
-it holds the state [x, y, psi, u, v, r], saturates the commanded force and
-torque (the actuator limits live in the plant, as in the paper), and advances
-with fixed-step RK4, ``n_substeps`` substeps per communication step, holding
-commanded and disturbance forces constant over the step.
+The slave is a thin wrapper around the kernels of :mod:`plant_fmu.kernels` (with the
+constants of :class:`plant_fmu.model.VesselDynamics`; compiled when numba is installed in the
+host, pure Python otherwise): it holds the state [x, y, psi, u, v, r], saturates the commanded
+force and torque (the actuator limits live in the plant, as in the paper), and advances with
+fixed-step RK4, ``n_substeps`` substeps per communication step, holding commanded and
+disturbance forces constant over the step.
 
 Variables (units in the model description):
 
@@ -29,6 +30,7 @@ from typing import Any
 from pythonfmu.default_experiment import DefaultExperiment
 
 from .initial_state import PAPER_INITIAL_STATE
+from .kernels import vessel_observe, vessel_step
 from .model import VesselDynamics, saturate
 from .slave_base import INPUT, OUTPUT, PARAMETER, IqvSlave
 from .vehicles import (
@@ -129,25 +131,28 @@ class VesselPlant(IqvSlave):
 
     def compute_outputs(self) -> None:
         u, v, r = self.u, self.v, self.r
-        (self.zeta1, self.zeta2, self.zeta3, self.K, self.K1, self.K2, self.K3) = self.dyn.observe(u, v, r)
+        (self.zeta1, self.zeta2, self.zeta3, self.K, self.K1, self.K2, self.K3) = vessel_observe(
+            self.dyn.kernel_constants, u, v, r)
         self.delta_zeta1 = self.zeta1 - u
         self.delta_zeta2 = self.zeta2 - v
 
     def advance(self, current_time: float, step_size: float) -> bool:
-        if not self.check_finite(INPUT_NAMES, "input"):
+        tau_u, tau_r, f_u, f_v, f_r = self.tau_u, self.tau_r, self.f_u, self.f_v, self.f_r
+        if not math.isfinite(tau_u + tau_r + f_u + f_v + f_r) and not self.check_finite(INPUT_NAMES, "input"):
             return False
-        tu = saturate(self.tau_u, self.tau_u_max)
-        tr = saturate(self.tau_r, self.tau_r_max)
+        tu = saturate(tau_u, self.tau_u_max)
+        tr = saturate(tau_r, self.tau_r_max)
         try:
-            new = self.dyn.step((self.x, self.y, self.psi, self.u, self.v, self.r),
-                                tu + self.f_u, self.f_v, tr + self.f_r, step_size, self.n_substeps)
-        except (ValueError, OverflowError) as exc:  # e.g. cos(inf) in an RK4 stage
+            new = vessel_step(self.dyn.kernel_constants, self.x, self.y, self.psi, self.u, self.v, self.r,
+                              tu + f_u, f_v, tr + f_r, step_size, self.n_substeps)
+        except (ValueError, OverflowError) as exc:  # pure Python: e.g. cos(inf) in an RK4 stage (compiled: nan)
             return self.fail(f"the state left the finite range in the step from t = {current_time:.6g} s "
                              f"({exc}; plant blew up; last finite state kept)")
-        for n, val in zip(STATE_NAMES, new):
-            if not math.isfinite(val):
-                return self.fail(f"state {n} became {val!r} in the step from t = {current_time:.6g} s "
-                                 f"(plant blew up; last finite state kept)")
+        if not math.isfinite(sum(new)):
+            for n, val in zip(STATE_NAMES, new):
+                if not math.isfinite(val):
+                    return self.fail(f"state {n} became {val!r} in the step from t = {current_time:.6g} s "
+                                     f"(plant blew up; last finite state kept)")
         self.x, self.y, self.psi, self.u, self.v, self.r = new
         self.tau_u_applied, self.tau_r_applied = tu, tr
         self.compute_outputs()

@@ -27,6 +27,11 @@ CR_PHI23 = -CR_M23 / CR_M22
 CR_N3 = CR_M33 - CR_M13 ** 2 / CR_M11 - CR_M23 ** 2 / CR_M22
 
 
+#: gains with no two alike, so that a swapped pair (g1/g2, mu1/mu2, beta1/beta2, rho1/rho2) changes the numbers
+DISTINCT = {"g1": 3.0, "g2": 7.0, "k": 0.6, "delta": 0.08, "mu1": 4.0, "mu2": 25.0, "beta1": 1.5, "beta2": 0.4,
+            "rho1": 2.0, "rho2": 0.3}
+
+
 def law_for(vehicle: str, trajectory: str = "linear", plant=None, **kw) -> Law:
     return Law(plant or load_vehicle(vehicle), gain_preset("bsiqv", vehicle, trajectory), **kw)
 
@@ -194,19 +199,21 @@ def lambdas_by_hand(p, W, g, nu, zeta1e, zeta3e, zeta1d_dot, zeta3d_dot, literal
 
 
 SLIDING_CASES = [
-    # vehicle, trajectory, delta_sign, W, lambda2_literal, s23
-    ("cranger", "linear", 1, 0.0, 0, 1),
-    ("cranger", "complex", 1, 0.2, 0, 1),
-    ("cranger", "complex", -1, 0.2, 0, 1),
-    ("cranger", "linear", 1, 0.2, 1, -1),
-    ("ropos_c1", "complex", 1, 0.2, 0, 1),
-    ("ropos_c1", "linear", -1, 0.0, 0, 1),
-    ("ropos_c1", "linear", -1, 0.2, 1, -1),
+    # vehicle, trajectory, delta_sign, W, lambda2_literal, s23, gains
+    ("cranger", "linear", 1, 0.0, 0, 1, "preset"),
+    ("cranger", "complex", 1, 0.2, 0, 1, "preset"),
+    ("cranger", "complex", -1, 0.2, 0, 1, "preset"),
+    ("cranger", "linear", 1, 0.2, 1, -1, "preset"),
+    ("ropos_c1", "complex", 1, 0.2, 0, 1, "preset"),
+    ("ropos_c1", "linear", -1, 0.0, 0, 1, "preset"),
+    ("ropos_c1", "linear", -1, 0.2, 1, -1, "preset"),
+    ("cranger", "complex", 1, 0.2, 0, 1, "distinct"),    # no two gains alike (the presets have pairs)
+    ("ropos_c2", "linear", -1, 0.2, 0, 1, "distinct"),
 ]
 
 
-@pytest.mark.parametrize("vehicle, trajectory, delta_sign, W, literal, s23", SLIDING_CASES)
-def test_designed_sliding_dynamics_along_the_true_plant(vehicle, trajectory, delta_sign, W, literal, s23):
+@pytest.mark.parametrize("vehicle, trajectory, delta_sign, W, literal, s23, gains", SLIDING_CASES)
+def test_designed_sliding_dynamics_along_the_true_plant(vehicle, trajectory, delta_sign, W, literal, s23, gains):
     """S_dot by central differences along model.rhs equals -N^-1 (Lambda + w_hat + beta) tanh S.
 
     Nominal = plant, no disturbance, no saturation.  Option (a) makes this exact; the
@@ -214,7 +221,7 @@ def test_designed_sliding_dynamics_along_the_true_plant(vehicle, trajectory, del
     (eps = 1e-5, error O(eps^4)) and round-off (~1e-10).
     """
     p = load_vehicle(vehicle).replace(tau_u_max=1e9, tau_r_max=1e9)
-    g = gain_preset("bsiqv", vehicle, trajectory)
+    g = DISTINCT if gains == "distinct" else gain_preset("bsiqv", vehicle, trajectory)
     law = Law(p, g, W=W, s23=s23, delta_sign=delta_sign, lambda2_literal=literal)
     q = model.iqv_coefficients(p)
     Delta1 = delta_sign * g["delta"]
@@ -298,11 +305,6 @@ def test_option_b_equals_option_a_without_sway_yaw_inertia_coupling():
 # ---------------------------------------------------------------------------------------------
 # state update, purity
 # ---------------------------------------------------------------------------------------------
-
-#: gains with no two alike, so that a swapped pair (g1/g2, mu1/mu2, beta1/beta2, rho1/rho2) changes the numbers
-DISTINCT = {"g1": 3.0, "g2": 7.0, "k": 0.6, "delta": 0.08, "mu1": 4.0, "mu2": 25.0, "beta1": 1.5, "beta2": 0.4,
-            "rho1": 2.0, "rho2": 0.3}
-
 
 @pytest.mark.parametrize("vehicle", ["cranger", "ropos_c1"])
 def test_state_update_against_a_hand_computed_step(vehicle):

@@ -202,6 +202,7 @@ def test_plant_runs_under_libcosimpy_with_the_same_outputs(fmus):
 
 def test_an_exception_inside_the_rk4_step_is_a_discard_not_fatal(fmus):
     # on the symmetric twin a yaw moment of 1e200 N m drives psi to inf inside an RK4 stage: cos(inf) raises
+    # in pure Python and gives nan in compiled code; either way a discard naming the blow-up
     res = probe("plant_probe", "bad", {"fmu": str(fmus / "cranger_sym.fmu"), "params": {},
                                        "inputs": [[0.0, 0.0, 0.0, 0.0, 1e200]]})
     assert "blew up" in res["message"] and res["fatal"] is False, res["message"]
