@@ -1,7 +1,9 @@
 """Cost of one 0.05 s plant step through FMPy against the same step called directly, side by side.
 
 Run: .venv/bin/python benchmarks/bench_plant.py [--repeats 5] [--steps 1600]
-Prints medians over the repeats and their ratio; also the build time of each plant FMU.
+Prints medians over the repeats and their ratio; also the build time of each plant FMU.  Both sides use the
+path of this process: compiled when numba is installed, pure Python with IQV_NO_NUMBA=1
+(benchmarks/bench_compiled.py puts the two side by side).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from pathlib import Path
 
 from orchestrator.build import TARGETS, build_one
 from orchestrator.fmu import Fmu
+from plant_fmu import compiled
 from plant_fmu.initial_state import PAPER_INITIAL_STATE
 from plant_fmu.model import VesselDynamics, saturate
 from plant_fmu.vehicles import load_vehicle
@@ -61,6 +64,7 @@ def main() -> None:
             d.append(direct(args.steps))
             f.append(through_fmpy(path, args.steps))
     md, mf = statistics.median(d), statistics.median(f)
+    print("model math: " + ("compiled (numba)" if compiled.ENABLED else f"pure Python ({compiled.REASON})"))
     print(f"plant step, 10 RK4 substeps, direct Python call: {md * 1e6:7.1f} us")
     print(f"plant step through FMPy (setReal+doStep+getReal): {mf * 1e6:7.1f} us")
     print(f"ratio FMPy / direct: {mf / md:.2f}  (FMI overhead {(mf - md) * 1e6:.1f} us per step)")

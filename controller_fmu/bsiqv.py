@@ -84,7 +84,7 @@ A12 zeta_dot_d (option ``zeta_dot_method``).  Analytically
 A13 tau_u is saturated first (|tau_u| <= nominal.tau_u_max); then tau_r = tau_zeta3 - Phi13 tau_u,sat,
     saturated to nominal.tau_r_max.  So the zeta3 channel receives the designed tau_zeta3 whenever
     tau_r is not saturated.
-A14 Controller states start at 0 (initial_state()).  Option ``anti_windup`` (default 0 = as printed)
+A14 Controller states start at 0 (reset()).  Option ``anti_windup`` (default 0 = as printed)
     is an *extension, not in the paper*: with 1, int(zeta1e) and w1_hat are frozen over a step whose
     tau_u is saturated, int(zeta3e) and w2c_hat over a step whose tau_r is saturated (conditional
     integration).  As printed, the integrals and w_hat wind up during the saturated start, which on

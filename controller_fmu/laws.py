@@ -1,7 +1,7 @@
 """The control laws of iqv-cosim and their gain presets: the one list every other part reads.
 
 The list of laws is the list of entries in ``controller_fmu/data/gains.json``; each name is a
-module of this package that defines a class ``Law`` (the contract is in :mod:`controller_fmu.common`).
+module of this package that defines a class ``Law`` following :class:`controller_fmu.contract.ControlLaw`.
 Adding a law therefore means: one module ``controller_fmu/<name>.py`` and its gain presets in
 ``gains.json``; the build, the scenario layer and the paper suite pick it up from here.
 
