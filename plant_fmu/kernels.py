@@ -91,7 +91,9 @@ def vessel_step(c: Any, x: float, y: float, psi: float, u: float, v: float, r: f
     """Advance [x, y, psi, u, v, r] by ``h`` seconds with ``n_sub`` fixed RK4 substeps (eqs. 1-2).
 
     X = tau_u + f_u, Y = f_v [N] and Nz = tau_r + f_r [N m] are the total forces, held constant over
-    the step (zero-order hold of the communication step).  Returns the new state.
+    the step (zero-order hold of the communication step).  Returns the new state.  ``n_sub = 0``
+    takes no step and returns the right-hand side at the state instead (:func:`vessel_derivatives`):
+    the one place the equations of motion are written in scalar form.
     """
     (m11, m22, m23, s23m13, i11, i12, i13, i22, i23, i33,
      X_u, X_uu, X_ru, X_r, X_rr, X_ur, Y_v, Y_vv, Y_rv, Y_r, Y_vr, Y_rr,
@@ -119,6 +121,8 @@ def vessel_step(c: Any, x: float, y: float, psi: float, u: float, v: float, r: f
                 i12 * b1 + i22 * b2 + i23 * b3,
                 i13 * b1 + i23 * b2 + i33 * b3)
 
+    if n_sub == 0:
+        return f(psi, u, v, r)
     dt = h / n_sub
     hd = 0.5 * dt
     w = dt / 6.0
@@ -134,6 +138,13 @@ def vessel_step(c: Any, x: float, y: float, psi: float, u: float, v: float, r: f
         v += w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
         r += w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5])
     return x, y, psi, u, v, r
+
+
+@jit
+def vessel_derivatives(c: Any, psi: float, u: float, v: float, r: float, X: float, Y: float,
+                       Nz: float) -> tuple[float, float, float, float, float, float]:
+    """(x_dot, y_dot, psi_dot, u_dot, v_dot, r_dot) of eqs. (1)-(2) for total forces X, Y [N] and Nz [N m]."""
+    return vessel_step(c, 0.0, 0.0, psi, u, v, r, X, Y, Nz, 0.0, 0)
 
 
 @jit

@@ -246,6 +246,11 @@ class VesselDynamics:
         x, y, psi, u, v, r = state
         return kernels.vessel_step(self.kernel_constants, x, y, psi, u, v, r, X, Y, Nz, h, n_sub)
 
+    def derivatives(self, psi: float, u: float, v: float, r: float,
+                    X: float, Y: float, Nz: float) -> tuple[float, ...]:
+        """(x_dot, y_dot, psi_dot, u_dot, v_dot, r_dot) for total forces X, Y [N] and moment Nz [N m]."""
+        return kernels.vessel_derivatives(self.kernel_constants, psi, u, v, r, X, Y, Nz)
+
     def observe(self, u: float, v: float, r: float) -> tuple[float, ...]:
         """(zeta1, zeta2, zeta3, K, K1, K2, K3) for the current velocity (eqs. 5, Section 6)."""
         return kernels.vessel_observe(self.kernel_constants, u, v, r)

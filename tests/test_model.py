@@ -102,6 +102,19 @@ def test_power_balance_kinetic_energy_only_decreases_without_forces(name):
 
 
 @pytest.mark.parametrize("name", vehicle_names())
+def test_scalar_dynamics_equal_the_matrix_reference(name):
+    p = load_vehicle(name)
+    dyn = model.VesselDynamics(p, s23=1)
+    for nu in random_nu(p):
+        psi = rng.uniform(-math.pi, math.pi)
+        tau = (rng.normal() * 80, 0.0, rng.normal() * 20)
+        f = tuple(rng.normal(size=3) * [15, 5, 5])
+        ref = model.rhs(0.0, [1.0, 2.0, psi, *nu], p, tau, f)
+        fast = dyn.derivatives(psi, *nu, tau[0] + f[0], f[1], tau[2] + f[2])
+        np.testing.assert_allclose(fast, ref, rtol=1e-12, atol=1e-13)
+
+
+@pytest.mark.parametrize("name", vehicle_names())
 @pytest.mark.parametrize("s23", [1, -1])
 def test_scalar_rk4_step_equals_rk4_on_the_matrix_reference(name, s23):
     # one RK4 substep of the scalar kernel against the same RK4 step written on model.rhs (numpy
