@@ -124,6 +124,9 @@ def _value_digest(value: Any, h: Any, seen: set[int]) -> None:
         _function_digest(python_of(value), h, seen)
     elif isinstance(value, type):
         h.update(f"{value.__module__}.{value.__qualname__}{getattr(value, '_fields', '')}".encode())
+    elif hasattr(value, "tobytes") and hasattr(value, "dtype"):   # a global array: frozen into the code
+        h.update(f"{value.dtype}{getattr(value, 'shape', '')}".encode())
+        h.update(value.tobytes())
     else:  # e.g. a builtin (math.cos): its name is what numba resolves
         h.update(repr(getattr(value, "__qualname__", type(value).__qualname__)).encode())
 
