@@ -101,6 +101,21 @@ def test_the_fmus_give_the_same_run_with_and_without_numba_in_the_host(fmus):
                          run_probe("scenario", numba=False, t_final=10.0, controller=ctrl))
 
 
+def test_a_host_whose_numba_cannot_be_imported_runs_the_pure_python_path(tmp_path):
+    # a broken or missing numba (here a package of that name that fails to import) is not an error
+    (tmp_path / "numba").mkdir()
+    (tmp_path / "numba" / "__init__.py").write_text("raise ImportError('no numba in this host')\n")
+    code = ("from plant_fmu import compiled, kernels; print(compiled.ENABLED, type(kernels.vessel_step).__name__);"
+            "print(compiled.REASON)")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=REPO,
+                         env=dict({k: v for k, v in os.environ.items() if k != "IQV_NO_NUMBA"},
+                                  PYTHONPATH=os.pathsep.join([str(tmp_path), str(REPO)])))
+    assert res.returncode == 0, res.stderr
+    first, reason = res.stdout.splitlines()
+    assert first == "False function"
+    assert reason == "numba is not importable (ImportError: no numba in this host)"
+
+
 def test_an_unwritable_cache_folder_only_costs_the_cache(tmp_path):
     """No writable cache folder: functions are compiled in memory (or run as Python) and give the same result."""
     blocker = tmp_path / "file"
