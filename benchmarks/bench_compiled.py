@@ -3,7 +3,7 @@
 Run: .venv/bin/python benchmarks/bench_compiled.py [--repeats 5] [--no-fmu] [--no-startup]
 
 Every figure is a median over ``--repeats`` interleaved rounds; in each round every measurement runs
-in a fresh worker process, once with numba and once with IQV_NO_NUMBA=1, one after the other, so both
+in a fresh worker process, once with IQV_NUMBA=1 and once with IQV_NUMBA=0, one after the other, so both
 see the same machine load.  Per-step figures are for C-Ranger, BS-IQV, the linear path, 80 s
 (1600 steps of 0.05 s, 10 RK4 substeps), timed after a warm-up run in the same process:
 
@@ -18,7 +18,7 @@ see the same machine load.  Per-step figures are for C-Ranger, BS-IQV, the linea
   steps, with an empty numba cache, with the cache filled by the previous process, and without numba.
 
 The functions ``time_*`` are importable (``sys.path`` holding this folder): each times the path of the
-calling process (numba unless IQV_NO_NUMBA=1); :func:`side_by_side` runs both in workers.
+calling process (numba with IQV_NUMBA=1); :func:`side_by_side` runs both in workers.
 """
 
 from __future__ import annotations
@@ -175,9 +175,7 @@ MEASUREMENTS = {
 def worker(names: list[str], numba: bool) -> dict[str, float]:
     """Run the named ``time_*`` functions in a fresh process with numba on or off."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), str(Path(__file__).parent)]))
-    env.pop("IQV_NO_NUMBA", None)
-    if not numba:
-        env["IQV_NO_NUMBA"] = "1"
+    env["IQV_NUMBA"] = "1" if numba else "0"
     code = ("import json, sys, bench_compiled as b\n"
             "from plant_fmu import compiled\n"
             f"names = {names!r}\n"
@@ -210,16 +208,17 @@ def startup(repeats: int = 3) -> dict[str, float]:
     from orchestrator.build import build_fmus
 
     build_fmus()
+    os.environ["IQV_NUMBA"] = "1"
     rows: dict[str, list[float]] = {"numba, empty cache": [], "numba, cache filled": [], "no numba": []}
     for _ in range(repeats):
         with tempfile.TemporaryDirectory() as cache:
             rows["numba, empty cache"].append(time_startup(cache)["to_20_steps"])
             rows["numba, cache filled"].append(time_startup(cache)["to_20_steps"])
-        os.environ["IQV_NO_NUMBA"] = "1"
+        os.environ["IQV_NUMBA"] = "0"
         try:
             rows["no numba"].append(time_startup(tempfile.gettempdir())["to_20_steps"])
         finally:
-            del os.environ["IQV_NO_NUMBA"]
+            os.environ["IQV_NUMBA"] = "1"
     return {k: statistics.median(v) for k, v in rows.items()}
 
 

@@ -2,7 +2,7 @@
 
 Run: .venv/bin/python benchmarks/bench_plant.py [--repeats 5] [--steps 1600]
 Prints medians over the repeats and their ratio; also the build time of each plant FMU.  Both sides use the
-path of this process: compiled when numba is installed, pure Python with IQV_NO_NUMBA=1
+path of this process: compiled when numba is installed, pure Python unless IQV_NUMBA=1
 (benchmarks/bench_compiled.py puts the two side by side).
 """
 

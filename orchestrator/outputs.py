@@ -35,6 +35,13 @@ if TYPE_CHECKING:
     from .run import RunOutcome
 
 
+def compiled_path() -> dict[str, Any]:
+    """Whether this process ran the model math compiled (numba, ``IQV_NUMBA=1``) and why not if not."""
+    from plant_fmu import compiled
+
+    return {"enabled": compiled.ENABLED, "reason": compiled.REASON or None}
+
+
 def versions() -> dict[str, str]:
     """Versions of Python, iqv-cosim and of the packages this process has imported (``not used`` otherwise).
 
@@ -178,6 +185,7 @@ def write_outputs(o: RunOutcome, folder: RunFolder, plots: bool | FigureOptions,
         "settings": jsonable(r.settings),
         "derived": jsonable({k: v for k, v in o.info.items() if k not in ("paths", "scenario", "participants")}),
         "versions": versions(),
+        "compiled_path": compiled_path(),
         "complete": r.complete,
         "error": r.error,
     }

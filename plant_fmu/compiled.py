@@ -11,8 +11,14 @@ numba when numba can be imported, and returns it unchanged otherwise, so that
   library, so the results are bit-identical (held by ``tests/test_compiled.py`` over the paper's
   cases).
 
-``IQV_NO_NUMBA=1`` (any value but ``0`` or empty) forces the pure-Python path, so that one machine
-can run both.  :data:`ENABLED` and :data:`REASON` say which path this process uses.
+The compiled path is opt-in per process: ``IQV_NUMBA=1`` in the environment before these modules
+are imported turns it on (the campaign engine's workers and ``iqv-paper`` set it for themselves);
+anything else, or no numba, runs the pure-Python code.  Why opt-in: starting numba costs a process
+about 0.5 s with a warm cache and 3 s with a cold one (importing numba 0.65 s; the first compiled
+call imports scipy.linalg for numba's BLAS check), while the compiled math saves about 70 us per
+0.05 s step of the FMU loop, so a single 80 s run (1600 steps, 0.1 s saved) comes out slower and
+the compiled path pays only from about 7,000 steps in one process.  :data:`ENABLED` and
+:data:`REASON` say which path this process uses.
 
 The disk cache
 --------------
@@ -45,8 +51,8 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 
 def _import_numba() -> tuple[Any, str]:
-    if os.environ.get("IQV_NO_NUMBA", "") not in ("", "0"):
-        return None, "IQV_NO_NUMBA is set"
+    if os.environ.get("IQV_NUMBA", "") != "1":
+        return None, "IQV_NUMBA is not 1"
     try:
         import numba
     except Exception as exc:  # noqa: BLE001  (ImportError, or a numba built for another numpy)

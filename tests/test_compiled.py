@@ -1,6 +1,6 @@
 """The compiled path (plant_fmu/compiled.py): optional, bit-identical, cached across processes, off by a switch.
 
-Each side runs in its own interpreter (the switch IQV_NO_NUMBA is read at import).  The compiled
+Each side runs in its own interpreter (the switch IQV_NUMBA is read at import).  The compiled
 side needs numba; without it those tests are skipped, saying so (CI installs it with the [test] extra).
 """
 
@@ -23,11 +23,8 @@ needs_numba = pytest.mark.skipif(not HAVE_NUMBA, reason="numba is not installed 
 
 
 def run_probe(experiment: str, numba: bool, timeout: float = 900, **kwargs) -> dict:
-    """tests/probes/compiled_probe.py in a fresh interpreter, with numba on or off (IQV_NO_NUMBA)."""
-    env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
-    env.pop("IQV_NO_NUMBA", None)
-    if not numba:
-        env["IQV_NO_NUMBA"] = "1"
+    """tests/probes/compiled_probe.py in a fresh interpreter, with numba on or off (IQV_NUMBA)."""
+    env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg", IQV_NUMBA="1" if numba else "0")
     env.update(kwargs.pop("env", {}))
     res = subprocess.run([sys.executable, str(PROBES / "compiled_probe.py")], input=json.dumps([experiment, kwargs]),
                          capture_output=True, text=True, timeout=timeout, env=env, cwd=REPO)
@@ -54,7 +51,7 @@ def test_compiled_and_pure_python_paths_are_bit_identical_over_the_paper_cases(t
     same C math library)."""
     fast = run_probe("paper_cases", numba=True, out=str(tmp_path / "fast.npz"))
     slow = run_probe("paper_cases", numba=False, out=str(tmp_path / "slow.npz"))
-    assert fast["enabled"] is True and slow["enabled"] is False and slow["reason"] == "IQV_NO_NUMBA is set"
+    assert fast["enabled"] is True and slow["enabled"] is False and slow["reason"] == "IQV_NUMBA is not 1"
     assert fast["runs"] == slow["runs"] == 18 + 3 + 10
     with np.load(tmp_path / "fast.npz") as a, np.load(tmp_path / "slow.npz") as b:
         assert_identical(dict(a), dict(b))
@@ -66,9 +63,9 @@ def test_the_switch_gives_plain_python_functions():
                           "from plant_fmu import compiled, kernels; from controller_fmu import bsiqv;"
                           "print(compiled.ENABLED, compiled.REASON, type(kernels.vessel_step).__name__,"
                           " type(bsiqv.step_kernel).__name__, 'numba' in __import__('sys').modules)"],
-                         capture_output=True, text=True, env=dict(os.environ, PYTHONPATH=str(REPO), IQV_NO_NUMBA="1"),
+                         capture_output=True, text=True, env=dict(os.environ, PYTHONPATH=str(REPO), IQV_NUMBA="0"),
                          cwd=REPO, timeout=120)
-    assert out.stdout.split() == ["False", "IQV_NO_NUMBA", "is", "set", "function", "function", "False"], out.stderr
+    assert out.stdout.split() == ["False", "IQV_NUMBA", "is", "not", "1", "function", "function", "False"], out.stderr
 
 
 @needs_numba
@@ -108,8 +105,7 @@ def test_a_host_whose_numba_cannot_be_imported_runs_the_pure_python_path(tmp_pat
     code = ("from plant_fmu import compiled, kernels; print(compiled.ENABLED, type(kernels.vessel_step).__name__);"
             "print(compiled.REASON)")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=REPO,
-                         env=dict({k: v for k, v in os.environ.items() if k != "IQV_NO_NUMBA"},
-                                  PYTHONPATH=os.pathsep.join([str(tmp_path), str(REPO)])))
+                         env=dict(os.environ, IQV_NUMBA="1", PYTHONPATH=os.pathsep.join([str(tmp_path), str(REPO)])))
     assert res.returncode == 0, res.stderr
     first, reason = res.stdout.splitlines()
     assert first == "False function"
@@ -124,7 +120,7 @@ def test_an_unwritable_cache_folder_only_costs_the_cache(tmp_path):
             "d = VesselDynamics(load_vehicle('cranger')); print(repr(d.step((0.7, 0.7, 0.8, 0.1, 0, 0), 60.0, 1.0,"
             " 3.0, 0.05, 10)))")
     outs = []
-    for extra in ({"IQV_NUMBA_CACHE_DIR": str(blocker / "sub")}, {"IQV_NO_NUMBA": "1"}):
+    for extra in ({"IQV_NUMBA_CACHE_DIR": str(blocker / "sub"), "IQV_NUMBA": "1"}, {"IQV_NUMBA": "0"}):
         res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=REPO,
                              env=dict(os.environ, PYTHONPATH=str(REPO), **extra))
         assert res.returncode == 0, res.stderr
