@@ -7,8 +7,11 @@ class, which must not leave modules behind in the caller (docs/design.md, trap F
 
 from __future__ import annotations
 
+import importlib.util
 import json
+import py_compile
 import sys
+import tempfile
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
@@ -71,7 +74,32 @@ def main(script: str, out: str, bundle: str, version: str, identity: str) -> Non
             if item.filename == "modelDescription.xml":
                 data = add_units(data, inst.units, UNITS, version, json.loads(identity))
             zout.writestr(item, data)
+        for name, data in bytecode(zin).items():
+            zout.writestr(name, data)
     tmp.replace(built)
+
+
+def bytecode(fmu: zipfile.ZipFile) -> dict[str, bytes]:
+    """``__pycache__`` entries for every Python file in ``resources/``, compiled by this interpreter.
+
+    Every instance unzips into a new folder, so without them the host compiles each module of the
+    FMU from source at every load (measured: 0.14 s of a 0.6 s ``iqv-cosim`` run).  They are
+    hash-checked pycs (PEP 552): valid whatever the files' modification times after extraction,
+    checked against the source they were compiled from, and ignored by another Python version.
+    """
+    out: dict[str, bytes] = {}
+    with tempfile.TemporaryDirectory(prefix="iqv_pyc_") as tmp:
+        for name in fmu.namelist():
+            if not (name.startswith("resources/") and name.endswith(".py")):
+                continue
+            src = Path(tmp) / name
+            src.parent.mkdir(parents=True, exist_ok=True)
+            src.write_bytes(fmu.read(name))
+            cfile = importlib.util.cache_from_source(str(src))
+            py_compile.compile(str(src), cfile=cfile, dfile=name, doraise=True,
+                               invalidation_mode=py_compile.PycInvalidationMode.CHECKED_HASH)
+            out[str(Path(cfile).relative_to(tmp))] = Path(cfile).read_bytes()
+    return out
 
 
 if __name__ == "__main__":

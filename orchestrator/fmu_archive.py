@@ -181,27 +181,39 @@ class FmuArchive:
             raise too_big
         return data
 
-    def extract(self, dest: Path | None = None) -> Path:
-        """Extract every member below ``dest`` (default: a new temporary folder); returns the folder.
+    def extract(self, dest: Path | None = None, platform_dir: str | None = None) -> Path:
+        """Extract the members below ``dest`` (default: a new temporary folder); returns the folder.
 
-        Nothing is written outside ``dest``; the bytes written are counted against
-        ``max_extracted_bytes``.  On any failure the folder is removed and :class:`FmuError` raised.
+        With ``platform_dir`` (e.g. ``linux64``) only what running needs: the binaries of that platform,
+        not the others', and neither ``sources/`` nor ``documentation/`` (for our PythonFMU FMUs this
+        halves the bytes written per instance).  Nothing is written outside ``dest``; the bytes
+        written are counted against ``max_extracted_bytes``.  On any failure the folder is removed and
+        :class:`FmuError` raised.
         """
         folder = Path(tempfile.mkdtemp(prefix="iqv_fmu_")) if dest is None else Path(dest)
-        root = folder.resolve()
+        root = os.path.realpath(folder)
         budget = self.limits.max_extracted_bytes
         current = ""
+        made: set[str] = {root}
         try:
             with zipfile.ZipFile(self.path) as z:
                 for info in self.members:
+                    if platform_dir is not None and not _needed(info.filename, platform_dir):
+                        continue
                     current = info.filename
-                    target = (root / info.filename).resolve()
-                    if root not in target.parents:  # unreachable after the name checks; kept as a guard
+                    # the names were checked (no absolute path, no "..", no backslash): a plain join stays
+                    # inside; normpath is a guard that needs no file system call
+                    target = os.path.normpath(os.path.join(root, info.filename))
+                    if not target.startswith(root + os.sep):
                         raise FmuError(f"{self.path}: member {info.filename!r} leaves the extraction folder")
                     if info.is_dir():
-                        target.mkdir(parents=True, exist_ok=True)
+                        os.makedirs(target, exist_ok=True)
+                        made.add(target)
                         continue
-                    target.parent.mkdir(parents=True, exist_ok=True)
+                    parent = os.path.dirname(target)
+                    if parent not in made:
+                        os.makedirs(parent, exist_ok=True)
+                        made.add(parent)
                     with z.open(info) as src, open(target, "xb") as out:
                         while chunk := src.read(_CHUNK):
                             budget -= len(chunk)
@@ -220,6 +232,14 @@ class FmuArchive:
             shutil.rmtree(folder, ignore_errors=True)
             raise
         return folder
+
+
+def _needed(name: str, platform_dir: str) -> bool:
+    """Whether running on ``platform_dir`` needs the member ``name`` (see :meth:`FmuArchive.extract`)."""
+    top, _, rest = name.partition("/")
+    if top == "binaries":
+        return rest.partition("/")[0] in ("", platform_dir)
+    return top not in ("sources", "documentation")
 
 
 def _first_line(exc: BaseException) -> str:

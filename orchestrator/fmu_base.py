@@ -155,7 +155,7 @@ class FmuParticipant:
         self.instantiated = False
         self.initialised = False
         self.slave: Any = None
-        self._unzipdir = FmuArchive(self.path, limits).extract()
+        self._unzipdir = FmuArchive(self.path, limits).extract(platform_dir=self.description.platform_dir)
 
     def _discard_extraction(self) -> None:
         shutil.rmtree(self._unzipdir, ignore_errors=True)
