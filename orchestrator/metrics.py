@@ -91,3 +91,43 @@ def tracking_metrics(data: Mapping[str, np.ndarray], tau_u_max: float | None = N
     m["settling_time"] = settling_time(t, dist, band)
     m["final_position_error"] = float(dist[-1])
     return m
+
+
+def late_window(t: np.ndarray, share: float = 0.25) -> np.ndarray:
+    """Mask of the samples in the last ``share`` of the horizon, t >= t_N - share (t_N - t_0)."""
+    return t >= t[-1] - share * (t[-1] - t[0])
+
+
+def heading_offset(psi: np.ndarray, xd_dot: np.ndarray, yd_dot: np.ndarray) -> np.ndarray:
+    """|psi - atan2(yd_dot, xd_dot)| with the difference wrapped to (-pi, pi] (A15): the heading's angle to
+    the path direction [rad]."""
+    a = np.fmod(psi - np.arctan2(yd_dot, xd_dot) + math.pi, 2.0 * math.pi)
+    return np.abs(np.where(a <= 0.0, a + 2.0 * math.pi, a) - math.pi)
+
+
+def late_window_statistics(data: Mapping[str, np.ndarray], share: float = 0.25) -> dict[str, float]:
+    """The steady behaviour of a run over the last ``share`` of its horizon (the paper report's evidence).
+
+    ``late_mean_abs_ye``, ``late_mean_abs_xe`` (body-frame errors, eq. 27 without Delta) and
+    ``late_mean_position_error`` ‖eta1 - eta1d‖ [m]; ``late_ye_trend``, the slope of a straight line
+    fitted to |y_e| [m/s]; ``late_mean_u`` [m/s]; ``late_heading_offset`` (:func:`heading_offset`) [rad];
+    from the controller's monitors when present: ``max_abs_S2`` and the final ``S1``, ``w1_hat``,
+    ``w2_hat`` (NaN otherwise).  Needs ``time, x, y, psi, u, x_d, y_d, xd_dot, yd_dot``.
+    """
+    t = np.asarray(data["time"], dtype=float)
+    late = late_window(t, share)
+    x_e, y_e = body_frame_errors(data["x"], data["y"], data["psi"], data["x_d"], data["y_d"])
+    dist = np.hypot(data["x"] - data["x_d"], data["y"] - data["y_d"])
+    offset = heading_offset(data["psi"], data["xd_dot"], data["yd_dot"])
+    out = {
+        "late_mean_abs_ye": float(np.mean(np.abs(y_e[late]))),
+        "late_mean_abs_xe": float(np.mean(np.abs(x_e[late]))),
+        "late_mean_position_error": float(np.mean(dist[late])),
+        "late_ye_trend": float(np.polyfit(t[late], np.abs(y_e[late]), 1)[0]) if late.sum() >= 2 else math.nan,
+        "late_mean_u": float(np.mean(data["u"][late])),
+        "late_heading_offset": float(np.mean(offset[late])),
+        "max_abs_S2": float(np.max(np.abs(data["S2"]))) if "S2" in data else math.nan,
+    }
+    for name in ("S1", "w1_hat", "w2_hat"):
+        out[f"final_{name}"] = float(data[name][-1]) if name in data else math.nan
+    return out

@@ -1,14 +1,195 @@
-"""``iqv-sweep``: run a campaign (placeholder until the campaign engine lands)."""
+"""``iqv-sweep``: run a campaign (sweep or Monte-Carlo) of closed-loop runs on Dask, or plot one.
+
+Examples::
+
+    iqv-sweep campaigns/heading.toml --out runs/heading
+    iqv-sweep --plant cranger.fmu --controller bsiqv.fmu --trajectory complex \\
+              --vary x0.psi=-pi:pi:16 --vary plant.m13=0:36:7 --out runs/quick
+    iqv-sweep --vary 'error.m11=uniform(-0.2,0.2)' --vary 'error.X_u=uniform(-0.2,0.2)' \\
+              --design random --samples 500 --seed 1 --engine inprocess --out runs/mc
+    iqv-sweep campaigns/heading.toml --out runs/heading --scheduler tcp://HOST:8786
+    iqv-sweep plot runs/heading
+
+Re-running into the same folder skips the finished cases.  Exit status 0 when the campaign ran (failed
+cases are results: see the ``status`` and ``error`` columns), 1 with one line for a bad campaign, 130 /
+143 after Ctrl-C / SIGTERM (finished cases kept).
+"""
 
 from __future__ import annotations
 
+import argparse
+import math
 import sys
+from pathlib import Path
+from typing import Any
+
+from ..errors import IqvError
+from .factors import CampaignError, parse_vary
+
+SCENARIO_FIELDS = ("plant", "controller", "reference", "disturbance", "trajectory", "t_final", "h",
+                   "model_error", "ordering", "vehicle", "mapping")
+
+
+def parser() -> argparse.ArgumentParser:
+    """iqv-cosim's scenario options plus the campaign's."""
+    from ..cli import parser as cosim_parser
+
+    ap = cosim_parser()
+    ap.prog = "iqv-sweep"
+    ap.description = ("Run a campaign of closed-loop co-simulations (a base scenario plus factors: full grid or "
+                      "random designs) on Dask and write one results table. The scenario options are iqv-cosim's; "
+                      "given with a campaign file they override its [base]. 'iqv-sweep plot DIR' redraws the maps.")
+    ap.epilog = __doc__.split("\n\n", 1)[1]
+    ap.set_defaults(plant=None, controller=None, reference=None, disturbance=None)
+    ap.add_argument("campaign", nargs="?", type=Path, help="campaign file (TOML; see campaigns/)")
+    g = ap.add_argument_group("campaign")
+    g.add_argument("--vary", action="append", default=[], metavar="NAME=VALUES",
+                   help="a factor: NAME = plant.X, controller.X, disturbance.X, x0.psi, model_error, error.X, h, "
+                        "scale:plant.A,plant.B, plant, controller, trajectory, nominal_model; VALUES = a,b,c | a:b:n "
+                        "(n points, inclusive) | uniform(a,b) | normal(mu,sigma); repeatable")
+    g.add_argument("--design", help="grid (default), random, lhs or sobol")
+    g.add_argument("--samples", type=int, help="random designs: number of random points")
+    g.add_argument("--seed", type=int, help="random designs: seed [0]")
+    g.add_argument("--nominal-model", dest="nominal_model", choices=("follows", "keeps"),
+                   help="does the controller's nominal model follow plant parameters changed by factors? [follows]")
+    g.add_argument("--name", help="campaign name [the file stem or 'campaign']")
+    g = ap.add_argument_group("engine")
+    g.add_argument("--engine", choices=("fmu", "inprocess"),
+                   help="fmu: the FMUs through our master (default); inprocess: our vehicles and laws without FMI")
+    g.add_argument("--workers", type=int, help="LocalCluster worker processes [one per core]")
+    g.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster, e.g. tcp://HOST:8786")
+    g.add_argument("--batch", type=int, help="cases per Dask task [1 for fmu, up to 64 for inprocess]")
+    g.add_argument("--keep-timeseries", action="store_true", dest="keep_timeseries",
+                   help="write a run folder (timeseries.csv, metrics.json, manifest.json) per case under DIR/cases/")
+    g.add_argument("--retry-failed", action="store_true", dest="retry_failed",
+                   help="run the failed cases of an earlier run again (default: skip every finished case)")
+    g.add_argument("--dry-run", action="store_true", dest="dry_run", help="check and list the cases, run nothing")
+    return ap
+
+
+def _x0(text: str) -> tuple[float, ...]:
+    from ..mapping import number
+
+    try:
+        vals = tuple(number(v) for v in text.split(","))
+    except (ValueError, SyntaxError, ArithmeticError, RecursionError):
+        raise CampaignError(f"--x0 {text!r}: expected six numbers x,y,psi,u,v,r (pi allowed)") from None
+    if len(vals) != 6 or not all(map(math.isfinite, vals)):
+        raise CampaignError(f"--x0 {text!r}: expected six finite numbers x,y,psi,u,v,r")
+    return vals
+
+
+def campaign_from_args(args: argparse.Namespace) -> Any:
+    """The campaign of the command line: a campaign file and/or scenario options, plus --vary factors."""
+    import dataclasses
+
+    from ..scenario import Scenario
+    from .spec import Campaign, load_campaign, with_overrides
+
+    for opt, given in (("--system", args.system), ("--write-system", args.write_system),
+                       ("--overwrite", args.overwrite)):
+        if given:
+            raise CampaignError(f"{opt} is an iqv-cosim option that iqv-sweep does not take "
+                                "(a campaign re-run into the same --out resumes it)")
+    fields: dict[str, Any] = {k: getattr(args, k) for k in SCENARIO_FIELDS}
+    if args.x0:
+        fields["x0"] = _x0(args.x0)
+    if args.no_disturbance:
+        fields["disturbance_on"] = False
+    if args.campaign is not None:
+        camp = load_campaign(args.campaign)
+    else:
+        base = Scenario.from_file(args.scenario) if args.scenario else Scenario()
+        camp = Campaign(base=base, name=args.name or "campaign")
+    if args.scenario and args.campaign is not None:
+        raise CampaignError("--scenario and a campaign file both give the base scenario; use one")
+    camp = with_overrides(camp, fields, args.sets, [parse_vary(v) for v in args.vary])
+    if args.aliases:
+        camp.base.alias_lines = list(camp.base.alias_lines) + list(args.aliases)
+    changes = {k: getattr(args, k) for k in ("design", "samples", "seed", "nominal_model", "engine", "name")
+               if getattr(args, k) is not None}
+    if args.keep_timeseries:
+        changes["keep_timeseries"] = True
+    camp = dataclasses.replace(camp, **changes)
+    camp.check()
+    if not camp.factors:
+        raise CampaignError("nothing varies: give a campaign file with [factors] or --vary NAME=VALUES")
+    return camp
+
+
+def _run(args: argparse.Namespace) -> int:
+    from .api import CampaignInterrupted, run_cases_to_table
+    from .engine import EngineSettings
+    from .expand import expand
+
+    if args.out is None:
+        raise CampaignError("--out DIR is required (the campaign's folder; a re-run into it resumes)")
+    camp = campaign_from_args(args)
+    cases = expand(camp)
+    if args.dry_run:
+        for c in cases:
+            print(c.index, c.key, " ".join(f"{k}={v}" for k, v in c.factors.items()))
+        print(f"{len(cases)} case(s); nothing run (--dry-run)")
+        return 0
+    settings = EngineSettings(engine=camp.engine, workers=args.workers, scheduler=args.scheduler,
+                              batch=args.batch, progress=not args.quiet)
+    if args.batch is not None and args.batch < 1:
+        raise CampaignError(f"--batch {args.batch}: a positive number of cases per task")
+    try:
+        frame = run_cases_to_table(cases, args.out, settings, camp, args.retry_failed)
+    except CampaignInterrupted as exc:
+        from .. import interrupt
+
+        n = int((exc.table["status"] == "ok").sum()) if len(exc.table) else 0
+        print(f"iqv-sweep: stopped by {interrupt.describe(exc.signum)}: {n} finished case(s) kept in {args.out}; "
+              "run the same command again to go on", file=sys.stderr)
+        return interrupt.exit_status(exc.signum)
+    ok = int((frame["status"] == "ok").sum())
+    print(f"{len(frame)} case(s): {ok} ok, {len(frame) - ok} failed; table: {args.out / 'results.parquet'} "
+          f"(and results.csv), manifest: {args.out / 'campaign.json'}")
+    if not args.no_plots:
+        from .plot import plot_campaign
+
+        for p in plot_campaign(args.out):
+            print(p)
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    print("iqv-sweep: error: the campaign engine is not built yet", file=sys.stderr)
-    return 2
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        if argv[:1] == ["plot"]:
+            return _plot(argv[1:])
+        return _run(parser().parse_args(argv))
+    except IqvError as exc:
+        print(f"iqv-sweep: error: {exc}", file=sys.stderr)
+        return 1
+    except (OSError, ValueError, TypeError, ArithmeticError) as exc:  # a last line of defence: still one line
+        print(f"iqv-sweep: error: {type(exc).__name__}: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("iqv-sweep: interrupted", file=sys.stderr)
+        return 130
+
+
+def _plot(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog="iqv-sweep plot", description="Robustness maps of a finished campaign.")
+    ap.add_argument("dir", type=Path, help="the campaign's folder (results.parquet)")
+    ap.add_argument("--metric", action="append", dest="metrics", help="metric(s) to map [RMS_e, MIAC_tau]")
+    args = ap.parse_args(argv)
+    from .plot import plot_campaign
+
+    for p in plot_campaign(args.dir, args.metrics):
+        print(p)
+    return 0
 
 
 def entry() -> None:
-    sys.exit(main())
+    """Console-script entry point: :func:`main`, then end the process without finalisation."""
+    from ..fmu import exit_process
+
+    exit_process(main())
+
+
+if __name__ == "__main__":
+    entry()

@@ -1,0 +1,158 @@
+"""From design points to cases: each case is a complete :class:`~orchestrator.scenario.Scenario`.
+
+A case is exactly what ``iqv-cosim --scenario case.json`` accepts (its ``scenario`` dict), so any case
+of a campaign can be re-run on its own.  Factor values become scenario fields and ``--set`` entries
+here, on the client, with the plant FMU's start values read once per plant:
+
+* ``scale:plant.A,...`` -> ``plant.A = start(A) x value``;
+* ``nominal_model = keeps`` -> ``controller.A = start(A) (x (1 + model_error) for inertia and drag)`` for
+  every plant parameter A that a factor changes (without it the plan copies the changed plant value);
+* ``error.A`` -> ``controller.A = plant's A x (1 + model_error) x (1 + value)`` (plant's A as the case sets it).
+
+Values enter the ``--set`` strings as ``repr(float)``, which reads back to the same double.  Each case is
+keyed by a hash of its scenario, the engine and the build identities of its FMUs (:func:`case_key`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from collections.abc import Callable, Mapping, Sequence
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+from plant_fmu.vehicles import DRAG_NAMES, INERTIA_NAMES
+
+from ..scenario import Scenario
+from .design import DesignPoint
+from .factors import STATE_COMPONENTS, Factor
+
+SCALED_BY_MODEL_ERROR = INERTIA_NAMES + DRAG_NAMES
+
+
+@dataclasses.dataclass(frozen=True)
+class CampaignCase:
+    """One run of a campaign (small and picklable: it travels to a Dask worker)."""
+
+    key: str                     #: hash of scenario + engine + FMU builds (resume, folder names)
+    index: int                   #: position in the campaign
+    label: str                   #: folder name of kept outputs (default: the key)
+    scenario: dict[str, Any]     #: the Scenario's fields (JSON-able)
+    factors: dict[str, Any]      #: factor -> value, as in the design
+    draw: int | None = None
+    seed: int | None = None
+    keep: str = "none"           #: none | timeseries (a run folder like iqv-cosim's) | figures (also the PNGs)
+
+    def to_scenario(self) -> Scenario:
+        """The :class:`Scenario` of this case."""
+        data = dict(self.scenario)
+        data["x0"] = tuple(data["x0"])
+        data["sets"] = list(data["sets"])
+        data["alias_lines"] = list(data["alias_lines"])
+        return Scenario(**data)
+
+
+def scenario_dict(sc: Scenario) -> dict[str, Any]:
+    """The JSON-able fields of a scenario (x0 as a list)."""
+    data = dataclasses.asdict(sc)
+    data["x0"] = list(data["x0"])
+    return data
+
+
+def _set_values(sets: Sequence[str], comp: str) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for item in sets:
+        key, _, val = item.partition("=")
+        if key.startswith(comp + "."):
+            try:
+                out[key[len(comp) + 1:]] = float(val)
+            except ValueError:
+                pass  # the plan reports it with the whole case
+    return out
+
+
+def flatten(factors: Sequence[Factor], values: Mapping[str, Any]) -> dict[str, Any]:
+    """Factor values with each linked factor replaced by the values it sets."""
+    linked = {f.name for f in factors if f.kind == "linked"}
+    out: dict[str, Any] = {}
+    for name, value in values.items():
+        if name in linked:
+            out.update(value)
+        else:
+            out[name] = value
+    return out
+
+
+def apply_factors(base: Scenario, factors: Sequence[Factor], values: Mapping[str, Any], nominal_model: str,
+                  plant_starts: Callable[[str], Mapping[str, float]]) -> Scenario:
+    """The scenario of one design point (``values``: factor name -> value; see the module docstring)."""
+    by_name = {f.name: f for f in factors}
+    values = flatten(factors, values)
+    by_name.update({m.name: m for f in factors for m in f.members})
+    fields: dict[str, Any] = {}
+    sets = list(base.sets)
+    x0 = list(base.x0)
+    nominal_model = values.get("nominal_model", nominal_model)
+    for name, value in values.items():
+        f = by_name[name]
+        if f.kind == "categorical" and name != "nominal_model":
+            fields[name] = value
+        elif f.kind == "scenario":
+            fields[name] = float(value)
+        elif f.kind == "x0":
+            x0[STATE_COMPONENTS.index(f.targets[0])] = float(value)
+    fields["x0"] = tuple(x0)
+    sc = dataclasses.replace(base, **fields)
+    starts = plant_starts(sc.plant)
+    changed: list[str] = []
+    for name, value in values.items():
+        f = by_name[name]
+        if f.kind == "set":
+            sets.append(f"{f.targets[0]}={float(value)!r}")
+        elif f.kind == "scale":
+            for target in f.targets:
+                var = target.split(".", 1)[1]
+                sets.append(f"{target}={starts[var] * float(value)!r}" if var in starts else f"{target}=nan")
+        changed += [p for p in f.plant_parameters if p not in changed]
+    scale = 1.0 + sc.model_error
+    if nominal_model == "keeps":
+        for p in changed:
+            if p in starts:
+                sets.append(f"controller.{p}={starts[p] * scale if p in SCALED_BY_MODEL_ERROR else starts[p]!r}")
+    plant_now = {**starts, **_set_values(sets, "plant")}
+    for name, value in values.items():
+        f = by_name[name]
+        if f.kind == "error":
+            p = f.targets[0]
+            used = starts[p] if (nominal_model == "keeps" and p in changed) else plant_now.get(p, float("nan"))
+            nominal = used * scale if p in SCALED_BY_MODEL_ERROR else used
+            sets.append(f"controller.{p}={nominal * (1.0 + float(value))!r}")
+    return dataclasses.replace(sc, sets=sets)
+
+
+@lru_cache(maxsize=64)
+def build_identity(path: str) -> str:
+    """Our FMU's build hash (its sources), else the SHA-256 of the file (a third-party FMU)."""
+    from ..fmu import describe_fmu
+
+    ident = describe_fmu(path).identity
+    if ident is not None and ident.build:
+        return f"iqv:{ident.build}"
+    return "sha256:" + hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def case_key(scenario: Mapping[str, Any], engine: str, builds: Mapping[str, str]) -> str:
+    """A 16-hex-digit hash of everything that determines the case's result."""
+    text = json.dumps({"scenario": scenario, "engine": engine, "builds": dict(builds)}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def make_case(index: int, sc: Scenario, engine: str, builds: Mapping[str, str], factors: Mapping[str, Any],
+              point: DesignPoint | None = None, label: str | None = None, keep: str = "none") -> CampaignCase:
+    """A :class:`CampaignCase` with its key."""
+    data = scenario_dict(sc)
+    key = case_key(data, engine, builds)
+    return CampaignCase(key, index, label or key, data, dict(factors), point.draw if point else None,
+                        point.seed if point else None, keep)

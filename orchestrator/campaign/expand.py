@@ -1,0 +1,108 @@
+"""Expand a :class:`~orchestrator.campaign.spec.Campaign` into cases, checked before anything runs.
+
+Every distinct FMU is resolved (ours built if missing) and described once; every distinct
+combination of FMUs, path and settings is planned once with its first case
+(:func:`orchestrator.plan.plan_scenario`), so a bad factor name, an unknown FMU or a variable the
+component does not have is one line here, not a thousand failed cases.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterable, Mapping
+from functools import lru_cache
+from typing import Any
+
+from ..errors import IqvError
+from ..plan import ROLES, plan_scenario, resolve_fmu
+from ..scenario import Scenario
+from .cases import CampaignCase, apply_factors, build_identity, flatten, make_case
+from .design import design_points
+from .factors import CampaignError
+from .spec import Campaign
+
+
+@lru_cache(maxsize=64)
+def _plant_starts(name: str) -> dict[str, float]:
+    from ..fmu import describe_fmu
+
+    desc = describe_fmu(resolve_fmu(name))
+    return {n: float(v.start) for n, v in desc.variables.items()
+            if v.causality == "parameter" and v.start is not None and v.type in ("Real", "Integer")}
+
+
+def builds_of(sc: Scenario) -> dict[str, str]:
+    """role -> build identity of the scenario's FMUs (resolving and building ours if needed)."""
+    return {role: build_identity(str(resolve_fmu(getattr(sc, role)))) for role in ROLES}
+
+
+def _shape(sc: Scenario) -> tuple[Any, ...]:
+    """What the plan's checks depend on: the FMUs, the path, the mapping and the *names* set."""
+    names = tuple(s.split("=", 1)[0] for s in sc.sets)
+    return (sc.plant, sc.controller, sc.reference, sc.disturbance, sc.trajectory, sc.mapping,
+            tuple(sc.alias_lines), names, sc.ordering)
+
+
+def check_cases(cases: Iterable[CampaignCase], engine: str) -> None:
+    """Plan the first case of every distinct combination; raise one line naming the case if it fails."""
+    seen: set[tuple[Any, ...]] = set()
+    for case in cases:
+        sc = case.to_scenario()
+        shape = _shape(sc)
+        if shape in seen:
+            continue
+        seen.add(shape)
+        try:
+            plan = plan_scenario(sc)
+            if engine == "inprocess":
+                from .inprocess_engine import inprocess_inputs
+
+                inprocess_inputs(plan)
+        except IqvError as exc:
+            raise CampaignError(f"case {case.index} ({_describe(case.factors)}): {exc}") from None
+
+
+def _describe(values: Mapping[str, Any]) -> str:
+    return ", ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}" for k, v in values.items()) or "base"
+
+
+def expand(camp: Campaign) -> list[CampaignCase]:
+    """Every case of the campaign, in design order, checked (see the module docstring)."""
+    camp.check()
+    points = design_points(camp.factors, camp.design, camp.samples, camp.seed)
+    keep = "timeseries" if camp.keep_timeseries else "none"
+    builds: dict[tuple[str, ...], dict[str, str]] = {}
+    cases = []
+    for i, point in enumerate(points):
+        try:
+            sc = apply_factors(camp.base, camp.factors, point.values, camp.nominal_model, _plant_starts)
+            sc.check(f"case {i}")
+            fmus = tuple(getattr(sc, r) for r in ROLES)
+            if fmus not in builds:
+                builds[fmus] = builds_of(sc)
+        except IqvError as exc:
+            raise CampaignError(f"case {i} ({_describe(flatten(camp.factors, point.values))}): {exc}") from None
+        cases.append(make_case(i, sc, camp.engine, builds[fmus], flatten(camp.factors, point.values), point,
+                               keep=keep))
+    keys = [c.key for c in cases]
+    if len(set(keys)) != len(keys):
+        dup = next(c for c in cases if keys.count(c.key) > 1)
+        raise CampaignError(f"two cases are the same scenario (e.g. case {dup.index}: {_describe(dup.factors)}); "
+                            "remove the repeated levels")
+    check_cases(cases, camp.engine)
+    return cases
+
+
+def explicit_cases(items: Iterable[tuple[str, Scenario, Mapping[str, Any], str]],
+                   engine: str = "fmu") -> list[CampaignCase]:
+    """Cases from (label, scenario, factor values, keep) tuples (a suite that is not a design, e.g. iqv-paper)."""
+    builds: dict[tuple[str, ...], dict[str, str]] = {}
+    cases = []
+    for i, (label, sc, factors, keep) in enumerate(items):
+        sc.check(f"case {label}")
+        fmus = tuple(getattr(sc, r) for r in ROLES)
+        if fmus not in builds:
+            builds[fmus] = builds_of(sc)
+        cases.append(dataclasses.replace(make_case(i, sc, engine, builds[fmus], factors, label=label, keep=keep)))
+    check_cases(cases, engine)
+    return cases

@@ -1,0 +1,144 @@
+"""A campaign: a base scenario, factors and a design; read from TOML (``tomllib``) or built in Python.
+
+Campaign file::
+
+    [campaign]
+    name = "heading"              # optional (default: the file stem)
+    description = "..."           # optional, copied into campaign.json
+    design = "grid"               # grid (default without distributions) | random | lhs | sobol
+    samples = 200                 # random designs: number of random points
+    seed = 1                      # random designs [0]
+    engine = "fmu"                # fmu (default: the FMUs through our master) | inprocess
+    nominal_model = "follows"     # or "keeps" (see orchestrator.campaign.factors)
+    keep_timeseries = false       # a run folder (timeseries.csv, metrics.json, manifest.json) per case
+
+    [base]                        # any field of an iqv-cosim scenario file
+    plant = "cranger.fmu"
+    controller = "bsiqv.fmu"
+    trajectory = "linear"
+    t_final = 80.0
+    sets = ["controller.anti_windup=1"]
+
+    [factors]                     # name = values (see orchestrator.campaign.factors)
+    "x0.psi" = {start = "-pi", stop = "pi", num = 16, endpoint = false}
+    "plant.m13" = "0:36:7"
+    "error.m11" = {uniform = [-0.2, 0.2]}
+    com_shift = {scale = ["plant.m13", "plant.m23"], values = "0:3:7"}
+    pair = [{plant = "cranger.fmu", controller = "bsiqv.fmu"}, {plant = "ropos_c1.fmu", controller = "gismc.fmu"}]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from ..scenario import Scenario
+from .design import DESIGNS
+from .factors import NOMINAL_MODELS, CampaignError, Factor, make_factor
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+ENGINES = ("fmu", "inprocess")
+CAMPAIGN_KEYS = ("name", "description", "design", "samples", "seed", "engine", "nominal_model", "keep_timeseries")
+
+
+@dataclasses.dataclass
+class Campaign:
+    """What a campaign runs; :func:`orchestrator.campaign.expand.expand` turns it into cases."""
+
+    base: Scenario = dataclasses.field(default_factory=Scenario)
+    factors: list[Factor] = dataclasses.field(default_factory=list)
+    name: str = "campaign"
+    description: str = ""
+    design: str | None = None
+    samples: int | None = None
+    seed: int = 0
+    engine: str = "fmu"
+    nominal_model: str = "follows"
+    keep_timeseries: bool = False
+    source: str | None = None         #: the campaign file's text, for the manifest
+
+    def check(self) -> None:
+        """One line naming the first bad setting (the factors check themselves when made)."""
+        if self.engine not in ENGINES:
+            raise CampaignError(f"engine {self.engine!r}: use {' or '.join(ENGINES)}")
+        if self.nominal_model not in NOMINAL_MODELS:
+            raise CampaignError(f"nominal_model {self.nominal_model!r}: use {' or '.join(NOMINAL_MODELS)}")
+        if self.design is not None and self.design not in DESIGNS:
+            raise CampaignError(f"design {self.design!r}: use one of {', '.join(DESIGNS)}")
+        if not isinstance(self.keep_timeseries, bool):
+            raise CampaignError(f"keep_timeseries must be true or false, not {self.keep_timeseries!r}")
+        self.base.check("campaign base scenario")
+
+
+def _base(table: Any, where: str) -> Scenario:
+    if not isinstance(table, dict):
+        raise CampaignError(f"{where}: [base] must be a table of scenario fields")
+    fields = {f.name for f in dataclasses.fields(Scenario)}
+    unknown = sorted(set(table) - fields)
+    if unknown:
+        raise CampaignError(f"{where}: [base]: unknown key(s) {', '.join(unknown)} (scenario fields: "
+                            f"{', '.join(sorted(fields))})")
+    data = dict(table)
+    if isinstance(data.get("x0"), list):
+        from ..mapping import number
+
+        try:
+            data["x0"] = tuple(number(v) if isinstance(v, str) else v for v in data["x0"])
+        except (ValueError, SyntaxError, ArithmeticError):
+            raise CampaignError(f"{where}: [base] x0 = {table['x0']!r}: six numbers (pi allowed)") from None
+    sc = Scenario(**data)
+    sc.check(f"{where}: [base]")
+    return sc
+
+
+def load_campaign(path: str | Path) -> Campaign:
+    """Read a campaign file (TOML); one line naming the problem if it is not a valid campaign."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise CampaignError(f"campaign file {path}: {exc.strerror or exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise CampaignError(f"campaign file {path}: not valid TOML: {exc}") from None
+    unknown = sorted(set(data) - {"campaign", "base", "factors"})
+    if unknown:
+        raise CampaignError(f"campaign file {path}: unknown table(s) {', '.join(unknown)} "
+                            "(use [campaign], [base], [factors])")
+    head = data.get("campaign", {})
+    bad = sorted(set(head) - set(CAMPAIGN_KEYS))
+    if bad:
+        raise CampaignError(f"campaign file {path}: [campaign]: unknown key(s) {', '.join(bad)} "
+                            f"(known: {', '.join(CAMPAIGN_KEYS)})")
+    factors_table = data.get("factors", {})
+    if not isinstance(factors_table, dict):
+        raise CampaignError(f"campaign file {path}: [factors] must be a table of name = values")
+    camp = Campaign(base=_base(data.get("base", {}), f"campaign file {path}"),
+                    factors=[make_factor(n, v) for n, v in factors_table.items()],
+                    name=head.get("name", path.stem), description=head.get("description", ""),
+                    design=head.get("design"), samples=head.get("samples"), seed=head.get("seed", 0),
+                    engine=head.get("engine", "fmu"), nominal_model=head.get("nominal_model", "follows"),
+                    keep_timeseries=head.get("keep_timeseries", False), source=text)
+    camp.check()
+    return camp
+
+
+def with_overrides(camp: Campaign, fields: dict[str, Any], sets: Sequence[str], factors: Sequence[Factor]) -> Campaign:
+    """The campaign with command-line scenario fields, ``--set`` entries and ``--vary`` factors added."""
+    base = dataclasses.replace(camp.base, **{k: v for k, v in fields.items() if v is not None})
+    base.sets = list(base.sets) + list(sets)
+    known = {f.name for f in camp.factors}
+    twice = [f.name for f in factors if f.name in known]
+    if twice:
+        raise CampaignError(f"--vary {twice[0]}: the campaign file already varies {twice[0]}")
+    out = dataclasses.replace(camp, base=base, factors=[*camp.factors, *factors])
+    out.check()
+    return out

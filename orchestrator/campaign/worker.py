@@ -1,0 +1,230 @@
+"""The worker side: run cases on warm FMU instances and return one table row per case.
+
+Each worker process keeps the :class:`~orchestrator.master.CoSimulation` of every distinct set of FMUs it
+has met (at most :data:`MAX_WARM`, least recently used closed first) and runs each case on it: the next
+run resets every instance (``fmi2Reset``), sets the case's parameters and initial state and
+re-initialises (:func:`orchestrator.run.run_plan`).  No instance is made per case, so a long-lived
+worker's memory stays bounded (PythonFMU adds a ``sys.path`` entry per instantiation).  A case that
+fails drops its CoSimulation (closed, or left alone after ``fmi2Fatal``) and the next case of that set
+loads a fresh one.
+
+Shutdown: :class:`WarmWorkers` (a Dask worker plugin) frees every instance when the worker closes, and
+a worker process that has loaded FMUs ends with ``os._exit`` at interpreter exit (PythonFMU binaries can
+corrupt the heap during finalisation; see :func:`orchestrator.fmu.exit_process`).
+"""
+
+from __future__ import annotations
+
+import atexit
+import collections
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+from distributed.diagnostics.plugin import WorkerPlugin
+
+from ..errors import IqvError
+from ..master import CoSimulation
+from ..metrics import late_window_statistics
+from ..plan import ROLES, Plan, plan_scenario
+from .cases import CampaignCase
+
+#: CoSimulations kept per worker process (distinct FMU sets)
+MAX_WARM = 8
+_WARM: collections.OrderedDict[tuple[Any, ...], CoSimulation] = collections.OrderedDict()
+_EXIT_HOOK: list[bool] = []
+
+
+_DESCRIPTIONS: dict[tuple[str, int, int], Any] = {}
+
+
+def cached_describe(path: str | Path) -> Any:
+    """:func:`orchestrator.fmu.describe_fmu`, read once per file version (path, mtime, size) in this process."""
+    from ..fmu import describe_fmu
+
+    p = Path(path)
+    st = p.stat()
+    key = (str(p.resolve()), st.st_mtime_ns, st.st_size)
+    desc = _DESCRIPTIONS.get(key)
+    if desc is None:
+        desc = _DESCRIPTIONS[key] = describe_fmu(p)
+    return desc
+
+
+def use_description_cache() -> None:
+    """Make this worker process's plans read each FMU's description once, not once per case.
+
+    Reading four model descriptions costs about 10 ms per case, 5-15 % of a case's stepping; the plan
+    module looks its reader up at call time, so pointing it at :func:`cached_describe` is enough (the
+    descriptions are read-only).  Until ``orchestrator.plan`` takes a description cache itself.
+    """
+    from .. import plan as plan_module
+
+    if plan_module.describe_fmu is not cached_describe:
+        plan_module.describe_fmu = cached_describe
+
+
+def worker_name() -> str:
+    """The Dask worker's address, or ``local`` outside a worker."""
+    try:
+        from distributed import get_worker
+
+        return str(get_worker().address)
+    except (ImportError, ValueError):
+        return "local"
+
+
+def _quiet_exit() -> None:
+    close_warm()
+    from ..fmu import exit_process
+
+    exit_process(0)
+
+
+def _warm_key(plan: Plan) -> tuple[Any, ...]:
+    return (tuple(str(plan.paths[r]) for r in ROLES), repr(sorted(plan.aliases.items())))
+
+
+def warm_cosimulation(plan: Plan) -> CoSimulation:
+    """The worker's CoSimulation for the plan's FMUs (made on first use)."""
+    key = _warm_key(plan)
+    cosim = _WARM.get(key)
+    if cosim is not None:
+        _WARM.move_to_end(key)
+        return cosim
+    if not _EXIT_HOOK:
+        atexit.register(_quiet_exit)
+        _EXIT_HOOK.append(True)
+    while len(_WARM) >= MAX_WARM:
+        _WARM.popitem(last=False)[1].close()
+    cosim = plan.cosimulation()
+    _WARM[key] = cosim
+    return cosim
+
+
+def drop_warm(plan: Plan) -> None:
+    """Close and forget the plan's CoSimulation (after a failed case)."""
+    cosim = _WARM.pop(_warm_key(plan), None)
+    if cosim is not None:
+        cosim.close()
+
+
+def close_warm() -> None:
+    """Free every warm instance of this process."""
+    while _WARM:
+        _WARM.popitem()[1].close()
+
+
+def warm_count() -> int:
+    """How many FMU instances this process holds (for the tests and the benchmark)."""
+    return sum(len(c.fmus) for c in _WARM.values())
+
+
+def base_row(case: CampaignCase) -> dict[str, Any]:
+    """The columns every row has, before the run."""
+    sc = case.scenario
+    row: dict[str, Any] = {"key": case.key, "index": case.index, "label": case.label}
+    row.update(case.factors)
+    row.update({"plant": Path(sc["plant"]).stem, "controller": Path(sc["controller"]).stem,
+                "trajectory": sc["trajectory"], "seed": case.seed, "draw": case.draw,
+                "status": "failed", "reason": None, "error": None, "worker": worker_name(), "pid": os.getpid()})
+    return row
+
+
+def failure_reason(error: str | None) -> str:
+    """A short category of a failed run: diverged, interrupted or fmu-error."""
+    text = error or ""
+    if "non-finite" in text or "blew up" in text:
+        return "diverged"
+    if "interrupted by" in text:
+        return "interrupted"
+    return "fmu-error"
+
+
+def _numeric(metrics: dict[str, Any]) -> dict[str, float]:
+    out = {}
+    for k, v in metrics.items():
+        if isinstance(v, bool) or k in ("complete", "error"):
+            continue
+        if isinstance(v, (int, float)):
+            out[k] = float(v)
+        elif v is None:
+            out[k] = math.nan
+    return out
+
+
+def outcome_row(row: dict[str, Any], outcome: Any) -> dict[str, Any]:
+    """Fill a row from a finished run: status, metrics, late-window statistics."""
+    row.update(_numeric(outcome.metrics))
+    data = outcome.data
+    if len(data.get("time", ())) >= 2 and all(k in data for k in ("x", "y", "psi", "u", "x_d", "y_d", "xd_dot",
+                                                                  "yd_dot")):
+        row.update(late_window_statistics(data))
+    row["step_s"] = outcome.result.wall_time
+    if outcome.complete:
+        row["status"] = "ok"
+    else:
+        row["error"] = outcome.result.error
+        row["reason"] = failure_reason(outcome.result.error)
+    return row
+
+
+def keep_outputs(case: CampaignCase, outcome: Any, out_root: str | None) -> None:
+    """Write the case's run folder (as iqv-cosim does) under ``out_root/cases/<label>``."""
+    if case.keep == "none" or out_root is None:
+        return
+    from ..outputs import prepare_out_dir, write_outputs
+
+    out = Path(out_root) / "cases" / case.label
+    prepare_out_dir(out, overwrite=True)
+    outcome.out_dir = out
+    outcome.info["title"] = case.label
+    write_outputs(outcome, case.keep == "figures", ["iqv-sweep", "case", case.key])
+
+
+def run_fmu_case(case: CampaignCase, out_root: str | None = None) -> dict[str, Any]:
+    """Run one case through the FMUs on this worker's warm instances; never raises for a failed case."""
+    from ..run import run_plan
+
+    t0 = time.perf_counter()
+    use_description_cache()
+    row = base_row(case)
+    plan = None
+    try:
+        plan = plan_scenario(case.to_scenario(), build_missing=False)
+        outcome = run_plan(plan, cosim=warm_cosimulation(plan))
+        outcome_row(row, outcome)
+        keep_outputs(case, outcome, out_root)
+    except IqvError as exc:
+        row.update(status="failed", reason="setup" if plan is None else "fmu-error", error=str(exc))
+    except (OSError, ValueError, ArithmeticError) as exc:  # e.g. a full disk while keeping outputs
+        row.update(status="failed", reason="error", error=f"{type(exc).__name__}: {exc}")
+    if row["status"] != "ok" and plan is not None:
+        drop_warm(plan)
+    row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+def run_fmu_batch(cases: list[CampaignCase], out_root: str | None = None) -> list[dict[str, Any]]:
+    """Several cases in one task (the FMU engine sends one case per task; this is for the API)."""
+    return [run_fmu_case(c, out_root) for c in cases]
+
+
+class WarmWorkers(WorkerPlugin):
+    """Dask worker plugin: ignore SIGINT in the worker (the client stops the campaign) and free every
+    FMU instance when the worker closes."""
+
+    idempotent = True
+    name = "iqv-warm-workers"
+
+    def setup(self, worker: Any) -> None:
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def teardown(self, worker: Any) -> None:
+        close_warm()
