@@ -156,3 +156,25 @@ def make_case(index: int, sc: Scenario, engine: str, builds: Mapping[str, str], 
     key = case_key(data, engine, builds)
     return CampaignCase(key, index, label or key, data, dict(factors), point.draw if point else None,
                         point.seed if point else None, keep)
+
+
+def cosim_command(case: CampaignCase) -> list[str]:
+    """The ``iqv-cosim`` options that run this case on its own (values as ``repr``, exact doubles)."""
+    sc = case.scenario
+    args = ["--plant", sc["plant"], "--controller", sc["controller"], "--reference", sc["reference"],
+            "--disturbance", sc["disturbance"], "--trajectory", sc["trajectory"], "--step", repr(sc["h"]),
+            "--x0", ",".join(repr(float(v)) for v in sc["x0"]), "--model-error", repr(sc["model_error"]),
+            "--ordering", sc["ordering"]]
+    if sc["t_final"] is not None:
+        args += ["--t-final", repr(sc["t_final"])]
+    if not sc["disturbance_on"]:
+        args.append("--no-disturbance")
+    if sc["vehicle"]:
+        args += ["--vehicle", sc["vehicle"]]
+    if sc["mapping"]:
+        args += ["--map", sc["mapping"]]
+    for item in sc["sets"]:
+        args += ["--set", item]
+    for line in sc["alias_lines"]:
+        args += ["--alias", line]
+    return args

@@ -194,7 +194,9 @@ def run_fmu_case(case: CampaignCase, out_root: str | None = None) -> dict[str, A
     plan = None
     try:
         plan = plan_scenario(case.to_scenario(), build_missing=False)
-        outcome = run_plan(plan, cosim=warm_cosimulation(plan))
+        cosim = warm_cosimulation(plan)
+        row["instance_runs"] = cosim.runs  # runs these instances made before this case (0: fresh)
+        outcome = run_plan(plan, cosim=cosim)
         outcome_row(row, outcome)
         keep_outputs(case, outcome, out_root)
     except IqvError as exc:

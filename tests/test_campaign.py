@@ -1,0 +1,211 @@
+"""The campaign engine (iqv-sweep) on a real Dask LocalCluster with the real FMUs.
+
+The test process is only a Dask client: the FMUs are loaded by the worker processes (and by the
+iqv-cosim subprocesses the results are compared with).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from helpers import REPO, run_cli
+
+from orchestrator.campaign import Campaign, CampaignError, make_factor, run_campaign
+from orchestrator.campaign.cases import cosim_command
+from orchestrator.campaign.design import design_points
+from orchestrator.campaign.expand import expand
+from orchestrator.campaign.factors import parse_vary
+from orchestrator.campaign.store import load_rows
+from orchestrator.scenario import Scenario
+
+METRICS = ("MIA_xe", "MIA_ye", "RMS_e", "MIAC_tau_u", "MIAC_tau_r", "MIAC_tau", "mean_K", "max_abs_delta_zeta1",
+           "settling_time", "final_position_error", "late_mean_position_error", "late_heading_offset")
+
+
+@pytest.fixture(scope="module")
+def client(fmus):
+    import dask
+    from distributed import Client, LocalCluster
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
+    c = Client(cluster, set_as_default=False)
+    yield c
+    c.close()
+    cluster.close()
+
+
+def _rows(frame):
+    return {int(r["index"]): r for r in frame.to_dict("records")}
+
+
+def test_cases_on_warm_workers_equal_fresh_iqv_cosim_processes_bit_for_bit(client, tmp_path):
+    # 8 short cases, two FMU sets: every worker runs several cases on the same (reset) instances
+    camp = Campaign(base=Scenario(t_final=6.0), keep_timeseries=True,
+                    factors=[make_factor("controller", ["bsiqv.fmu", "gismc.fmu"]), make_factor("x0.psi", "0:1.5:4")])
+    table = run_campaign(camp, tmp_path / "c", client=client, progress=False)
+    rows = _rows(table)
+    assert len(rows) == 8 and all(r["status"] == "ok" for r in rows.values())
+    assert len({r["pid"] for r in rows.values()}) == 2          # both workers took part
+    reused = [r for r in rows.values() if r["instance_runs"] >= 1]
+    assert len(reused) >= 4                                      # most cases ran on reset instances
+    cases = {c.index: c for c in expand(camp)}
+    for r in [reused[0], reused[-1], min(rows.values(), key=lambda r: r["instance_runs"])]:
+        case = cases[int(r["index"])]
+        fresh = tmp_path / f"fresh{case.index}"
+        res = run_cli("-m", "orchestrator.cli", *cosim_command(case), "--out", str(fresh), "--no-plots", "-q")
+        assert res.returncode == 0, res.stderr
+        kept = tmp_path / "c" / "cases" / case.label
+        assert (kept / "timeseries.csv").read_bytes() == (fresh / "timeseries.csv").read_bytes()
+        assert (kept / "metrics.json").read_text() == (fresh / "metrics.json").read_text()
+        m = json.loads((fresh / "metrics.json").read_text())
+        for k in METRICS[:-2]:
+            assert r[k] == m[k] or (m[k] is None and math.isnan(r[k])), k   # the table holds the same doubles
+
+
+def test_inprocess_engine_equals_the_fmu_engine_on_sampled_cases(client, tmp_path):
+    factors = [make_factor("controller", ["bsiqv.fmu", "gismc.fmu", "adsmc.fmu"]),
+               make_factor("x0.psi", {"uniform": [-3.0, 3.0]}), make_factor("error.m11", {"uniform": [-0.2, 0.2]}),
+               make_factor("error.N_r", {"uniform": [-0.2, 0.2]}), make_factor("error.m23", {"uniform": [-0.2, 0.2]})]
+    camp = Campaign(base=Scenario(t_final=10.0), factors=factors, design="random", samples=3, seed=7)
+    fmu = _rows(run_campaign(camp, tmp_path / "fmu", client=client, progress=False))
+    inp = _rows(run_campaign(camp, tmp_path / "inp", client=client, progress=False, engine="inprocess", batch=4))
+    assert len(fmu) == len(inp) == 9
+    for i, a in fmu.items():
+        b = inp[i]
+        assert a["status"] == b["status"] == "ok"
+        assert a["x0.psi"] == b["x0.psi"] and a["seed"] == b["seed"]
+        for k in METRICS:
+            if math.isnan(a[k]):
+                assert math.isnan(b[k]), k
+            else:
+                assert abs(a[k] - b[k]) <= 1e-9 * max(1.0, abs(a[k])), (i, k, a[k], b[k])
+
+
+def test_a_failing_case_is_recorded_and_the_rest_complete(client, tmp_path):
+    # m33 = 1 makes M indefinite: the plant refuses it at initialisation (an error status, not a crash)
+    camp = Campaign(base=Scenario(t_final=4.0), factors=[make_factor("plant.m33", [1.0, 15.0, 30.0])])
+    rows = _rows(run_campaign(camp, tmp_path / "f", client=client, progress=False))
+    assert [rows[i]["status"] for i in range(3)] == ["failed", "ok", "ok"]
+    assert "M is not positive definite" in rows[0]["error"] and rows[0]["reason"] == "fmu-error"
+    assert not isinstance(rows[1]["error"], str) and rows[2]["RMS_e"] > 0
+
+
+def test_resume_skips_finished_cases(client, tmp_path):
+    camp = Campaign(base=Scenario(t_final=3.0), factors=[make_factor("x0.psi", "0:1:6")])
+    out = tmp_path / "r"
+    first = run_campaign(camp, out, client=client, progress=False)
+    assert len(first) == 6
+    ran = []
+    again = run_campaign(camp, out, client=client, progress=False, on_row=ran.append)
+    assert ran == [] and again["key"].tolist() == first["key"].tolist()
+    # drop two finished rows (as if the campaign had been stopped before them): only those run again
+    lines = (out / "cases.jsonl").read_text().splitlines()
+    (out / "cases.jsonl").write_text("\n".join(lines[:4]) + "\n")
+    run_campaign(camp, out, client=client, progress=False, on_row=ran.append)
+    assert sorted(r["key"] for r in ran) == sorted(set(first["key"]) - {json.loads(ln)["key"] for ln in lines[:4]})
+    assert len(load_rows(out)) == 6
+
+
+def test_design_grid_ranges_and_seeded_draws():
+    psi = parse_vary("x0.psi=-pi:pi:5")
+    assert psi.levels == pytest.approx((-math.pi, -math.pi / 2, 0.0, math.pi / 2, math.pi))
+    half_open = make_factor("x0.psi", {"start": "-pi", "stop": "pi", "num": 16, "endpoint": False})
+    assert len(half_open.levels) == 16 and max(half_open.levels) < math.pi
+    pts = design_points([psi, make_factor("error.m11", "uniform(-0.2, 0.2)")], "random", 3, seed=5)
+    assert len(pts) == 15 and {p.draw for p in pts} == {0, 1, 2}
+    # a case's draw is reproducible from its recorded seed alone
+    p = pts[4]
+    assert np.random.default_rng(p.seed).uniform(-0.2, 0.2) == p.values["error.m11"]
+    lhs = design_points([make_factor("error.m11", "uniform(-0.2, 0.2)"), make_factor("error.m22", "normal(0, 0.1)")],
+                        "lhs", 8, seed=1)
+    strata = sorted(int((p.values["error.m11"] + 0.2) / 0.4 * 8) for p in lhs)
+    assert strata == list(range(8))                              # one point per stratum (Latin hypercube)
+
+
+def test_coupled_centre_of_mass_factor_and_nominal_model_switch(fmus):
+    com = make_factor("com", {"scale": ["plant.m13", "plant.m23"], "values": [2.0]})
+    follows = expand(Campaign(factors=[com]))[0].scenario["sets"]
+    keeps = expand(Campaign(factors=[com], nominal_model="keeps", base=Scenario(model_error=0.1)))[0].scenario["sets"]
+    from plant_fmu.vehicles import load_vehicle
+
+    cr = load_vehicle("cranger")
+    assert follows == [f"plant.m13={2 * cr.m13!r}", f"plant.m23={2 * cr.m23!r}"]
+    assert keeps[2:] == [f"controller.m13={cr.m13 * 1.1!r}", f"controller.m23={cr.m23 * 1.1!r}"]
+
+
+def _one_line_error(args, tmp_path):
+    out = tmp_path / "bad"
+    res = run_cli("-m", "orchestrator.campaign.cli", *args, "--out", str(out), "-q", timeout=120)
+    assert res.returncode == 1, res.stdout + res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("iqv-sweep: error: "), res.stderr
+    assert not (out / "cases.jsonl").exists()
+    return lines[0]
+
+
+@pytest.mark.parametrize("args, says", [
+    (["--vary", "plant.m99=1:2:3"], "component 'plant' has no variable 'm99'"),
+    (["--vary", "x0.psi=1:2:zero"], "must be a positive integer"),
+    (["--vary", "x0.heading=0:1:3"], "the initial state has components"),
+    (["--vary", "plant.m13=a:b:3"], "is not a number"),
+    (["--vary", "controller=nosuch.fmu,bsiqv.fmu"], "nosuch.fmu: no such FMU file"),
+    (["--vary", "error.m11=uniform(0.2,-0.2)"], "needs a < b"),
+    (["--vary", "x0.psi=0:1:3", "--scheduler", "tcp://127.0.0.1:9"], "cannot reach the Dask scheduler"),
+])
+def test_bad_input_is_one_line_before_anything_runs(fmus, tmp_path, args, says):
+    assert says in _one_line_error(args, tmp_path)
+
+
+def test_bad_campaign_file_is_one_line(fmus, tmp_path):
+    f = tmp_path / "c.toml"
+    f.write_text('[campaign]\ndesign = "grid"\n[factors]\n"x0.psi" = "0:1:3"\n[base]\nplantt = "cranger.fmu"\n')
+    assert "unknown key(s) plantt" in _one_line_error([str(f)], tmp_path)
+    with pytest.raises(CampaignError, match="design 'random' needs samples"):
+        expand(Campaign(factors=[make_factor("error.m11", "uniform(-1e-3, 1e-3)")], design="random"))
+
+
+def _descendants(pid):
+    import psutil
+
+    try:
+        return [p.pid for p in psutil.Process(pid).children(recursive=True)]
+    except psutil.NoSuchProcess:
+        return []
+
+
+def test_sigint_stops_cleanly_keeps_finished_cases_and_a_rerun_completes(fmus, tmp_path):
+    out = tmp_path / "s"
+    cmd = [sys.executable, "-m", "orchestrator.campaign.cli", "--t-final", "10", "--vary", "x0.psi=-3:3:24",
+           "--workers", "2", "--out", str(out), "-q", "--no-plots"]
+    env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO,
+                            start_new_session=True)
+    rows = out / "cases.jsonl"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (rows.is_file() and len(rows.read_text().splitlines()) >= 3):
+        time.sleep(0.1)
+    children = _descendants(proc.pid)
+    assert len(children) >= 2
+    os.killpg(proc.pid, signal.SIGINT)      # Ctrl-C on a terminal reaches the whole process group
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert len(err.strip().splitlines()) == 1 and "stopped by SIGINT" in err, err
+    kept = load_rows(out)
+    assert 3 <= len(kept) < 24 and all(r["status"] == "ok" for r in kept.values())
+    time.sleep(1.0)
+    import psutil
+
+    alive = [p for p in children if psutil.pid_exists(p) and psutil.Process(p).status() != psutil.STATUS_ZOMBIE]
+    assert alive == [], "worker processes outlived the campaign"
+    res = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=REPO, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert len(load_rows(out)) == 24 and len(rows.read_text().splitlines()) == 24   # nothing ran twice
