@@ -93,6 +93,11 @@ def tracking_metrics(data: Mapping[str, np.ndarray], tau_u_max: float | None = N
     return m
 
 
+#: the names :func:`late_window_statistics` returns
+LATE_WINDOW_NAMES = ("late_mean_abs_ye", "late_mean_abs_xe", "late_mean_position_error", "late_ye_trend", "late_mean_u",
+                     "late_heading_offset", "max_abs_S2", "final_S1", "final_w1_hat", "final_w2_hat")
+
+
 def late_window(t: np.ndarray, share: float = 0.25) -> np.ndarray:
     """Mask of the samples in the last ``share`` of the horizon, t >= t_N - share (t_N - t_0)."""
     return t >= t[-1] - share * (t[-1] - t[0])

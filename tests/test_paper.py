@@ -1,4 +1,4 @@
-"""The paper suite, reduced to the C-Ranger cases at full length, through the real FMUs (one process per run)."""
+"""The paper suite, reduced to the C-Ranger cases at full length, through the real FMUs on warm campaign workers."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ import re
 import pytest
 from helpers import PAPER
 
-from orchestrator.paper import CONTROLLERS, Case, run_suite
+from orchestrator.paper_cases import CONTROLLERS, Case
+from orchestrator.paper_suite import run_suite
 from orchestrator.report import table5, write_report
 
 
