@@ -47,8 +47,11 @@ def _run(args: argparse.Namespace, argv: list[str] | None) -> dict:
     t0 = time.perf_counter()
     build_fmus()  # once, before the workers start
     cases = main_cases() + ([] if args.main_only else evidence_cases())
-    results = run_suite(cases, args.out, args.workers, lambda c: not args.no_plots and c.tag in ("main", "sym"),
+    # the report links the main runs' panels; drawing them costs several times a run's stepping
+    results = run_suite(cases, args.out, args.workers, lambda c: not args.no_plots and c.tag == "main",
                         scheduler=args.scheduler, keep_all=args.keep_all)
+    import matplotlib  # noqa: F401  (used by the workers and the report: listed in the versions)
+    import scipy  # noqa: F401
     payload = {"results": results, "manifest": {
         "command": ["iqv-paper", *(argv if argv is not None else sys.argv[1:])],
         "started": started.isoformat(timespec="seconds"),
@@ -62,6 +65,8 @@ def _run(args: argparse.Namespace, argv: list[str] | None) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    from .campaign.api import CampaignInterrupted
+    from .interrupt import describe, exit_status
     from .report import write_report
 
     args.out.mkdir(parents=True, exist_ok=True)
@@ -77,14 +82,10 @@ def main(argv: list[str] | None = None) -> int:
     except IqvError as exc:
         print(f"iqv-paper: error: {exc}", file=sys.stderr)
         return 1
-    except Exception as exc:  # noqa: BLE001  (CampaignInterrupted and the like: one line)
-        from .campaign.api import CampaignInterrupted
-        from .interrupt import describe, exit_status
-
-        if isinstance(exc, CampaignInterrupted):
-            print(f"iqv-paper: stopped by {describe(exc.signum)}; no report written", file=sys.stderr)
-            return exit_status(exc.signum)
-        raise
+    except CampaignInterrupted as exc:
+        print(f"iqv-paper: stopped by {describe(exc.signum)}; no report written (finished runs are in "
+              f"{args.out / 'cases.jsonl'})", file=sys.stderr)
+        return exit_status(exc.signum)
     report = write_report(payload, args.out)
     print(f"report: {report}")
     if args.docs:

@@ -81,7 +81,7 @@ def run_suite(cases: Sequence[Case], out_root: Path, jobs: int = 2, plots_for: C
         return "timeseries" if keep_all or c.tag == "main" else "none"
 
     items = [(c.name, c.scenario(), {"tag": c.tag, "vehicle": c.vehicle}, keep(c)) for c in cases]
-    camp_cases = explicit_cases(items)
+    camp_cases = explicit_cases(items, check=False)  # a failing case is reported, not fatal
     settings = EngineSettings(engine="fmu", workers=jobs, scheduler=scheduler, progress=progress, log_every=10)
     frame = run_cases_to_table(camp_cases, out_root, settings, client=client)
     rows = {r["label"]: r for r in frame.to_dict("records")}

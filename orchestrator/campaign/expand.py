@@ -8,7 +8,6 @@ component does not have is one line here, not a thousand failed cases.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Iterable, Mapping
 from functools import lru_cache
 from typing import Any
@@ -93,9 +92,12 @@ def expand(camp: Campaign) -> list[CampaignCase]:
     return cases
 
 
-def explicit_cases(items: Iterable[tuple[str, Scenario, Mapping[str, Any], str]],
-                   engine: str = "fmu") -> list[CampaignCase]:
-    """Cases from (label, scenario, factor values, keep) tuples (a suite that is not a design, e.g. iqv-paper)."""
+def explicit_cases(items: Iterable[tuple[str, Scenario, Mapping[str, Any], str]], engine: str = "fmu",
+                   check: bool = True) -> list[CampaignCase]:
+    """Cases from (label, scenario, factor values, keep) tuples (a suite that is not a design, e.g. iqv-paper).
+
+    ``check=False``: a case whose plan fails is not refused here but becomes a failed row when it runs.
+    """
     builds: dict[tuple[str, ...], dict[str, str]] = {}
     cases = []
     for i, (label, sc, factors, keep) in enumerate(items):
@@ -103,6 +105,7 @@ def explicit_cases(items: Iterable[tuple[str, Scenario, Mapping[str, Any], str]]
         fmus = tuple(getattr(sc, r) for r in ROLES)
         if fmus not in builds:
             builds[fmus] = builds_of(sc)
-        cases.append(dataclasses.replace(make_case(i, sc, engine, builds[fmus], factors, label=label, keep=keep)))
-    check_cases(cases, engine)
+        cases.append(make_case(i, sc, engine, builds[fmus], factors, label=label, keep=keep))
+    if check:
+        check_cases(cases, engine)
     return cases

@@ -175,13 +175,15 @@ def keep_outputs(case: CampaignCase, outcome: Any, out_root: str | None) -> None
     """Write the case's run folder (as iqv-cosim does) under ``out_root/cases/<label>``."""
     if case.keep == "none" or out_root is None:
         return
-    from ..outputs import prepare_out_dir, write_outputs
+    from ..outputs import RunFolder, write_outputs
 
-    out = Path(out_root) / "cases" / case.label
-    prepare_out_dir(out, overwrite=True)
-    outcome.out_dir = out
+    folder = RunFolder(Path(out_root) / "cases" / case.label, overwrite=True).claim()
+    outcome.out_dir = folder.path
     outcome.info["title"] = case.label
-    write_outputs(outcome, case.keep == "figures", ["iqv-sweep", "case", case.key])
+    try:
+        write_outputs(outcome, folder, case.keep == "figures", ["iqv-sweep", "case", case.key])
+    finally:
+        folder.release()
 
 
 def run_fmu_case(case: CampaignCase, out_root: str | None = None) -> dict[str, Any]:
