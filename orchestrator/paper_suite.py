@@ -29,13 +29,15 @@ def _clean(v: Any) -> Any:
 
 
 def path_samples(run_dir: Path, h: float) -> dict[str, list[float]]:
-    """x, y, x_d, y_d every 1 s (every round(1/h) rows) from a kept run folder."""
-    import pandas as pd
+    """x, y, x_d, y_d every 1 s (every round(1/h) rows) from a kept run folder (exact: Python's float parsing)."""
+    import numpy as np
 
-    frame = pd.read_csv(run_dir / "timeseries.csv", float_precision="round_trip")
-    k = max(1, int(round(1.0 / h)))
+    path = run_dir / "timeseries.csv"
+    header = path.open(encoding="utf-8").readline().strip().split(",")
     cols = {"x": "plant.x", "y": "plant.y", "x_d": "reference.x_d", "y_d": "reference.y_d"}
-    return {n: frame[c].to_numpy()[::k].tolist() for n, c in cols.items()}
+    data = np.loadtxt(path, delimiter=",", skiprows=1, usecols=[header.index(c) for c in cols.values()], ndmin=2)
+    k = max(1, int(round(1.0 / h)))
+    return {n: data[::k, i].tolist() for i, n in enumerate(cols)}
 
 
 def result_record(case: Case, row: dict[str, Any], out_root: Path) -> dict[str, Any]:
