@@ -41,10 +41,17 @@ def prepare(out_dir: Path) -> None:
 
 
 def load_rows(out_dir: Path) -> dict[str, dict[str, Any]]:
-    """The rows already in ``cases.jsonl``, by key (the last one of a key wins); a torn last line is skipped."""
+    """The rows already in ``cases.jsonl``, by key (the last one of a key wins); a torn last line is skipped.
+
+    Without ``cases.jsonl`` the rows of ``results.parquet`` (a study committed without its resume file).
+    """
     path = out_dir / ROWS_FILE
     rows: dict[str, dict[str, Any]] = {}
     if not path.is_file():
+        if (out_dir / TABLE_FILE).is_file():  # a committed study keeps only its table: resume from it
+            frame = read_table(out_dir)
+            for row in frame.to_dict("records"):
+                rows[row["key"]] = {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items()}
         return rows
     for line in path.read_text(encoding="utf-8").splitlines():
         try:

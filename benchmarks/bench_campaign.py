@@ -1,0 +1,162 @@
+"""The campaign engine's speed: per-case overhead, worker scaling, the paper suite, Monte-Carlo throughput.
+
+Run: .venv/bin/python benchmarks/bench_campaign.py [--only overhead,scaling,paper,mc,inprocess] [--mc-cases 1000]
+
+Sections (each prints what it measured; timings on a shared machine are noisy, so the comparisons are
+made side by side in one run):
+
+overhead   one worker process, C-Ranger/BS-IQV 80 s cases on warm instances: case wall time against the
+           master's stepping time (the rest is planning, fmi2Reset + initialisation, metrics); and the
+           same case as a fresh ``iqv-cosim`` process (what one-process-per-run costs)
+scaling    the same 24-case campaign on a LocalCluster of 1 and of 2 workers, interleaved (1, 2, 1, 2):
+           throughput ratio
+paper      the 18 main paper cases (no figures) and the whole 83-run suite through the engine
+mc         an N-case C-Ranger Monte-Carlo (model error, uniform +-0.2 on m11, m22, m33, X_u, N_r) through
+           the FMUs on 2 workers
+inprocess  the same Monte-Carlo with the in-process engine (batches of 64 cases per task): cases/s and
+           the time 100,000 cases would take at that rate
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from orchestrator.build import build_fmus
+from orchestrator.campaign import Campaign, make_factor, run_campaign
+from orchestrator.scenario import Scenario
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def overhead(n: int = 12) -> None:
+    from orchestrator.campaign.expand import expand
+    from orchestrator.campaign.worker import close_warm, run_fmu_case
+
+    cases = expand(Campaign(factors=[make_factor("x0.psi", f"0.5:1.0:{n + 1}")]))
+    run_fmu_case(cases[0])  # loads the FMUs (not counted)
+    rows = [run_fmu_case(c) for c in cases[1:]]
+    close_warm()
+    wall = statistics.median(r["wall_s"] for r in rows)
+    step = statistics.median(r["step_s"] for r in rows)
+    fresh = []
+    for c in cases[1:4]:
+        from orchestrator.campaign.cases import cosim_command
+
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "orchestrator.cli", *cosim_command(c), "--out", tmp + "/r",
+                            "--no-plots", "-q"], check=True, cwd=REPO)
+            fresh.append(time.perf_counter() - t0)
+    print(f"overhead: warm case {wall:.3f} s = stepping {step:.3f} s + {wall - step:.3f} s "
+          f"({100 * (wall - step) / step:.1f} % of the stepping), median of {len(rows)}; "
+          f"fresh iqv-cosim process per case {statistics.median(fresh):.3f} s (median of {len(fresh)})")
+
+
+def _campaign(n: int, t_final: float | None = None) -> Campaign:
+    return Campaign(base=Scenario(t_final=t_final), factors=[make_factor("x0.psi", f"0.2:1.2:{n}")])
+
+
+def scaling(n: int = 24) -> None:
+    import dask
+    from distributed import Client, LocalCluster
+
+    clients = {}
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        for workers in (1, 2):
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0")
+            clients[workers] = (Client(cluster, set_as_default=False), cluster)
+    times: dict[int, list[float]] = {1: [], 2: []}
+    try:
+        for workers in (1, 2, 1, 2, 1, 2):
+            with tempfile.TemporaryDirectory() as tmp:
+                t0 = time.perf_counter()
+                table = run_campaign(_campaign(n), tmp, client=clients[workers][0], progress=False)
+                times[workers].append(time.perf_counter() - t0)
+                assert (table["status"] == "ok").all()
+    finally:
+        for client, cluster in clients.values():
+            client.close()
+            cluster.close()
+    one, two = statistics.median(times[1]), statistics.median(times[2])
+    print(f"scaling: {n} cases (C-Ranger/BS-IQV 80 s) on a running LocalCluster, interleaved 1/2/1/2/1/2: "
+          f"1 worker {one:.2f} s ({n / one:.2f} cases/s), 2 workers {two:.2f} s ({n / two:.2f} cases/s); "
+          f"throughput ratio {one / two:.2f} (medians of 3; all runs 1 worker {[round(t, 2) for t in times[1]]}, "
+          f"2 workers {[round(t, 2) for t in times[2]]})")
+
+
+def paper() -> None:
+    from orchestrator.paper_cases import evidence_cases, main_cases
+    from orchestrator.paper_suite import run_suite
+
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        res = run_suite(main_cases(), Path(tmp), 2, lambda c: False, progress=False)
+        main = time.perf_counter() - t0
+    assert all(r["complete"] for r in res.values())
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        run_suite(main_cases() + evidence_cases(), Path(tmp), 2, lambda c: False, progress=False)
+        full = time.perf_counter() - t0
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        run_suite(main_cases() + evidence_cases(), Path(tmp), 2, lambda c: c.tag == "main", progress=False)
+        plots = time.perf_counter() - t0
+    print(f"paper: 18 main cases {main:.1f} s; 83 runs {full:.1f} s without figures, {plots:.1f} s with the "
+          "main runs' panels (2 workers, cluster start-up included, report not included)")
+
+
+def _mc(n: int, engine: str, out: str) -> tuple[float, object]:
+    errs = [make_factor(f"error.{p}", "uniform(-0.2, 0.2)") for p in ("m11", "m22", "m33", "X_u", "N_r")]
+    camp = Campaign(factors=errs, design="random", samples=n, seed=1, engine=engine)
+    t0 = time.perf_counter()
+    table = run_campaign(camp, out, workers=2, progress=False)
+    return time.perf_counter() - t0, table
+
+
+def mc(n: int) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        wall, table = _mc(n, "fmu", tmp)
+    ok = int((table["status"] == "ok").sum())
+    print(f"mc: {n} C-Ranger cases through the FMUs on 2 workers: {wall:.1f} s ({n / wall:.2f} cases/s, "
+          f"{ok} ok); stepping {table['step_s'].sum():.1f} s of {table['wall_s'].sum():.1f} s worker time")
+
+
+def inprocess(n: int) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        wall, table = _mc(n, "inprocess", tmp)
+    rate = n / wall
+    print(f"inprocess: {n} C-Ranger cases, in-process engine on 2 workers: {wall:.1f} s ({rate:.2f} cases/s); "
+          f"100,000 cases at this rate: {100_000 / rate / 60:.0f} min")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--only", default="overhead,scaling,paper,mc,inprocess")
+    ap.add_argument("--mc-cases", type=int, default=1000)
+    ap.add_argument("--inprocess-cases", type=int, default=400)
+    args = ap.parse_args()
+    build_fmus()
+    only = args.only.split(",")
+    if "overhead" in only:
+        overhead()
+    if "scaling" in only:
+        scaling()
+    if "paper" in only:
+        paper()
+    if "mc" in only:
+        mc(args.mc_cases)
+    if "inprocess" in only:
+        inprocess(args.inprocess_cases)
+
+
+if __name__ == "__main__":
+    main()
+    from orchestrator.fmu import exit_process
+
+    exit_process(0)
