@@ -209,3 +209,31 @@ def test_sigint_stops_cleanly_keeps_finished_cases_and_a_rerun_completes(fmus, t
     res = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=REPO, timeout=300)
     assert res.returncode == 0, res.stderr
     assert len(load_rows(out)) == 24 and len(rows.read_text().splitlines()) == 24   # nothing ran twice
+
+
+def crash_on_second_level(cases, out_root):
+    """A task function whose worker dies (SIGKILL, like a segfault) on the case with x0.psi = 0.5."""
+    from orchestrator.campaign.worker import run_fmu_batch
+
+    if any(c.factors.get("x0.psi") == 0.5 for c in cases):
+        os.kill(os.getpid(), signal.SIGKILL)
+    return run_fmu_batch(cases, out_root)
+
+
+def test_a_case_that_kills_its_worker_twice_is_marked_failed_and_the_rest_complete(client, tmp_path):
+    from orchestrator.campaign.engine import _Driver
+    from orchestrator.campaign.progress import CampaignProgress
+    from orchestrator.campaign.store import RowWriter
+
+    client.register_plugin(__import__("orchestrator.campaign.worker", fromlist=["WarmWorkers"]).WarmWorkers())
+    cases = expand(Campaign(base=Scenario(t_final=3.0), factors=[make_factor("x0.psi", "0:1:5")]))
+    tmp_path.mkdir(exist_ok=True)
+    writer = RowWriter(tmp_path)
+    driver = _Driver(client, crash_on_second_level, str(tmp_path), writer, CampaignProgress(5, enabled=False), None)
+    assert driver.run([[c] for c in cases]) is None
+    writer.close()
+    rows = {r["index"]: r for r in driver.rows}
+    assert sorted(rows) == [0, 1, 2, 3, 4]
+    assert rows[2]["status"] == "failed" and rows[2]["reason"] == "worker-died" and rows[2]["attempts"] == 2
+    assert all(rows[i]["status"] == "ok" for i in (0, 1, 3, 4))
+    client.wait_for_workers(2, timeout=60)   # the nanny restarted the killed worker

@@ -67,7 +67,12 @@ def _paper_metric(sub: Any, ctrl: str, metric: str) -> float | None:
     return row.get(metric) if row else None
 
 
+def _setting_label(factor: str) -> str:
+    return "our default ψ0 (the paper states none)" if factor == "x0.psi" else "the paper's setting"
+
+
 def _line(ax: Any, frame: Any, factor: str, metric: str) -> None:
+    labelled = False
     for i, (ctrl, sub) in enumerate(frame.groupby("controller", sort=True)):
         agg = sub.groupby(factor)[metric].max()
         ax.plot(agg.index, agg.values, "o-", color=f"C{i}", ms=3, label=ctrl)
@@ -76,10 +81,11 @@ def _line(ax: Any, frame: Any, factor: str, metric: str) -> None:
             ax.plot(failed[factor], np.zeros(len(failed)), "x", color=f"C{i}", label=f"{ctrl} failed")
         pm = _paper_metric(sub, ctrl, metric)
         if pm is not None:
-            ax.axhline(pm, color=f"C{i}", ls="--", lw=0.8)
+            ax.axhline(pm, color=f"C{i}", ls="--", lw=0.8, label=None if labelled else "the paper's value (dashed)")
+            labelled = True
     mark = paper_setting(factor)
     if mark is not None:
-        ax.axvline(mark, color="k", ls=":", lw=1, label="paper's setting")
+        ax.axvline(mark, color="k", ls=":", lw=1, label=_setting_label(factor))
     ax.set_xlabel(factor)
     ax.set_ylabel(metric)
     ax.grid(alpha=0.3)
