@@ -41,6 +41,13 @@ def parser() -> argparse.ArgumentParser:
                       "given with a campaign file they override its [base]. 'iqv-sweep plot DIR' redraws the maps.")
     ap.epilog = __doc__.split("\n\n", 1)[1]
     ap.set_defaults(plant=None, controller=None, reference=None, disturbance=None)
+    helps = {"system": argparse.SUPPRESS, "write_system": argparse.SUPPRESS, "overwrite": argparse.SUPPRESS,
+             "out": "the campaign's folder (required; a re-run into it skips the finished cases)",
+             "no_plots": "skip the robustness maps at the end (iqv-sweep plot DIR draws them later)",
+             "quiet": "no progress bar or lines, no summary"}
+    for action in ap._actions:  # iqv-cosim's options that mean something else here (refused if given)
+        if action.dest in helps:
+            action.help = helps[action.dest]
     ap.add_argument("campaign", nargs="?", type=Path, help="campaign file (TOML; see campaigns/)")
     g = ap.add_argument_group("campaign")
     g.add_argument("--vary", action="append", default=[], metavar="NAME=VALUES",

@@ -23,6 +23,7 @@ import importlib.util
 import logging
 import os
 import queue
+import uuid
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -141,10 +142,11 @@ class _Driver:
         self.done: queue.Queue[Any] = queue.Queue()
         self.live: dict[Any, tuple[list[CampaignCase], int]] = {}
         self.rows: list[dict[str, Any]] = []
+        self.token = uuid.uuid4().hex[:8]  # task keys unique per run (a client may run a campaign twice)
 
     def submit(self, batch: list[CampaignCase], attempt: int) -> None:
         fut = self.client.submit(self.fn, batch, self.out_root, pure=False,
-                                 key=f"iqv-{batch[0].key}-{len(batch)}-a{attempt}")
+                                 key=f"iqv-{batch[0].key}-{len(batch)}-a{attempt}-{self.token}")
         self.live[fut] = (batch, attempt)
         fut.add_done_callback(self.done.put)
 

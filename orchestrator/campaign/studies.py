@@ -169,6 +169,22 @@ def write(out: Path) -> Path:
       " (finished cases are skipped). \"Acceptable\" = late mean position error below "
       f"{SETTLED_POSITION_ERROR} m (the paper report's P.Error criterion).")
     w("")
+    w("Reading the results back (e.g. to calibrate ψ0 per controller or to rebuild Table 5 from the maps):")
+    w("")
+    w("```python")
+    w("from orchestrator.campaign import read_table")
+    w("t = read_table(\"docs/robustness/heading\")   # pandas DataFrame, one row per run")
+    w("t[(t.controller == \"gismc\") & (t.status == \"ok\")].groupby(\"x0.psi\")[\"RMS_e\"].mean()")
+    w("```")
+    w("")
+    w("Columns: the factors under their names (`x0.psi`, `m13_scale`, `nominal_model`, `error.m11`, …; `plant`, "
+      "`controller` are FMU stems), every index of `metrics.json` (`MIA_xe` … `final_position_error`), the "
+      "late-window statistics (`late_mean_position_error`, `late_mean_abs_ye`, `late_heading_offset`, …), `status` "
+      "(ok/failed), `reason` (fmu-error, diverged, setup, worker-died) and `error`, `seed`/`draw` (random designs), "
+      "`worker`, `pid`, `attempts`, `instance_runs` (runs the worker's FMU instances made before this case), "
+      "`wall_s` (the case on its worker) and `step_s` (the master's stepping), `key` (hash of the case's scenario, "
+      "engine and FMU builds).")
+    w("")
     for name, section in (("heading", heading_section), ("com_shift", com_section),
                           ("model_error", model_error_section)):
         if (out / name / "results.parquet").is_file():
