@@ -97,6 +97,12 @@ def test_a_failing_case_is_recorded_and_the_rest_complete(client, tmp_path):
     assert [rows[i]["status"] for i in range(3)] == ["failed", "ok", "ok"]
     assert "M is not positive definite" in rows[0]["error"] and rows[0]["reason"] == "fmu-error"
     assert not isinstance(rows[1]["error"], str) and rows[2]["RMS_e"] > 0
+    # RK4 with one 2 s substep blows the plant up; 1e-5 s for 80 s is beyond the master's recorder cap
+    camp = Campaign(base=Scenario(t_final=80.0, sets=["plant.n_substeps=1"]),
+                    factors=[make_factor("h", [2.0, 1e-5, 0.05])])
+    rows = _rows(run_campaign(camp, tmp_path / "g", client=client, progress=False))
+    assert [rows[i]["reason"] for i in range(2)] == ["diverged", "step-limit"] and rows[2]["status"] == "ok"
+    assert "blew up" in rows[0]["error"] and "2 GiB" in rows[1]["error"]
 
 
 def test_resume_skips_finished_cases(client, tmp_path):

@@ -134,8 +134,10 @@ def base_row(case: CampaignCase) -> dict[str, Any]:
 
 
 def failure_reason(error: str | None) -> str:
-    """A short category of a failed run: diverged, interrupted or fmu-error."""
+    """A short category of a failed run: step-limit, diverged, interrupted or fmu-error."""
     text = error or ""
+    if "keeps in memory" in text:
+        return "step-limit"
     if "non-finite" in text or "blew up" in text:
         return "diverged"
     if "interrupted by" in text:
@@ -202,7 +204,8 @@ def run_fmu_case(case: CampaignCase, out_root: str | None = None) -> dict[str, A
         outcome_row(row, outcome)
         keep_outputs(case, outcome, out_root)
     except IqvError as exc:
-        row.update(status="failed", reason="setup" if plan is None else "fmu-error", error=str(exc))
+        reason = "setup" if plan is None else failure_reason(str(exc))
+        row.update(status="failed", reason=reason, error=str(exc))
     except (OSError, ValueError, ArithmeticError) as exc:  # e.g. a full disk while keeping outputs
         row.update(status="failed", reason="error", error=f"{type(exc).__name__}: {exc}")
     if row["status"] != "ok" and plan is not None:
