@@ -23,10 +23,12 @@ DEFAULT_METRICS = ("RMS_e", "MIAC_tau")
 GROUPING = ("plant", "trajectory", "nominal_model")
 
 
-def paper_setting(factor: str) -> float | None:
-    """The factor's value in the paper's runs (where it has one)."""
+def paper_setting(factor: str, kind: str | None = None) -> float | None:
+    """The factor's value in the paper's runs (where it has one); ``kind`` from the manifest (scale: 1)."""
     from plant_fmu.initial_state import PAPER_INITIAL_STATE
 
+    if kind == "scale":
+        return 1.0
     if factor.startswith("x0."):
         return PAPER_INITIAL_STATE[("x", "y", "psi", "u", "v", "r").index(factor[3:])]
     if factor.startswith("scale:"):
@@ -71,7 +73,7 @@ def _setting_label(factor: str) -> str:
     return "our default ψ0 (the paper states none)" if factor == "x0.psi" else "the paper's setting"
 
 
-def _line(ax: Any, frame: Any, factor: str, metric: str) -> None:
+def _line(ax: Any, frame: Any, factor: str, metric: str, kinds: dict[str, str]) -> None:
     labelled = False
     for i, (ctrl, sub) in enumerate(frame.groupby("controller", sort=True)):
         agg = sub.groupby(factor)[metric].max()
@@ -83,7 +85,7 @@ def _line(ax: Any, frame: Any, factor: str, metric: str) -> None:
         if pm is not None:
             ax.axhline(pm, color=f"C{i}", ls="--", lw=0.8, label=None if labelled else "the paper's value (dashed)")
             labelled = True
-    mark = paper_setting(factor)
+    mark = paper_setting(factor, kinds.get(factor))
     if mark is not None:
         ax.axvline(mark, color="k", ls=":", lw=1, label=_setting_label(factor))
     ax.set_xlabel(factor)
@@ -92,7 +94,7 @@ def _line(ax: Any, frame: Any, factor: str, metric: str) -> None:
     ax.legend(fontsize=7)
 
 
-def _heatmaps(fig: Any, frame: Any, fx: str, fy: str, metric: str) -> None:
+def _heatmaps(fig: Any, frame: Any, fx: str, fy: str, metric: str, kinds: dict[str, str]) -> None:
     ctrls = sorted(frame["controller"].unique())
     xs, ys = np.sort(frame[fx].unique()), np.sort(frame[fy].unique())
     grids = {}
@@ -114,7 +116,7 @@ def _heatmaps(fig: Any, frame: Any, fx: str, fy: str, metric: str) -> None:
         ax.plot(xx[bad], yy[bad], "x", color="r", ms=6, label="failed")
         ax.plot(xx[uns & ~bad], yy[uns & ~bad], "o", mfc="none", color="w", ms=5, label="did not settle")
         for f, setter in ((fx, ax.axvline), (fy, ax.axhline)):
-            mark = paper_setting(f)
+            mark = paper_setting(f, kinds.get(f))
             if mark is not None:
                 setter(mark, color="k", ls=":", lw=1)
         ax.set_title(ctrl)
@@ -161,6 +163,7 @@ def plot_campaign(out_dir: str | Path, metrics: list[str] | None = None) -> list
     frame = read_table(out_dir)
     manifest = read_manifest(out_dir)
     names = _factor_names(manifest, frame)
+    kinds = {f["name"]: f["kind"] for f in manifest.get("campaign", {}).get("factors", [])}
     numeric = _numeric(frame, names)
     design = manifest.get("campaign", {}).get("design")
     randomised = design in ("random", "lhs", "sobol")
@@ -176,9 +179,9 @@ def plot_campaign(out_dir: str | Path, metrics: list[str] | None = None) -> list
             if randomised or not numeric:
                 _ecdf(fig.add_subplot(), sub, metric)
             elif len(numeric) == 1:
-                _line(fig.add_subplot(), sub, numeric[0], metric)
+                _line(fig.add_subplot(), sub, numeric[0], metric, kinds)
             else:
-                _heatmaps(fig, sub, numeric[0], numeric[1], metric)
+                _heatmaps(fig, sub, numeric[0], numeric[1], metric, kinds)
             other = [n for n in numeric[2:]] if not randomised else []
             title = f"{manifest.get('campaign', {}).get('name', out_dir.name)}: {metric}" + (f" — {tag}" if tag else "")
             if other:
