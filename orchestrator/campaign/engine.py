@@ -224,7 +224,8 @@ def run_cases(cases: Sequence[CampaignCase], out_dir: Path, settings: EngineSett
             progress.note(f"{len(cases)} case(s) to run on {n_workers} worker(s) ({settings.engine} engine); "
                           + (f"dashboard: {dashboard}" if dashboard else
                              "dashboard: not available (pip install bokeh for Dask's dashboard)"))
-        driver = _Driver(client, _task_function(settings.engine), str(out_dir), writer, progress, on_row)
+        driver = _Driver(client, _task_function(settings.engine), str(Path(out_dir).resolve()), writer, progress,
+                         on_row)
         with interrupt.deferred_signals():
             signum = driver.run(batches(cases, settings, n_workers)) if cases else None
         return EngineRun(driver.rows, signum, dashboard, info)
