@@ -139,7 +139,8 @@ def model_error_section(w: Writer, out: Path) -> None:
     w("")
     w(f"{len(t)} runs: {man.get('samples')} draws (seed {man.get('seed')}) of independent relative errors, "
       "uniform within ±0.2 (the paper's W), on every inertia and drag parameter of the controller's nominal "
-      "model; the same draws for the 18 paper cases.")
+      f"model; the same draws for the 18 paper cases; engine: {read_manifest(out / 'model_error').get('engine')} "
+      "(`--engine inprocess`, held to the FMU engine within 1e-9 by the tests).")
     w("")
     w("| vehicle | path | controller | RMS_e paper | RMS_e median | 5 % … 95 % | MIAC τ median | failed | "
       "acceptable |")
