@@ -20,6 +20,7 @@ inprocess  the same Monte-Carlo with the in-process engine (batches of 64 cases 
 from __future__ import annotations
 
 import argparse
+import logging
 import statistics
 import subprocess
 import sys
@@ -69,7 +70,8 @@ def scaling(n: int = 24) -> None:
     clients = {}
     with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
         for workers in (1, 2):
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0")
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                   silence_logs=logging.ERROR)
             clients[workers] = (Client(cluster, set_as_default=False), cluster)
     times: dict[int, list[float]] = {1: [], 2: []}
     try:
