@@ -181,10 +181,10 @@ def write(out: Path) -> Path:
     w("Columns: the factors under their names (`x0.psi`, `m13_scale`, `nominal_model`, `error.m11`, …; `plant`, "
       "`controller` are FMU stems), every index of `metrics.json` (`MIA_xe` … `final_position_error`), the "
       "late-window statistics (`late_mean_position_error`, `late_mean_abs_ye`, `late_heading_offset`, …), `status` "
-      "(ok/failed), `reason` (fmu-error, diverged, step-limit, setup, worker-died) and `error`, `seed`/`draw` (random designs), "
-      "`worker`, `pid`, `attempts`, `instance_runs` (runs the worker's FMU instances made before this case), "
-      "`wall_s` (the case on its worker) and `step_s` (the master's stepping), `key` (hash of the case's scenario, "
-      "engine and FMU builds).")
+      "(ok/failed), `reason` (fmu-error, diverged, step-limit, setup, worker-died) and `error`, `seed`/`draw` "
+      "(random designs), `worker`, `pid`, `attempts`, `instance_runs` (runs the worker's FMU instances made before "
+      "this case), `wall_s` (the case on its worker) and `step_s` (the master's stepping), `key` (hash of the "
+      "case's scenario, engine and FMU builds).")
     w("")
     for name, section in (("heading", heading_section), ("com_shift", com_section),
                           ("model_error", model_error_section)):
