@@ -241,5 +241,5 @@ def test_a_case_that_kills_its_worker_twice_is_marked_failed_and_the_rest_comple
     rows = {r["index"]: r for r in driver.rows}
     assert sorted(rows) == [0, 1, 2, 3, 4]
     assert rows[2]["status"] == "failed" and rows[2]["reason"] == "worker-died" and rows[2]["attempts"] == 2
-    assert all(rows[i]["status"] == "ok" for i in (0, 1, 3, 4))
+    assert all(rows[i]["status"] == "ok" for i in (0, 1, 3, 4)), {i: rows[i]["error"] for i in rows}
     client.wait_for_workers(2, timeout=60)   # the nanny restarted the killed worker

@@ -34,7 +34,8 @@ def cluster(fmus, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("dask")
     sched_file = tmp / "scheduler.json"
     env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg",
-               DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES="0")   # the client retries a lost case once
+               DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES="0",    # the client retries a lost case once
+               DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION="1.0")  # a worker holds only the case it runs
     procs = [_dask("scheduler", "--host", "127.0.0.1", "--port", "0", "--dashboard-address", ":0",
                    "--scheduler-file", str(sched_file), env=env)]
     deadline = time.monotonic() + 60
@@ -88,7 +89,7 @@ def test_a_worker_killed_mid_campaign_loses_only_its_case(cluster, tmp_path):
     table = run_campaign(camp, tmp_path / "kill", client=client, progress=False, on_row=kill_one)
     assert killed, "no worker was killed"
     assert len(table) == 14 and (table["status"] == "ok").all(), table[["status", "error"]]
-    assert (table["attempts"] == 2).any()                           # the lost case ran again ...
+    assert (table["attempts"] == 2).sum() == 1                      # only the lost case ran again ...
     again = table[table["attempts"] == 2]
     assert killed[0] not in set(again["pid"])                       # ... on a live worker
     assert len(open(tmp_path / "kill" / "cases.jsonl").read().splitlines()) == 14

@@ -26,8 +26,11 @@ from typing import Any
 from ..errors import IqvError
 from .factors import CampaignError, parse_vary
 
-SCENARIO_FIELDS = ("plant", "controller", "reference", "disturbance", "trajectory", "t_final", "h",
-                   "model_error", "ordering", "vehicle", "mapping")
+#: iqv-cosim options that iqv-sweep refuses (one line) instead of ignoring: they act on one run's folder
+#: or are iqv-cosim's own commands
+NOT_TAKEN = {"system": "--system", "write_system": "--write-system", "overwrite": "--overwrite",
+             "fmt": "--format", "panels": "--panels", "animate": "--animate", "list_params": "--list-params",
+             "explain": "--explain"}
 
 
 def parser() -> argparse.ArgumentParser:
@@ -41,10 +44,10 @@ def parser() -> argparse.ArgumentParser:
                       "given with a campaign file they override its [base]. 'iqv-sweep plot DIR' redraws the maps.")
     ap.epilog = __doc__.split("\n\n", 1)[1]
     ap.set_defaults(plant=None, controller=None, reference=None, disturbance=None)
-    helps = {"system": argparse.SUPPRESS, "write_system": argparse.SUPPRESS, "overwrite": argparse.SUPPRESS,
-             "out": "the campaign's folder (required; a re-run into it skips the finished cases)",
+    helps: dict[str, str] = {dest: argparse.SUPPRESS for dest in NOT_TAKEN}
+    helps.update({"out": "the campaign's folder (required; a re-run into it skips the finished cases)",
              "no_plots": "skip the robustness maps at the end (iqv-sweep plot DIR draws them later)",
-             "quiet": "no progress bar or lines, no summary"}
+             "quiet": "no progress bar or lines, no summary"})
     for action in ap._actions:  # iqv-cosim's options that mean something else here (refused if given)
         if action.dest in helps:
             action.help = helps[action.dest]
@@ -93,12 +96,15 @@ def campaign_from_args(args: argparse.Namespace) -> Any:
     from ..scenario import Scenario
     from .spec import Campaign, load_campaign, with_overrides
 
-    for opt, given in (("--system", args.system), ("--write-system", args.write_system),
-                       ("--overwrite", args.overwrite)):
-        if given:
-            raise CampaignError(f"{opt} is an iqv-cosim option that iqv-sweep does not take "
-                                "(a campaign re-run into the same --out resumes it)")
-    fields: dict[str, Any] = {k: getattr(args, k) for k in SCENARIO_FIELDS}
+    defaults = parser()
+    for dest, opt in NOT_TAKEN.items():
+        if hasattr(args, dest) and getattr(args, dest) != defaults.get_default(dest):
+            hint = ("a re-run into the same --out resumes the campaign" if dest == "overwrite" else
+                    "use it with iqv-cosim on one case; --keep-timeseries keeps every case's run folder")
+            raise CampaignError(f"{opt} is an iqv-cosim option that iqv-sweep does not take ({hint})")
+    names = [f.name for f in dataclasses.fields(Scenario) if f.name not in ("x0", "disturbance_on", "sets",
+                                                                             "alias_lines")]
+    fields: dict[str, Any] = {k: getattr(args, k) for k in names if hasattr(args, k)}
     if args.x0:
         fields["x0"] = _x0(args.x0)
     if args.no_disturbance:
@@ -124,6 +130,21 @@ def campaign_from_args(args: argparse.Namespace) -> Any:
     return camp
 
 
+def apply_limits(args: argparse.Namespace) -> None:
+    """iqv-cosim's FMU size limits: set in the environment, so the LocalCluster's workers inherit them
+    (on an existing cluster set the same variables for the workers)."""
+    import os
+
+    from ..cli import LIMIT_FLAGS
+
+    for flag, env, _, _ in LIMIT_FLAGS:
+        value = getattr(args, flag[2:].replace("-", "_"), None)
+        if value is not None:
+            if not (math.isfinite(value) and value > 0):
+                raise CampaignError(f"{flag} must be a positive number, not {value!r}")
+            os.environ[env] = repr(value)
+
+
 def _run(args: argparse.Namespace) -> int:
     from .api import CampaignInterrupted, run_cases_to_table
     from .engine import EngineSettings
@@ -131,6 +152,7 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.out is None:
         raise CampaignError("--out DIR is required (the campaign's folder; a re-run into it resumes)")
+    apply_limits(args)
     camp = campaign_from_args(args)
     cases = expand(camp)
     if args.dry_run:

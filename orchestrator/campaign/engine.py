@@ -10,8 +10,10 @@
 * Faults: a failing case comes back as a row with its reason.  A worker that dies (segfault, kill -9)
   loses its running task: the client submits it once more (on a live worker), and a second death marks
   its case(s) failed with reason ``worker-died``.  On our own LocalCluster the scheduler is told not to
-  retry by itself (``allowed-failures = 0``) so that "once" holds; on an existing cluster the scheduler's
-  own retries (``distributed.scheduler.allowed-failures``, default 3) come first.
+  retry by itself (``allowed-failures = 0``) so that "once" holds, and to give each worker only the task
+  it runs (``worker-saturation = 1.0``), so that a dying worker loses only its current case; on an existing
+  cluster set the same for its scheduler (``DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=0``,
+  ``DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION=1.0``), otherwise its own retries come first.
 * SIGINT/SIGTERM (:func:`orchestrator.interrupt.deferred_signals`): no new case starts, queued tasks are
   cancelled, the cluster is closed (its worker processes end) and every finished case is kept.
 """
@@ -36,6 +38,9 @@ from .store import RowWriter
 
 #: what a client waits for a scheduler before giving up [s]
 CONNECT_TIMEOUT = 10
+#: our LocalCluster's scheduler: no retries of its own (the client retries a lost case once) and no task
+#: queued on a worker beyond the one it runs (a dying worker then loses only its current case)
+CLUSTER_CONFIG = {"distributed.scheduler.allowed-failures": 0, "distributed.scheduler.worker-saturation": 1.0}
 #: the in-process engine aims at tasks of about this many cases (fewer when there are few cases)
 INPROCESS_BATCH = 64
 
@@ -81,8 +86,7 @@ def open_client(settings: EngineSettings) -> tuple[Any, Any]:
     n = settings.workers or os.cpu_count() or 1
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise CampaignError(f"--workers {settings.workers!r}: a positive number of worker processes")
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0,
-                          "distributed.worker.daemon": False}):
+    with dask.config.set(CLUSTER_CONFIG):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                dashboard_address=":0",
                                silence_logs=logging.ERROR)
