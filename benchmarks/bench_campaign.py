@@ -30,6 +30,7 @@ from pathlib import Path
 
 from orchestrator.build import build_fmus
 from orchestrator.campaign import Campaign, make_factor, run_campaign
+from orchestrator.campaign.engine import CLUSTER_CONFIG
 from orchestrator.scenario import Scenario
 
 REPO = Path(__file__).resolve().parents[1]
@@ -68,7 +69,7 @@ def scaling(n: int = 24) -> None:
     from distributed import Client, LocalCluster
 
     clients = {}
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+    with dask.config.set(CLUSTER_CONFIG):
         for workers in (1, 2):
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
                                    silence_logs=logging.ERROR)
