@@ -79,13 +79,14 @@ def test_a_worker_killed_mid_campaign_loses_only_its_case(cluster, tmp_path):
 
     def kill_one(row: dict) -> None:
         if not killed and len(seen) >= 3:
-            victim = next(a for a in pids if a != row["worker"])     # the other worker: busy with a case
-            os.kill(pids[victim], signal.SIGKILL)
-            killed.append(pids[victim])
+            busy = [a for a, keys in client.processing().items() if keys]   # a worker running a case now
+            if busy:
+                os.kill(pids[busy[0]], signal.SIGKILL)
+                killed.append(pids[busy[0]])
         seen.append(row)
 
     seen: list[dict] = []
-    camp = Campaign(base=Scenario(t_final=10.0), factors=[make_factor("x0.psi", "-3:3:14")])
+    camp = Campaign(base=Scenario(t_final=20.0), factors=[make_factor("x0.psi", "-3:3:14")])  # ~0.3 s a case
     table = run_campaign(camp, tmp_path / "kill", client=client, progress=False, on_row=kill_one)
     assert killed, "no worker was killed"
     assert len(table) == 14 and (table["status"] == "ok").all(), table[["status", "error"]]

@@ -20,11 +20,13 @@
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import importlib.util
 import logging
 import os
 import queue
+import time
 import uuid
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -41,6 +43,8 @@ CONNECT_TIMEOUT = 10
 #: our LocalCluster's scheduler: no retries of its own (the client retries a lost case once) and no task
 #: queued on a worker beyond the one it runs (a dying worker then loses only its current case)
 CLUSTER_CONFIG = {"distributed.scheduler.allowed-failures": 0, "distributed.scheduler.worker-saturation": 1.0}
+#: how often the driver re-reads the cluster's number of worker threads [s]
+REFRESH_S = 5.0
 #: the in-process engine aims at tasks of about this many cases (fewer when there are few cases)
 INPROCESS_BATCH = 64
 
@@ -137,7 +141,12 @@ def _error_rows(batch: Sequence[CampaignCase], exc: BaseException) -> list[dict[
 
 
 class _Driver:
-    """Submits the batches, collects rows as they finish, resubmits once after a worker death."""
+    """Submits the batches, collects rows as they finish, resubmits once after a worker death.
+
+    At most one task per worker thread is in flight (more are submitted as tasks finish; the
+    count of threads is read again every :data:`REFRESH_S` seconds, so a cluster that grows is
+    used): a worker never holds a queued task, so a dying worker loses only the case it runs.
+    """
 
     def __init__(self, client: Any, fn: Callable[..., Any], out_root: str, writer: RowWriter,
                  progress: CampaignProgress, on_row: Callable[[dict[str, Any]], None] | None) -> None:
@@ -147,6 +156,22 @@ class _Driver:
         self.live: dict[Any, tuple[list[CampaignCase], int]] = {}
         self.rows: list[dict[str, Any]] = []
         self.token = uuid.uuid4().hex[:8]  # task keys unique per run (a client may run a campaign twice)
+        self.pending: collections.deque[tuple[list[CampaignCase], int]] = collections.deque()
+        self.slots, self.refreshed = 1, 0.0
+
+    def refresh_slots(self) -> None:
+        """The cluster's worker threads (at least 1), re-read at most every REFRESH_S seconds."""
+        now = time.monotonic()
+        if now - self.refreshed > REFRESH_S:
+            workers = self.client.scheduler_info(n_workers=-1)["workers"].values()
+            self.slots = max(1, sum(int(w.get("nthreads", 1)) for w in workers))
+            self.refreshed = now
+
+    def fill(self) -> None:
+        """Submit pending batches while there are free worker threads."""
+        self.refresh_slots()
+        while self.pending and len(self.live) < self.slots:
+            self.submit(*self.pending.popleft())
 
     def submit(self, batch: list[CampaignCase], attempt: int) -> None:
         fut = self.client.submit(self.fn, batch, self.out_root, pure=False,
@@ -177,7 +202,7 @@ class _Driver:
             self.progress.note(f"a worker died running case {batch[0].index}"
                                + (f" (+{len(batch) - 1} in its batch)" if len(batch) > 1 else "")
                                + "; submitting it again")
-            self.submit(batch, attempt + 1)
+            self.pending.appendleft((batch, attempt + 1))
         elif isinstance(exc, KilledWorker):
             self.record(_died_rows(batch, exc, attempt), attempt)
         else:
@@ -185,10 +210,11 @@ class _Driver:
         fut.release()
 
     def run(self, tasks: list[list[CampaignCase]]) -> int | None:
-        for batch in tasks:
-            self.submit(batch, 1)
+        self.pending.extend((batch, 1) for batch in tasks)
+        self.fill()
         while self.live:
             if interrupt.PENDING:
+                self.pending.clear()
                 self.client.cancel(list(self.live))
                 return interrupt.PENDING[0]
             try:
@@ -197,6 +223,7 @@ class _Driver:
                 continue
             if fut in self.live:
                 self.collect(fut)
+            self.fill()
         return None
 
 
