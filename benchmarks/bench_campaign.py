@@ -8,8 +8,8 @@ made side by side in one run):
 overhead   one worker process, C-Ranger/BS-IQV 80 s cases on warm instances: case wall time against the
            master's stepping time (the rest is planning, fmi2Reset + initialisation, metrics); and the
            same case as a fresh ``iqv-cosim`` process (what one-process-per-run costs)
-scaling    the same 24-case campaign on a LocalCluster of 1 and of 2 workers, interleaved (1, 2, 1, 2):
-           throughput ratio
+scaling    the same 60-case campaign on running LocalClusters of 1 and of 2 workers, interleaved
+           (1, 2, 1, 2, 1, 2): throughput ratio (each run includes the campaign's own planning and writing)
 paper      the 18 main paper cases (no figures) and the whole 83-run suite through the engine
 mc         an N-case C-Ranger Monte-Carlo (model error, uniform +-0.2 on m11, m22, m33, X_u, N_r) through
            the FMUs on 2 workers
@@ -64,7 +64,7 @@ def _campaign(n: int, t_final: float | None = None) -> Campaign:
     return Campaign(base=Scenario(t_final=t_final), factors=[make_factor("x0.psi", f"0.2:1.2:{n}")])
 
 
-def scaling(n: int = 24) -> None:
+def scaling(n: int = 60) -> None:
     import dask
     from distributed import Client, LocalCluster
 
@@ -143,13 +143,14 @@ def main() -> None:
     ap.add_argument("--only", default="overhead,scaling,paper,mc,inprocess")
     ap.add_argument("--mc-cases", type=int, default=1000)
     ap.add_argument("--inprocess-cases", type=int, default=400)
+    ap.add_argument("--scaling-cases", type=int, default=60)
     args = ap.parse_args()
     build_fmus()
     only = args.only.split(",")
     if "overhead" in only:
         overhead()
     if "scaling" in only:
-        scaling()
+        scaling(args.scaling_cases)
     if "paper" in only:
         paper()
     if "mc" in only:

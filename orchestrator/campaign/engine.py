@@ -10,10 +10,10 @@
 * Faults: a failing case comes back as a row with its reason.  A worker that dies (segfault, kill -9)
   loses its running task: the client submits it once more (on a live worker), and a second death marks
   its case(s) failed with reason ``worker-died``.  On our own LocalCluster the scheduler is told not to
-  retry by itself (``allowed-failures = 0``) so that "once" holds, and to give each worker only the task
-  it runs (``worker-saturation = 1.0``), so that a dying worker loses only its current case; on an existing
-  cluster set the same for its scheduler (``DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=0``,
-  ``DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION=1.0``), otherwise its own retries come first.
+  retry by itself (``allowed-failures = 0``) so that "once" holds; on an existing cluster set the same for
+  its scheduler (``DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=0``), otherwise its own retries come
+  first.  The client keeps only one task per worker thread in flight, so no worker holds a queued case
+  that its death would take with it.
 * SIGINT/SIGTERM (:func:`orchestrator.interrupt.deferred_signals`): no new case starts, queued tasks are
   cancelled, the cluster is closed (its worker processes end) and every finished case is kept.
 """
