@@ -20,8 +20,8 @@ from .paper_cases import VEHICLE_TITLES, Case
 
 #: columns of a campaign row that are not run metrics
 BOOKKEEPING = ("index", "key", "label", "status", "reason", "error", "plant", "controller", "trajectory", "seed",
-               "draw", "worker", "pid", "attempts", "instance_runs", "wall_s", "step_s", "tag", "vehicle",
-               "complete")
+               "draw", "worker", "pid", "compiled", "attempts", "instance_runs", "wall_s", "step_s", "tag",
+               "vehicle", "complete")
 
 
 def _clean(v: Any) -> Any:

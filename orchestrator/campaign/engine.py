@@ -90,11 +90,25 @@ def open_client(settings: EngineSettings) -> tuple[Any, Any]:
     n = settings.workers or os.cpu_count() or 1
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise CampaignError(f"--workers {settings.workers!r}: a positive number of worker processes")
+    use_compiled_path()
     with dask.config.set(CLUSTER_CONFIG):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                dashboard_address=":0",
                                silence_logs=logging.ERROR)
     return Client(cluster, set_as_default=False), cluster
+
+
+def use_compiled_path() -> None:
+    """Long-lived workers run the model math compiled (numba) when it is installed.
+
+    The compiled path is opt-in per process (``IQV_NUMBA=1`` before our modules are imported, see
+    :mod:`plant_fmu.compiled`): a worker pays numba's start (0.5-3 s) once and saves it back within a
+    few runs.  Set here, before the LocalCluster spawns its workers, unless the user set ``IQV_NUMBA``
+    (``IQV_NUMBA=0`` keeps the pure-Python path); the numbers are the same either way.  Workers of an
+    existing cluster need ``IQV_NUMBA=1`` in their own environment.
+    """
+    if "IQV_NUMBA" not in os.environ and importlib.util.find_spec("numba") is not None:
+        os.environ["IQV_NUMBA"] = "1"
 
 
 def batches(cases: Sequence[CampaignCase], settings: EngineSettings, n_workers: int) -> list[list[CampaignCase]]:

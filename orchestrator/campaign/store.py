@@ -27,7 +27,7 @@ TABLE_FILE = "results.parquet"
 CSV_FILE = "results.csv"
 MANIFEST_FILE = "campaign.json"
 FIRST_COLUMNS = ("index", "key", "label", "status", "reason", "error", "plant", "controller", "trajectory",
-                 "seed", "draw", "worker", "pid", "attempts", "instance_runs", "wall_s", "step_s")
+                 "seed", "draw", "worker", "pid", "compiled", "attempts", "instance_runs", "wall_s", "step_s")
 
 
 def prepare(out_dir: Path) -> None:

@@ -129,8 +129,16 @@ def base_row(case: CampaignCase) -> dict[str, Any]:
     row.update(case.factors)
     row.update({"plant": Path(sc["plant"]).stem, "controller": Path(sc["controller"]).stem,
                 "trajectory": sc["trajectory"], "seed": case.seed, "draw": case.draw,
-                "status": "failed", "reason": None, "error": None, "worker": worker_name(), "pid": os.getpid()})
+                "status": "failed", "reason": None, "error": None, "worker": worker_name(), "pid": os.getpid(),
+                "compiled": compiled_path()})
     return row
+
+
+def compiled_path() -> bool:
+    """Whether this process runs the model math compiled (numba; :mod:`plant_fmu.compiled`)."""
+    from plant_fmu import compiled
+
+    return bool(compiled.ENABLED)
 
 
 def failure_reason(error: str | None) -> str:
