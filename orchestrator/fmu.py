@@ -28,6 +28,7 @@ caller:
 
 from __future__ import annotations
 
+import collections
 import ctypes
 import dataclasses
 import io
@@ -104,7 +105,34 @@ def inspect_fmu(path: str | Path) -> Any:
     return describe_fmu(path).md
 
 
+#: descriptions already read in this process, by (file, size, mtime, limits); read-only, at most 64
+_DESCRIPTIONS: collections.OrderedDict[tuple[Any, ...], FmuDescription] = collections.OrderedDict()
+
+
 def describe_fmu(path: str | Path, limits: ArchiveLimits | None = None) -> FmuDescription:
+    """Read and check an FMU's model description once per file version in this process (see :func:`read_description`).
+
+    A campaign worker plans thousands of cases on the same files: the description of an unchanged file
+    (same path, size and modification time) is read once; the object is shared, so treat it as read-only.
+    """
+    p = Path(path)
+    try:
+        st = p.stat()
+    except OSError:
+        return read_description(p, limits)
+    limits = limits if limits is not None else ArchiveLimits.from_env()
+    key = (str(p.resolve()), st.st_size, st.st_mtime_ns, limits)
+    desc = _DESCRIPTIONS.get(key)
+    if desc is None:
+        desc = _DESCRIPTIONS[key] = read_description(p, limits)
+        while len(_DESCRIPTIONS) > 64:
+            _DESCRIPTIONS.popitem(last=False)
+    else:
+        _DESCRIPTIONS.move_to_end(key)
+    return desc
+
+
+def read_description(path: str | Path, limits: ArchiveLimits | None = None) -> FmuDescription:
     """Read and check an FMU's model description; raise :class:`FmuError` with one clear line.
 
     The archive's member names and sizes are checked first (:class:`orchestrator.fmu_archive.FmuArchive`),

@@ -68,7 +68,9 @@ def scratch(tmp_path: Path) -> Path:
 
 README = REPO / "README.md"
 README_BLOCKS = blocks(README)
-USER_COMMANDS = [c for b in README_BLOCKS[1:] if b.lang == "bash" for c in commands(b)]
+USER_COMMANDS = [c for b in README_BLOCKS[1:] if b.lang == "bash" for c in commands(b) if "iqv-sweep" not in c]
+#: the campaign block: its commands build on each other (plot reads what the first wrote)
+SWEEP_BLOCK = next(b for b in README_BLOCKS if b.lang == "bash" and "iqv-sweep" in b.text)
 
 
 def test_the_first_two_commands_are_the_ci_commands():
@@ -106,14 +108,34 @@ def test_readme_commands_run(fmus, tmp_path, command):
             assert quoted.replace("\n", " ") in res.stdout and quoted in text
 
 
+def test_readme_campaign_commands_run_in_order(fmus, tmp_path):
+    # as printed, with the horizon cut to 1 s (a shipped study is 352 runs of up to 120 s): the options,
+    # the campaign file, the designs, the engines and the plot of what the first command wrote
+    (tmp_path / "campaigns").symlink_to(REPO / "campaigns", target_is_directory=True)
+    for command in commands(SWEEP_BLOCK):
+        argv = shlex.split(command.replace(".venv/bin/", f"{VENV_BIN}/"))
+        if argv[1] != "plot":
+            argv += ["--t-final", "1"]
+        res = subprocess.run(argv, cwd=scratch(tmp_path), env=env(), capture_output=True, text=True, timeout=600)
+        assert res.returncode == 0, (command, res.stderr[-2000:])
+        assert "Traceback" not in res.stderr
+    assert (tmp_path / "runs" / "heading" / "results.parquet").is_file()
+    assert any((tmp_path / "runs" / "heading" / "plots").glob("*.png"))
+    assert (tmp_path / "runs" / "mc" / "results.parquet").is_file()
+
+
 @pytest.mark.parametrize("block", [b for b in README_BLOCKS if b.lang == "python"], ids=lambda b: f"line{b.line}")
 def test_readme_python_blocks_run(fmus, tmp_path, block):
     script = tmp_path / "example.py"
     script.write_text(block.text)
-    res = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=env(), capture_output=True, text=True,
-                         timeout=600)
+    res = subprocess.run([sys.executable, str(script)], cwd=scratch(tmp_path), env=env(), capture_output=True,
+                         text=True, timeout=600)
     assert res.returncode == 0, res.stderr
-    assert res.stdout.startswith("MIA y_e = ") and "paper column: False ['model error +0.2 (paper: 0)']" in res.stdout
+    if "run_campaign" in block.text:   # a 27-case campaign on 2 workers: one maximum per m13 level
+        assert "plant.m13" in res.stdout and len(res.stdout.strip().splitlines()) >= 4, res.stdout
+    else:
+        assert res.stdout.startswith("MIA y_e = ") and "paper column: False ['model error +0.2 (paper: 0)']" \
+            in res.stdout
 
 
 def test_the_readme_glossary_covers_the_summary_and_the_warnings():

@@ -110,10 +110,8 @@ def _metrics_row(row: dict[str, Any], data: dict[str, np.ndarray], limits: tuple
 
 def run_inprocess_batch(cases: list[CampaignCase], out_root: str | None = None) -> list[dict[str, Any]]:
     """Plan every case, run the batch through :func:`simulate_batch` and return one row per case."""
-    from .worker import use_description_cache
 
     t0 = time.perf_counter()
-    use_description_cache()
     rows, inputs, runnable = [], [], []
     for case in cases:
         row = base_row(case)

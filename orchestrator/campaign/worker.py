@@ -37,35 +37,6 @@ _WARM: collections.OrderedDict[tuple[Any, ...], CoSimulation] = collections.Orde
 _EXIT_HOOK: list[bool] = []
 
 
-_DESCRIPTIONS: dict[tuple[str, int, int], Any] = {}
-
-
-def cached_describe(path: str | Path) -> Any:
-    """:func:`orchestrator.fmu.describe_fmu`, read once per file version (path, mtime, size) in this process."""
-    from ..fmu import describe_fmu
-
-    p = Path(path)
-    st = p.stat()
-    key = (str(p.resolve()), st.st_mtime_ns, st.st_size)
-    desc = _DESCRIPTIONS.get(key)
-    if desc is None:
-        desc = _DESCRIPTIONS[key] = describe_fmu(p)
-    return desc
-
-
-def use_description_cache() -> None:
-    """Make this worker process's plans read each FMU's description once, not once per case.
-
-    Reading four model descriptions costs about 10 ms per case, 5-15 % of a case's stepping; the plan
-    module looks its reader up at call time, so pointing it at :func:`cached_describe` is enough (the
-    descriptions are read-only).  Until ``orchestrator.plan`` takes a description cache itself.
-    """
-    from .. import plan as plan_module
-
-    if plan_module.describe_fmu is not cached_describe:
-        plan_module.describe_fmu = cached_describe
-
-
 def worker_name() -> str:
     """The Dask worker's address, or ``local`` outside a worker."""
     try:
@@ -201,7 +172,6 @@ def run_fmu_case(case: CampaignCase, out_root: str | None = None) -> dict[str, A
     from ..run import run_plan
 
     t0 = time.perf_counter()
-    use_description_cache()
     row = base_row(case)
     plan = None
     try:
