@@ -33,16 +33,15 @@ import subprocess
 import sys
 import tempfile
 import time
-import zipfile
 from collections.abc import Iterable
 from pathlib import Path
-from xml.etree import ElementTree
 
 from controller_fmu.laws import law_names, law_summary, law_title
 from plant_fmu.vehicles import load_vehicle, vehicle_names
 
 from . import package_version
 from .errors import IqvError
+from .identity import fmu_version
 from .native_build import build_native_plant, native_input_files
 from .native_build import model_identifier as native_model_identifier
 from .native_build import source_hash as native_source_hash
@@ -193,16 +192,6 @@ def is_up_to_date(target: Target, dest: Path) -> bool:
         return False
     _save_stamp(dest.parent, target.name, fingerprint)
     return True
-
-
-def fmu_version(path: Path) -> str | None:
-    """The ``version`` recorded in an FMU's model description, or None if unreadable."""
-    try:
-        with zipfile.ZipFile(path) as z:
-            root = ElementTree.fromstring(z.read("modelDescription.xml"))
-    except (OSError, KeyError, zipfile.BadZipFile, ElementTree.ParseError):
-        return None
-    return root.get("version")
 
 
 def expected_version(target: Target) -> str:

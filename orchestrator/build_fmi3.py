@@ -35,7 +35,7 @@ from typing import NamedTuple
 from plant_fmu.vehicles import load_vehicle, vehicle_names
 
 from . import __version__ as PACKAGE_VERSION
-from .build import fmu_version
+from .identity import fmu_version
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 #: sub-folder of the FMU folder that holds the FMI 3.0 FMUs

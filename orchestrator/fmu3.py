@@ -27,14 +27,14 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Model, FMU3Slave, fmi3Float64, fmi3ValueReference
 
 from .errors import FmuError
-from .fmu import CS, ME
 from .fmu_base import INSTANCES, FmuParticipant, load_binary, register
+from .fmu_description import CS, ME
 from .fmu_me import EventUpdate, ModelExchangeParticipant, _raw_access
 from .fmu_solvers import ModelAccess, SolverOptions
 
 if TYPE_CHECKING:
-    from .fmu import FmuDescription
     from .fmu_archive import ArchiveLimits
+    from .fmu_description import FmuDescription
 
 __all__ = ["Fmi3Participant", "Fmu3CoSimulation", "Fmu3ModelExchange"]
 

@@ -26,8 +26,8 @@ from typing import TYPE_CHECKING, Any
 from .errors import FmuError
 
 if TYPE_CHECKING:
-    from .fmu import FmuDescription
     from .fmu_archive import ArchiveLimits
+    from .fmu_description import FmuDescription
 
 STATUS_LABELS = ("ok", "warning", "discard", "error", "fatal", "pending")
 
@@ -141,8 +141,8 @@ class FmuParticipant:
 
     def __init__(self, path: str | Path, name: str | None = None, echo: Callable[[str], None] | None = None,
                  description: FmuDescription | None = None, limits: ArchiveLimits | None = None) -> None:
-        from .fmu import describe_fmu
         from .fmu_archive import FmuArchive
+        from .fmu_description import describe_fmu
 
         self.path = Path(path)
         self.name = name or self.path.stem

@@ -39,13 +39,14 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Model
 
 from .errors import FmuError
-from .fmu import ME, Fmi2Participant
+from .fmu2 import Fmi2Participant
 from .fmu_base import FmuParticipant
+from .fmu_description import ME
 from .fmu_solvers import ModelAccess, SolverOptions, make_integrator
 
 if TYPE_CHECKING:
-    from .fmu import FmuDescription
     from .fmu_archive import ArchiveLimits
+    from .fmu_description import FmuDescription
 
 __all__ = ["MAX_EVENTS_PER_STEP", "MAX_EVENT_ITERATIONS", "EventUpdate", "Fmu2ModelExchange", "MeState",
            "ModelExchangeParticipant"]

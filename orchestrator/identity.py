@@ -10,7 +10,10 @@ third-party FMU has none and works through variable names and mappings.
 from __future__ import annotations
 
 import dataclasses
+import zipfile
+from pathlib import Path
 from typing import Any
+from xml.etree import ElementTree
 from xml.etree.ElementTree import Element
 
 
@@ -38,3 +41,15 @@ def read_identity(root: Element) -> FmuIdentity | None:
             fields: dict[str, Any] = {f.name: ident.get(f.name, "") for f in dataclasses.fields(FmuIdentity)}
             return FmuIdentity(**fields)
     return None
+
+
+def fmu_version(path: Path) -> str | None:
+    """The ``version`` recorded in one of our built FMUs' model description (the build's
+    ``<package>+<source hash>``), or None if unreadable.  For our own build outputs only: an FMU
+    from elsewhere is read through :func:`orchestrator.fmu.describe_fmu`."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            root = ElementTree.fromstring(z.read("modelDescription.xml"))
+    except (OSError, KeyError, zipfile.BadZipFile, ElementTree.ParseError):
+        return None
+    return root.get("version")

@@ -31,8 +31,8 @@ import numpy as np
 from .errors import OutputError, ScenarioError
 
 if TYPE_CHECKING:
+    from .outcome import RunOutcome
     from .plots import FigureOptions
-    from .run import RunOutcome
 
 
 def compiled_path() -> dict[str, Any]:
@@ -194,8 +194,13 @@ def write_outputs(o: RunOutcome, folder: RunFolder, plots: bool | FigureOptions,
         from .plots import FigureOptions, figure_annotation, write_figures
 
         try:
-            options = plots if isinstance(plots, FigureOptions) else None
-            write_figures(o.data, folder.path, figure_annotation(o), options)
+            options = plots if isinstance(plots, FigureOptions) else FigureOptions()
+            note = figure_annotation(o)
+            write_figures(o.data, folder.path, note, options)
+            if options.animation and all(k in o.data for k in ("x", "y", "psi", "x_d", "y_d")):
+                from .animate import write_animation
+
+                write_animation(o.data, folder.path / f"animation.{options.animation}", note)
         except OSError as exc:
             raise OutputError(f"cannot write the figures into {folder.path}: {exc.strerror or exc}") from None
     folder.finish(r.complete, None if r.complete else f"run stopped at t = {o.metrics['t_end']} s: {r.error}")

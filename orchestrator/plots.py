@@ -340,8 +340,8 @@ def panel_figure(key: str, data: Mapping[str, np.ndarray], note: Annotation | No
 
 def write_figures(data: Mapping[str, np.ndarray], out_dir: str | Path, note: Annotation | None = None,
                   options: FigureOptions | None = None) -> list[Path]:
-    """Write ``overview.<fmt>``, with ``options.panels`` ``<panel stem>.<fmt>`` for each panel, and with
-    ``options.animation`` ``animation.<gif|mp4>``; returns the files written."""
+    """Write ``overview.<fmt>`` and, with ``options.panels``, ``<panel stem>.<fmt>`` for each panel; returns
+    the files written (the animation, ``options.animation``, is :func:`orchestrator.animate.write_animation`'s)."""
     note, options = note or Annotation(), options or FigureOptions()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -358,10 +358,6 @@ def write_figures(data: Mapping[str, np.ndarray], out_dir: str | Path, note: Ann
             kwargs["dpi"] = options.dpi
         fig.savefig(path, **kwargs)
         files.append(path)
-    if options.animation and all(k in data for k in ("x", "y", "psi", "x_d", "y_d")):
-        from .animate import write_animation
-
-        files.append(write_animation(data, out / f"animation.{options.animation}", note))
     return files
 
 

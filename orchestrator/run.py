@@ -13,6 +13,7 @@ import numpy as np
 from .fmu_solvers import SolverOptions
 from .master import CoSimulation, SimulationResult
 from .metrics import tracking_metrics
+from .outcome import RunOutcome
 from .outputs import RunFolder, write_outputs
 from .plan import Plan, plan_scenario
 from .scenario import Scenario
@@ -20,21 +21,6 @@ from .summary import assess
 
 if TYPE_CHECKING:
     from .plots import FigureOptions
-
-
-@dataclasses.dataclass
-class RunOutcome:
-    """A finished (or stopped) run: the raw result, the plant-view data, metrics and files."""
-
-    result: SimulationResult
-    data: dict[str, np.ndarray]
-    metrics: dict[str, Any]
-    info: dict[str, Any]
-    out_dir: Path | None
-
-    @property
-    def complete(self) -> bool:
-        return self.result.complete
 
 
 def roles(cosim: CoSimulation) -> dict[str, str]:
