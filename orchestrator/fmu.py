@@ -32,6 +32,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from .entry import exit_process
 from .errors import FmuError
 from .fmu2 import Fmi2Participant, Fmu
 from .fmu_base import FmuParticipant
@@ -83,24 +84,3 @@ def open_fmu(path: str | Path, name: str | None = None, echo: Callable[[str], No
     from .fmu_me import Fmu2ModelExchange
 
     return Fmu2ModelExchange(path, name=name, echo=echo, description=desc, solver=solver, limits=limits)
-
-
-def exit_process(code: int) -> None:
-    """End a command-line process that has loaded FMUs: flush, then ``os._exit(code)``.
-
-    PythonFMU 0.7.0 binaries can corrupt the heap while the interpreter shuts down after their
-    libraries were loaded and unloaded (seen here as an abort, "corrupted double-linked list", in
-    about one of a few hundred runs; upstream NTNU-IHB/PythonFMU#228 reports the same at exit).
-    Every FMU is terminated and freed before this is called, and every file is closed, so
-    skipping interpreter finalisation loses nothing.  Only for ``__main__`` entry points: never
-    call it from library code.
-    """
-    import os
-    import sys
-
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (OSError, ValueError):
-            pass
-    os._exit(code)

@@ -160,3 +160,26 @@ def test_an_osp_connection_listing_the_input_first_runs_as_libcosim_reads_it(fmu
     assert res.returncode == 0, res.stderr
     manifest = json.loads((out / "manifest.json").read_text())
     assert sorted(manifest["connections"]) == sorted(f"{a[0]}.{a[1]} -> {b[0]}.{b[1]}" for a, b in LOOP)
+
+
+@pytest.mark.parametrize("sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_while_a_tool_starts_is_one_line_not_a_traceback(tmp_path, sig, status):
+    # the console scripts defer the signals before importing the tool (orchestrator/entry.py): a module
+    # that takes a while to import stands in for numpy + FMPy + the package, and tells us when it is busy
+    (tmp_path / "slowtool.py").write_text("import sys, time\nprint('importing', flush=True)\ntime.sleep(3)\n"
+                                          "def main():\n    print('ran', flush=True)\n    return 0\n")
+    code = "from orchestrator.entry import _launch; _launch('slowtool', 'slowtool')"
+    proc = subprocess.Popen([sys.executable, "-c", code], env=dict(_env(tmp_path), PYTHONPATH=f"{tmp_path}:{REPO}"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "importing"
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == status, err
+    assert err.strip() == f"slowtool: interrupted by {interrupt_name(sig)} while starting; nothing was run"
+    assert "ran" not in out
+
+
+def interrupt_name(sig: int) -> str:
+    from orchestrator.interrupt import describe
+
+    return describe(sig)
