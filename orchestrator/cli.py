@@ -83,10 +83,12 @@ def parser() -> argparse.ArgumentParser:
     for flag, env, what, default in LIMIT_FLAGS:
         g.add_argument(flag, type=float, metavar="N", help=f"refuse an FMU whose {what} (or set {env}) [{default:g}]")
     g.add_argument("--system", type=Path, metavar="FILE",
-                   help="run an OspSystemStructure.xml or SystemStructure.ssd as written; of the options below only "
+                   help="run an OspSystemStructure.xml, a SystemStructure.ssd or an .ssp archive as written; of the "
+                        "options below only "
                         "--t-final, --step, --ordering and the output options apply (others are an error)")
-    g.add_argument("--write-system", type=Path, metavar="DIR", dest="write_system",
-                   help="write the scenario as OspSystemStructure.xml and SystemStructure.ssd into DIR and exit")
+    g.add_argument("--write-system", type=Path, metavar="DIR|FILE.ssp", dest="write_system",
+                   help="write the scenario as OspSystemStructure.xml and SystemStructure.ssd into DIR, or as one "
+                        "SSP archive (SSD + FMUs) when the name ends in .ssp, and exit")
     g = ap.add_argument_group("scenario")
     g.add_argument("--scenario", type=Path, help="JSON file with any of the options below (options given here win)")
     g.add_argument("--trajectory", choices=TRAJECTORIES, help="desired path: eq. 56 or eq. 57 [linear]")
@@ -274,6 +276,11 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
             from .systemstructure import spec_from_scenario, write_osp, write_ssd
 
             spec = spec_from_scenario(sc)
+            if args.write_system.suffix == ".ssp":  # one archive: the SSD and the FMUs (orchestrator.ssp)
+                from .ssp import write_ssp
+
+                print(write_ssp(spec, args.write_system))
+                return 0
             for p in (write_osp(spec, args.write_system), write_ssd(spec, args.write_system)):
                 print(p)
             return 0

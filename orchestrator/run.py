@@ -77,9 +77,23 @@ def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | N
     ``solver`` integrates the Model Exchange FMUs among the components (:mod:`orchestrator.fmu_solvers`).
 
     The Gauss-Seidel order puts the controller(s) first, then the plant, then the
-    rest, as for a scenario; components are recognised by their variable names.
+    rest, as for a scenario; components are recognised by their variable names.  An ``.ssp`` archive
+    is unpacked into a temporary folder for the run (size and path checks: :func:`orchestrator.ssp.unpack_ssp`).
     """
     from .systemstructure import read_system
+
+    if Path(path).suffix == ".ssp":
+        import shutil
+        import tempfile
+
+        from .ssp import unpack_ssp
+
+        tmp = tempfile.mkdtemp(prefix="iqv_ssp_")
+        try:
+            return run_system(unpack_ssp(path, tmp), out_dir, t_final, h, ordering, plots, overwrite, progress,
+                              command, solver)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
 
     spec = read_system(path)
     folder = RunFolder(out_dir, overwrite).claim() if out_dir is not None else None

@@ -14,9 +14,11 @@ import dataclasses
 import shutil
 import tempfile
 import zipfile
+import zlib
 from pathlib import Path
 
 from .errors import ScenarioError
+from .fmu_archive import ArchiveLimits
 from .systemstructure import SystemSpec, read_system, write_ssd
 
 SSD_NAME = "SystemStructure.ssd"
@@ -83,11 +85,22 @@ def unpack_ssp(ssp: str | Path, dest: str | Path) -> Path:
         names = z.namelist()
         if SSD_NAME not in names:
             raise ScenarioError(f"{ssp}: no {SSD_NAME} at the top of the archive")
+        limits = ArchiveLimits.from_env()
+        if len(names) > limits.max_members:
+            raise ScenarioError(f"{ssp}: {len(names)} entries, more than the {limits.max_members} allowed "
+                                "(IQV_FMU_MAX_MEMBERS)")
+        total = sum(i.file_size for i in z.infolist())
+        if total > limits.max_extracted_bytes:
+            raise ScenarioError(f"{ssp}: would extract {total / 2**20:.0f} MiB, more than the "
+                                f"{limits.max_extracted_bytes / 2**20:.0f} MiB allowed (IQV_FMU_MAX_EXTRACTED_MB)")
         for name in names:
             target = (dest / name).resolve()
-            if not target.is_relative_to(dest.resolve()):
+            if "\\" in name or not target.is_relative_to(dest.resolve()):
                 raise ScenarioError(f"{ssp}: entry {name!r} points outside the archive")
-        z.extractall(dest)
+        try:
+            z.extractall(dest)
+        except (OSError, zipfile.BadZipFile, EOFError, zlib.error) as exc:
+            raise ScenarioError(f"{ssp}: corrupt archive ({exc})") from None
     return dest / SSD_NAME
 
 

@@ -39,3 +39,28 @@ def test_solver_options_that_do_not_fit_are_one_line(fmus, tmp_path):
         lines = res.stderr.strip().splitlines()
         assert res.returncode == 1 and len(lines) == 1 and words in lines[0], (args, res.stderr)
         assert not (tmp_path / "x").exists()
+
+
+def test_the_scenario_packed_as_an_ssp_archive_runs_as_written(fmus, tmp_path):
+    res = run_cli("-m", "orchestrator.cli", "--write-system", str(tmp_path / "loop.ssp"), "--t-final", "20",
+                  "--set", "controller.k=1.0")
+    assert res.returncode == 0, res.stderr
+    direct, _ = _run(tmp_path, "direct", "--set", "controller.k=1.0")
+    packed, manifest = _run(tmp_path, "packed", "--system", str(tmp_path / "loop.ssp"))
+    assert manifest["derived"]["system_file"].endswith("SystemStructure.ssd")
+    for col in ("plantx", "planty", "plantpsi"):            # the archive carries the FMUs and every value
+        assert np.max(np.abs(packed[col] - direct[col])) < 1e-12, col
+
+
+def test_the_native_plant_under_cvode_at_rtol_1e_10_stays_within_1e_6_m_of_the_cs_plant(fmus, tmp_path):
+    # the paper's case, 80 s: the closed loop with our CVode integrating the ME plant against the loop with
+    # the co-simulation plant (measured: 2.5e-7 m)
+    out = {}
+    for name, args in (("cs", ["--plant", "cranger.fmu"]),
+                       ("me", ["--plant", "cranger_me.fmu", "--solver", "cvode", "--rtol", "1e-10"])):
+        path = tmp_path / name
+        res = run_cli("-m", "orchestrator.cli", "--out", str(path), "--no-plots", "-q", *args)
+        assert res.returncode == 0, res.stderr
+        out[name] = np.genfromtxt(path / "timeseries.csv", delimiter=",", names=True)
+    dev = max(float(np.max(np.abs(out["me"][c] - out["cs"][c]))) for c in ("plantx", "planty"))
+    assert 0 < dev < 1e-6, dev
