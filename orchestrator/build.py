@@ -302,9 +302,12 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     from . import interrupt
 
-    with interrupt.deferred_signals():  # Ctrl-C ends the build subprocess; we report it and exit 130
+    with interrupt.deferred_signals():  # a signal stops the build at once (no FMU is loaded in this process)
+        interrupt.stop_at_once()
         try:
             build_fmus(args.names or None, args.dest, args.force, verbose=True)
+        except interrupt.Interrupted:
+            pass  # reported below; the FMU being built is not written (it is renamed into place when complete)
         except (KeyError, RuntimeError, OSError, IqvError) as exc:
             msg = exc.args[0] if isinstance(exc, KeyError) else str(exc)
             if interrupt.requested() is None:

@@ -231,7 +231,15 @@ def main(argv: list[str] | None = None) -> int:
                 return 1
             os.environ[env] = repr(value)
     with interrupt.deferred_signals():
-        status = _main(args, argv)
+        interrupt.stop_at_once()  # outside FMU code (reading files, building, writing) a signal stops at once
+        try:
+            status = _main(args, argv)
+        except interrupt.Interrupted as exc:
+            out = args.out
+            kept = out is not None and (Path(out) / "INCOMPLETE").is_file()
+            print(f"iqv-cosim: {exc}; " + (f"what was written is in {out}, marked INCOMPLETE" if kept
+                                           else "nothing of this run was written"), file=sys.stderr)
+            return interrupt.exit_status(exc.signum)
     signum = interrupt.requested()
     if signum is not None and status in (0, 1):
         return interrupt.exit_status(signum)

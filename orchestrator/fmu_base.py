@@ -18,6 +18,7 @@ import difflib
 import os
 import platform as _platform
 import shutil
+import struct
 import weakref
 from collections.abc import Callable
 from pathlib import Path
@@ -70,10 +71,17 @@ def register(participant: FmuParticipant) -> str:
 
 
 def check_elf(fmu: Path, library: Path, rel: str) -> None:
-    """Refuse ``library`` unless it is an ELF shared object for this machine (read before anything loads it)."""
+    """Refuse ``library`` unless it is a whole ELF shared object for this machine (read before anything loads it).
+
+    Beyond the header (64-bit, this machine, ET_DYN), every table and every loadable segment must lie
+    inside the file: ``dlopen`` maps a truncated library without complaint and the process then dies
+    of SIGBUS when the loader touches a page past the end of the file, with no message at all.
+    """
     try:
+        size = library.stat().st_size
         with open(library, "rb") as f:
-            head = f.read(20)
+            head = f.read(64)
+            ph = _program_headers(f, head, size) if len(head) == 64 and head[:4] == b"\x7fELF" and head[4] == 2 else []
     except OSError as exc:
         raise FmuError(f"{fmu}: cannot read {rel}: {exc.strerror}") from None
     machine = _ELF_MACHINES.get(_platform.machine().lower())
@@ -83,6 +91,29 @@ def check_elf(fmu: Path, library: Path, rel: str) -> None:
         raise FmuError(f"{fmu}: {rel} is an ELF file for another machine than this {_platform.machine()}")
     if int.from_bytes(head[16:18], "little") != 3:  # ET_DYN
         raise FmuError(f"{fmu}: {rel} is not an ELF shared library (ELF type {int.from_bytes(head[16:18], 'little')})")
+    shoff, shentsize, shnum = int.from_bytes(head[40:48], "little"), *struct.unpack_from("<HH", head, 58)
+    if len(head) < 64 or ph is None or shoff + shentsize * shnum > size:
+        raise FmuError(f"{fmu}: {rel} is truncated or corrupt ({size} bytes; its ELF tables reach past the end)")
+    for offset, filesz in ph:
+        if offset + filesz > size:
+            raise FmuError(f"{fmu}: {rel} is truncated ({size} bytes; a loadable segment ends at byte "
+                           f"{offset + filesz})")
+
+
+def _program_headers(f: Any, head: bytes, size: int) -> list[tuple[int, int]] | None:
+    """(offset, file size) of every PT_LOAD segment of a 64-bit little-endian ELF file; None if the table is outside."""
+    phoff = int.from_bytes(head[32:40], "little")
+    phentsize, phnum = struct.unpack_from("<HH", head, 54)
+    if phentsize < 56 or phoff + phentsize * phnum > size:
+        return None
+    f.seek(phoff)
+    table = f.read(phentsize * phnum)
+    out = []
+    for i in range(phnum):
+        p_type, _flags, p_offset, _vaddr, _paddr, p_filesz = struct.unpack_from("<IIQQQQ", table, i * phentsize)
+        if p_type == 1:  # PT_LOAD
+            out.append((p_offset, p_filesz))
+    return out
 
 
 def load_binary(cls: type, fmu: Path, unzipdir: Path, platform_dir: str, identifier: str, guid: str,

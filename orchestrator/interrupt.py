@@ -21,9 +21,44 @@ PENDING: list[int] = []
 
 HANDLED = (signal.SIGINT, signal.SIGTERM)
 
+#: ``immediate``: outside FMU code a signal raises :class:`Interrupted` at once (a command-line tool
+#: that can be stopped anywhere else: reading a file, waiting for a build); ``held``: how many
+#: co-simulations have FMUs loaded (then a signal is only recorded, and the stepping loop acts on it)
+_STATE = {"immediate": False, "held": 0}
+
+
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM arrived while no FMU was loaded (:func:`stop_at_once`); ``signum`` says which."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(f"interrupted by {describe(signum)}")
+        self.signum = signum
+
 
 def _record(signum: int, _frame: Any) -> None:
     PENDING.append(signum)
+    if _STATE["immediate"] and _STATE["held"] == 0:
+        raise Interrupted(signum)
+
+
+def stop_at_once(on: bool = True) -> None:
+    """Within :func:`deferred_signals`, let a signal raise :class:`Interrupted` wherever no FMU is loaded.
+
+    While a co-simulation holds FMUs (:func:`hold` ... :func:`release`) the signal is still only
+    recorded: an exception inside a PythonFMU callback would be fmi2Fatal (docs/design.md, trap F6).
+    A signal recorded there raises nothing later; the stepping loop ends the run at the next step.
+    """
+    _STATE["immediate"] = on
+
+
+def hold() -> None:
+    """A co-simulation loaded FMUs: record signals only, until :func:`release`."""
+    _STATE["held"] += 1
+
+
+def release() -> None:
+    """The co-simulation freed its FMUs (the counterpart of :func:`hold`)."""
+    _STATE["held"] = max(0, _STATE["held"] - 1)
 
 
 @contextlib.contextmanager
@@ -43,6 +78,7 @@ def deferred_signals() -> Iterator[list[int]]:
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        _STATE["immediate"] = False
 
 
 def requested() -> int | None:

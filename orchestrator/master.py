@@ -439,6 +439,9 @@ class CoSimulation:
         """Terminate and free every instance (skipping any that reported fmi2Fatal)."""
         for f in self.fmus.values():
             f.close()
+        if getattr(self, "_held", False):
+            self._held = False
+            interrupt.release()
 
     def __enter__(self) -> CoSimulation:
         return self

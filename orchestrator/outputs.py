@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from . import interrupt
 from .errors import OutputError, ScenarioError
 
 if TYPE_CHECKING:
@@ -132,6 +133,9 @@ class RunFolder:
         except OSError as exc:
             tmp.unlink(missing_ok=True)
             raise OutputError(f"cannot write {final}: {exc.strerror or exc}") from None
+        except BaseException:  # Ctrl-C while writing: no half file under a temporary name either
+            tmp.unlink(missing_ok=True)
+            raise
         return final
 
     def write_text(self, name: str, text: str) -> Path:
@@ -172,6 +176,14 @@ class RunFolder:
 
 def write_outputs(o: RunOutcome, folder: RunFolder, plots: bool | FigureOptions, command: list[str] | None) -> None:
     """Write a run's files into its claimed folder; INCOMPLETE stays unless the run and every write completed."""
+    try:
+        _write_outputs(o, folder, plots, command)
+    except interrupt.Interrupted as exc:
+        folder.finish(False, f"{exc} while the results were written: some files may be missing")
+        raise
+
+
+def _write_outputs(o: RunOutcome, folder: RunFolder, plots: bool | FigureOptions, command: list[str] | None) -> None:
     r = o.result
     folder.write_rows("timeseries.csv", ["time", *r.columns], np.column_stack([r.time, r.values]))
     folder.write_text("metrics.json", json.dumps(jsonable(o.metrics), indent=1) + "\n")

@@ -37,10 +37,10 @@ def test_a_signal_ends_the_run_cleanly_and_keeps_the_rows(fmus, tmp_path, sig, s
     out = tmp_path / "run"
     proc = subprocess.Popen(_cli("--t-final", "4000", "--out", str(out), "--no-plots", "-q"), env=_env(tmp_path),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
-    deadline = time.monotonic() + 60
-    while not (out / "INCOMPLETE").exists() and time.monotonic() < deadline:
+    deadline = time.monotonic() + 60   # the four FMUs are unzipped into TMPDIR once the co-simulation holds them
+    while len(os.listdir(tmp_path / "tmp")) < 4 and time.monotonic() < deadline:
         time.sleep(0.01)
-    time.sleep(1.0)  # well into the stepping (the whole run would take several seconds)
+    time.sleep(0.5)  # into the stepping (the whole run would take several seconds)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == status, err
@@ -183,3 +183,49 @@ def interrupt_name(sig: int) -> str:
     from orchestrator.interrupt import describe
 
     return describe(sig)
+
+
+@pytest.mark.parametrize("keep", [20000, 0.5])
+def test_a_truncated_library_is_one_line_not_a_bus_error(fmus, tmp_path, keep):
+    # dlopen maps a cut-short .so without complaint and the process then dies of SIGBUS, silently:
+    # the ELF tables and loadable segments are checked against the file's size first
+    import zipfile
+
+    so = "binaries/linux64/CrangerPlant.so"
+    bad = tmp_path / "cut.fmu"
+    with zipfile.ZipFile(fmus / "cranger.fmu") as z, zipfile.ZipFile(bad, "w", zipfile.ZIP_DEFLATED) as o:
+        for n in z.namelist():
+            data = z.read(n)
+            o.writestr(n, data[:keep if isinstance(keep, int) else int(len(data) * keep)] if n == so else data)
+    res = subprocess.run(_cli("--plant", str(bad), "--t-final", "1", "--out", str(tmp_path / "o"), "--no-plots"),
+                         env=_env(tmp_path), capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert res.returncode == 1, (res.returncode, res.stderr)
+    assert res.stderr.strip().splitlines() == [res.stderr.strip()] and "is truncated" in res.stderr
+    assert os.listdir(tmp_path / "tmp") == [] and not (tmp_path / "o").exists()
+
+
+def test_a_signal_outside_the_stepping_stops_at_once(fmus, tmp_path):
+    # a scenario file that never arrives (a FIFO) and a build: no FMU is loaded, so the signal stops at once
+    fifo = tmp_path / "never.json"
+    os.mkfifo(fifo)
+    proc = subprocess.Popen(_cli("--scenario", str(fifo), "--out", str(tmp_path / "o")), env=_env(tmp_path),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
+    time.sleep(1.5)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 143
+    assert err.strip() == "iqv-cosim: interrupted by SIGTERM; nothing of this run was written"
+    dest = tmp_path / "fmus"
+    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.build", "--force", "--dest", str(dest)],
+                            env=_env(tmp_path), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
+    time.sleep(1.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130 and len(err.strip().splitlines()) == 1 and "interrupted by SIGINT" in err
+    assert not list(dest.glob("*.part")) if dest.exists() else True
+    import psutil
+
+    workers = [p for p in psutil.process_iter(["cmdline"])     # this build's worker: its files are in our TMPDIR
+               if "orchestrator.build_worker" in " ".join(p.info["cmdline"] or [])
+               and str(tmp_path) in " ".join(p.info["cmdline"] or [])]
+    assert workers == []
