@@ -23,6 +23,7 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import NoReturn
 
 from controller_fmu.reference import FINAL_TIME, TRAJECTORIES
 from plant_fmu.vehicles import vehicle_names
@@ -60,8 +61,34 @@ and overview.png (every panel on one page; --panels adds each panel as its own f
 {GLOSSARY}"""
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with its usage errors as one line (``prog: error: ...; see --help``), exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+#: options whose value may start with "-" (a negative first number): "--x0 -1,0,..." is read as "--x0=-1,0,..."
+VALUE_MAY_BE_NEGATIVE = ("--x0", "--set", "--alias", "--vary")
+
+
+def join_negative_values(argv: list[str]) -> list[str]:
+    """``--x0 -pi/4,0,0,0,0,0`` -> ``--x0=-pi/4,0,0,0,0,0`` (argparse would take the value for an option)."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        if argv[i] in VALUE_MAY_BE_NEGATIVE and i + 1 < len(argv) and argv[i + 1].startswith("-") \
+                and not argv[i + 1].startswith("--"):
+            out.append(f"{argv[i]}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(argv[i])
+            i += 1
+    return out
+
+
 def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = OneLineParser(
         prog="iqv-cosim",
         description="Co-simulate trajectory tracking of an underactuated vessel (Herman, Sensors 2025) "
                     "from FMI 2.0 co-simulation FMUs: plant, controller, reference and disturbance. "
@@ -82,15 +109,16 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--disturbance", help=f"disturbance FMU [{DEFAULT_FMUS['disturbance']}]")
     for flag, env, what, default in LIMIT_FLAGS:
         g.add_argument(flag, type=float, metavar="N", help=f"refuse an FMU whose {what} (or set {env}) [{default:g}]")
-    g.add_argument("--system", type=Path, metavar="FILE",
+    g.add_argument("--system", type=path_argument, metavar="FILE",
                    help="run an OspSystemStructure.xml, a SystemStructure.ssd or an .ssp archive as written; of the "
-                        "options below only "
+                        "options below only the solver options, "
                         "--t-final, --step, --ordering and the output options apply (others are an error)")
-    g.add_argument("--write-system", type=Path, metavar="DIR|FILE.ssp", dest="write_system",
+    g.add_argument("--write-system", type=path_argument, metavar="DIR|FILE.ssp", dest="write_system",
                    help="write the scenario as OspSystemStructure.xml and SystemStructure.ssd into DIR, or as one "
                         "SSP archive (SSD + FMUs) when the name ends in .ssp, and exit")
     g = ap.add_argument_group("scenario")
-    g.add_argument("--scenario", type=Path, help="JSON file with any of the options below (options given here win)")
+    g.add_argument("--scenario", type=path_argument,
+                   help="JSON file with any of the options below (options given here win)")
     g.add_argument("--trajectory", choices=TRAJECTORIES, help="desired path: eq. 56 or eq. 57 [linear]")
     g.add_argument("--t-final", type=float, dest="t_final",
                    help=f"final time [s] (default {FINAL_TIME['linear']:g} linear, {FINAL_TIME['complex']:g} complex)")
@@ -109,14 +137,14 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--rtol", type=float, help=f"cvode relative tolerance [{DEFAULT_RTOL:g}]")
     g.add_argument("--atol", type=float, help="cvode absolute tolerance, times each state's nominal [rtol]")
     g.add_argument("--substeps", type=int, help=f"rk4/euler internal steps per communication step [{DEFAULT_SUBSTEPS}]")
-    g.add_argument("--map", dest="mapping", metavar="FILE",
+    g.add_argument("--map", dest="mapping", metavar="FILE", type=lambda t: str(path_argument(t)),
                    help="mapping of a third-party FMU's variables to ours (component.ours = theirs [factor [offset]])")
     g.add_argument("--alias", action="append", default=[], dest="aliases", metavar="COMP.OURS=THEIRS [F [O]]",
                    help="one mapping line on the command line (our = F * their + O); repeatable, added to --map")
     g.add_argument("--set", action="append", default=[], dest="sets", metavar="[COMP.]NAME=VALUE",
                    help="override a parameter (COMP: plant, controller, reference, disturbance); repeatable")
     g = ap.add_argument_group("output")
-    g.add_argument("--out", type=Path, help="output folder [runs/<plant>-<controller>-<trajectory>-<time>]")
+    g.add_argument("--out", type=path_argument, help="output folder [runs/<plant>-<controller>-<trajectory>-<time>]")
     g.add_argument("--overwrite", action="store_true", help="allow writing into a non-empty --out")
     g.add_argument("--no-plots", action="store_true", help="skip the figures")
     g.add_argument("--format", choices=FORMATS, dest="fmt",
@@ -144,7 +172,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
                   disturbance=args.disturbance, trajectory=args.trajectory, t_final=args.t_final, h=args.h,
                   model_error=args.model_error, ordering=args.ordering, vehicle=args.vehicle,
                   mapping=args.mapping, solver=args.solver, rtol=args.rtol, atol=args.atol, substeps=args.substeps)
-    if args.x0:
+    if args.x0 is not None:
         fields["x0"] = _x0(args.x0)
     if args.no_disturbance:
         fields["disturbance_on"] = False
@@ -215,14 +243,22 @@ class Progress:
         if self.enabled and (now - self.last > 0.25 or t >= t_final):
             self.last = now
             sys.stderr.write(f"\r  t = {t:7.2f} / {t_final:g} s ({100 * t / t_final:5.1f} %)")
+            self.shown = t < t_final
             if t >= t_final:
                 sys.stderr.write("\n")
             sys.stderr.flush()
 
+    def close(self) -> None:
+        """End the progress line of a run that stopped before t_final (so what follows starts a line)."""
+        if self.enabled and getattr(self, "shown", False):
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+            self.shown = False
+
 
 def main(argv: list[str] | None = None) -> int:
     """Parse, run, report; SIGINT and SIGTERM end the run at the next step (exit 130 / 143, one line)."""
-    args = parser().parse_args(argv)
+    args = parser().parse_args(join_negative_values(list(sys.argv[1:] if argv is None else argv)))
     for flag, env, _, _ in LIMIT_FLAGS:  # the limits apply to every FMU read in this process and its children
         value = getattr(args, flag[2:].replace("-", "_"))
         if value is not None:
@@ -246,12 +282,37 @@ def main(argv: list[str] | None = None) -> int:
     return status
 
 
+def default_out(name: str) -> Path:
+    """``runs/<name>-<date>-<time>``, with ``-2``, ``-3``, ... when a run of the same second has that name."""
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    base = Path("runs") / f"{name}-{stamp}"
+    out, n = base, 1
+    while out.exists():
+        n += 1
+        out = base.with_name(f"{base.name}-{n}")
+    return out
+
+
+def path_argument(text: str) -> Path:
+    """A path option's value: never empty (``--out ""`` would be the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("empty path; give one or leave the option out")
+    return Path(text)
+
+
+def check_paths(args: argparse.Namespace) -> None:
+    """Options with a value may not be empty (an empty --x0 would be ignored)."""
+    if args.x0 is not None and not args.x0.strip():
+        raise ScenarioError(f"--x0 {args.x0!r}: empty; give six numbers or leave the option out")
+
+
 def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
     from .run import run_scenario
 
     command = ["iqv-cosim", *(argv if argv is not None else sys.argv[1:])]
-    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    progress = Progress(not args.quiet)
     try:
+        check_paths(args)
         if args.explain:
             print(GLOSSARY, end="")
             return 0
@@ -266,15 +327,16 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
             if ignored:
                 raise ScenarioError(f"--system runs {args.system} as written and does not use {', '.join(ignored)}; "
                                     "put them into the file, or run the scenario without --system")
-            out = args.out or Path("runs") / f"{args.system.stem}-{stamp}"
+            out = args.out or default_out(args.system.stem)
             solver = Scenario(solver=args.solver, rtol=args.rtol, atol=args.atol,
                               substeps=args.substeps).solver_options()
             outcome = run_system(args.system, out, t_final=args.t_final, h=args.h,
                                  ordering=args.ordering or "gauss-seidel", plots=plots,
-                                 overwrite=args.overwrite, progress=Progress(not args.quiet), command=command,
+                                 overwrite=args.overwrite, progress=progress, command=command,
                                  solver=solver)
+            progress.close()
             if not args.quiet:
-                print(f"{args.system}: {outcome.metrics.get('t_end')} s; results in {out}")
+                print(f"{args.system}: {_seconds(outcome.metrics.get('t_end'))}; results in {out}")
                 print(format_summary(outcome.metrics))
             return _finish(outcome, out)
         sc = scenario_from_args(args)
@@ -292,9 +354,9 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
             for p in (write_osp(spec, args.write_system), write_ssd(spec, args.write_system)):
                 print(p)
             return 0
-        out = args.out or Path("runs") / f"{Path(sc.plant).stem}-{Path(sc.controller).stem}-{sc.trajectory}-{stamp}"
-        outcome = run_scenario(sc, out, plots=plots, overwrite=args.overwrite,
-                               progress=Progress(not args.quiet), command=command)
+        out = args.out or default_out(f"{Path(sc.plant).stem}-{Path(sc.controller).stem}-{sc.trajectory}")
+        outcome = run_scenario(sc, out, plots=plots, overwrite=args.overwrite, progress=progress, command=command)
+        progress.close()
     except IqvError as exc:
         signum = interrupt.requested()
         if signum is not None:  # e.g. a build subprocess killed by the same Ctrl-C
@@ -310,9 +372,14 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
         return 130
     if not args.quiet:
         print(f"{Path(sc.plant).name} + {Path(sc.controller).name}, {sc.trajectory} path, "
-              f"{outcome.metrics.get('t_end')} s, h = {sc.h} s, {sc.ordering}: results in {out}")
+              f"{_seconds(outcome.metrics.get('t_end'))}, h = {sc.h:g} s, {sc.ordering}: results in {out}")
         print(format_summary(outcome.metrics))
     return _finish(outcome, out)
+
+
+def _seconds(t: float | None) -> str:
+    """``1776.6 s`` (not ``1776.6000000000001 s``)."""
+    return "no time recorded" if t is None else f"{t:.10g} s"
 
 
 def _finish(outcome: object, out: Path) -> int:

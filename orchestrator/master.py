@@ -236,6 +236,11 @@ class CoSimulation:
             if unknown:
                 raise PlanError(f"mapping given for unknown component(s) {', '.join(unknown)} "
                                 f"(components: {', '.join(self.fmus)})")
+            if solver is not None and not any(getattr(f, "interface", None) == "ModelExchange"
+                                              for f in self.fmus.values()):
+                raise PlanError(f"the solver options ({solver.method}) integrate Model Exchange FMUs, and none of "
+                                f"{', '.join(f.path.name for f in self.fmus.values())} runs as one (each is "
+                                "co-simulation only); leave them out, or use an FMU with Model Exchange")
             self.views = {n: ComponentView(f.variables, (aliases or {}).get(n), n, f.path.name)
                           for n, f in self.fmus.items()}
             self.set_parameters(parameters or {})

@@ -215,7 +215,7 @@ def _write_outputs(o: RunOutcome, folder: RunFolder, plots: bool | FigureOptions
                 write_animation(o.data, folder.path / f"animation.{options.animation}", note)
         except OSError as exc:
             raise OutputError(f"cannot write the figures into {folder.path}: {exc.strerror or exc}") from None
-    folder.finish(r.complete, None if r.complete else f"run stopped at t = {o.metrics['t_end']} s: {r.error}")
+    folder.finish(r.complete, None if r.complete else f"run stopped at t = {o.metrics['t_end']:.10g} s: {r.error}")
 
 
 def jsonable(obj: Any) -> Any:

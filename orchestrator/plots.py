@@ -370,7 +370,7 @@ def figure_annotation(outcome: Any) -> Annotation:
         title += f": {settings.get('t_final', 0) - settings.get('t0', 0):g} s, h = {settings.get('h'):g} s, " \
                  f"{settings.get('ordering')}"
     if not outcome.complete:
-        title += f" (INCOMPLETE, stopped at t = {metrics.get('t_end')} s)"
+        title += f" (INCOMPLETE, stopped at t = {metrics.get('t_end') or 0:.10g} s)"
     paper = metrics.get("paper") or {}
     if paper.get("is_paper_case"):
         caption = "the paper's case unchanged"

@@ -98,6 +98,9 @@ class Scenario:
         """How Model Exchange participants are integrated, or None (CVode defaults; CS where possible)."""
         if self.solver is None and self.rtol is None and self.atol is None and self.substeps is None:
             return None
+        if self.solver is None and self.substeps is not None:
+            raise ScenarioError("substeps applies to the rk4 and euler solvers only: give --solver rk4 or "
+                                "--solver euler with it")
         return SolverOptions(self.solver or "cvode", self.rtol, self.atol, self.substeps)
 
 

@@ -90,7 +90,10 @@ def test_a_worker_killed_mid_campaign_loses_only_its_case(cluster, tmp_path):
     table = run_campaign(camp, tmp_path / "kill", client=client, progress=False, on_row=kill_one)
     assert killed, "no worker was killed"
     assert len(table) == 14 and (table["status"] == "ok").all(), table[["status", "error"]]
-    assert (table["attempts"] == 2).sum() == 1                      # only the lost case ran again ...
+    # only the lost case ran again: by us (attempts 2) or, when its result was computed but not yet gathered, by
+    # Dask's own rescheduling (attempts stay 1; CI saw "Couldn't gather 1 keys, rescheduling")
+    assert (table["attempts"] == 2).sum() <= 1
+    assert table["key"].is_unique
     again = table[table["attempts"] == 2]
     assert killed[0] not in set(again["pid"])                       # ... on a live worker
     assert len(open(tmp_path / "kill" / "cases.jsonl").read().splitlines()) == 14

@@ -287,3 +287,39 @@ def test_figure_format_panels_and_animation(fmus, tmp_path):
     assert not list(out.glob("*.png"))
     with Image.open(out / "animation.gif") as im:
         assert im.n_frames == 101                        # every sample of 5 s at 0.05 s (fewer than 180)
+
+
+def test_usage_errors_are_one_line_and_a_negative_x0_is_a_value(fmus, tmp_path):
+    for args, words in ((["--bogus"], "unrecognized arguments: --bogus"),
+                        (["--out", ""], "empty path"),
+                        (["--scenario", " "], "empty path"),
+                        (["--step"], "expected one argument")):
+        res = cli(*args)
+        lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+        assert res.returncode == 2 and len(lines) == 1 and words in lines[0], (args, res.stderr)
+        assert lines[0].startswith("iqv-cosim: error: ") and "--help" in lines[0]
+    res = cli("--x0", "")
+    assert "--x0 '': empty" in one_error_line(res)
+    out = tmp_path / "neg"
+    res = cli("--x0", "-0.5,0.7,-pi/4,0,0,0", "--t-final", "0.5", "--no-plots", "-q", "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    manifest = json.loads((out / "manifest.json").read_text())
+    plant = manifest["settings"]["parameters"]["plant"]
+    assert [plant["x0"], plant["y0"], plant["psi0"]] == pytest.approx([-0.5, 0.7, -np.pi / 4])
+
+
+def test_default_output_folders_of_one_second_do_not_collide(tmp_path, monkeypatch):
+    from orchestrator.cli import default_out
+
+    monkeypatch.chdir(tmp_path)
+    first = default_out("a-b-linear")
+    first.mkdir(parents=True)
+    second = default_out("a-b-linear")
+    assert second != first and second.name.startswith(first.name)     # the same second gets "-2"
+
+
+def test_solver_options_without_a_model_exchange_fmu_are_an_error(fmus, tmp_path):
+    res = cli("--solver", "rk4", "--out", str(tmp_path / "x"), "--no-plots", "--t-final", "1")
+    line = one_error_line(res)
+    assert "none of" in line and "Model Exchange" in line
+    assert not (tmp_path / "x" / "timeseries.csv").exists()

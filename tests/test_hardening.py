@@ -38,9 +38,9 @@ def test_a_signal_ends_the_run_cleanly_and_keeps_the_rows(fmus, tmp_path, sig, s
     proc = subprocess.Popen(_cli("--t-final", "4000", "--out", str(out), "--no-plots", "-q"), env=_env(tmp_path),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
     deadline = time.monotonic() + 60   # the four FMUs are unzipped into TMPDIR once the co-simulation holds them
-    while len(os.listdir(tmp_path / "tmp")) < 4 and time.monotonic() < deadline:
-        time.sleep(0.01)
-    time.sleep(0.5)  # into the stepping (the whole run would take several seconds)
+    while (len(os.listdir(tmp_path / "tmp")) < 4 or not (out / "INCOMPLETE").exists()) and time.monotonic() < deadline:
+        time.sleep(0.01)   # the FMUs are unpacked and the run folder is claimed (CI once signalled before the claim)
+    time.sleep(1.0)  # into the stepping (the whole run would take several seconds)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == status, err
