@@ -95,7 +95,8 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--t-final", type=float, dest="t_final",
                    help=f"final time [s] (default {FINAL_TIME['linear']:g} linear, {FINAL_TIME['complex']:g} complex)")
     g.add_argument("--step", type=float, dest="h", help="communication step h [s] [0.05]")
-    g.add_argument("--x0", help="initial state x,y,psi,u,v,r [m,m,rad,m/s,m/s,rad/s] [0.7,0.7,pi/4,0,0,0]")
+    g.add_argument("--x0", help="initial state x,y,psi,u,v,r [m,m,rad,m/s,m/s,rad/s] [0.7,0.7,psi0,0,0,0 with the "
+                   "controller's calibrated psi0; pi/4 for a third-party controller]")
     g.add_argument("--no-disturbance", action="store_true", help="switch the paper's disturbance off")
     g.add_argument("--model-error", type=float, dest="model_error",
                    help="controller's nominal inertia and drag = plant's x (1 + value) [0]")
@@ -160,7 +161,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
 def input_warnings(sc: Scenario) -> list[str]:
     """Values that are allowed but most likely a mistake (one line each)."""
     out = []
-    psi0 = sc.x0[2]
+    psi0 = sc.x0[2] if sc.x0 is not None else 0.0
     if abs(psi0) > 2 * math.pi:
         out.append(f"x0: |psi0| = {abs(psi0):g} rad is more than 2 pi; psi0 is in radians (pi/4 or 0.785 for "
                    f"45 deg; {psi0:g} deg would be {math.radians(psi0):.4g} rad)")

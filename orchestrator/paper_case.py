@@ -3,9 +3,10 @@
 A run is "the paper's case" only when nothing that shapes its indices differs from the case the
 paper reports (Herman 2025, Tables 2-4): our FMUs of that vehicle and law, the paper's gain
 preset, the disturbance on, no model error, the Gauss-Seidel ordering, the step h = 0.05 s, the
-paper's horizon (80 s linear, 120 s complex), the initial state of
-:data:`plant_fmu.initial_state.PAPER_INITIAL_STATE`, no ``--set`` overrides and no variable
-mapping.  Only then do the paper's numbers belong next to ours.
+paper's horizon (80 s linear, 120 s complex), the paper's start for the law
+(:func:`orchestrator.paper_start.paper_start`: (0.7, 0.7) at rest with the law's calibrated psi0, since
+the paper states no heading), no ``--set`` overrides and no variable mapping.  Only then do the paper's
+numbers belong next to ours.
 
 :func:`paper_scenario` is the one definition of that case; :func:`paper_differences` compares a
 run against it and says, in one short phrase each, what differs.
@@ -21,6 +22,7 @@ from typing import Any
 
 from .build import fmu_dir
 from .paper_data import paper_row
+from .paper_start import paper_start
 from .plan import ROLES, STATE0_NAMES
 from .scenario import Scenario
 
@@ -30,8 +32,13 @@ _X0_UNITS = ("m", "m", "rad", "m/s", "m/s", "rad/s")
 
 
 def paper_scenario(vehicle: str, law: str, trajectory: str) -> Scenario:
-    """The scenario of the paper's case (vehicle, law, trajectory): the one reference for comparisons."""
-    return Scenario(plant=f"{vehicle}.fmu", controller=f"{law}.fmu", trajectory=trajectory)
+    """The scenario of the paper's case (vehicle, law, trajectory): the one reference for comparisons.
+
+    Its ``x0`` is explicit: (0.7, 0.7, psi0, 0, 0, 0) with the calibrated psi0 of ``law``
+    (``orchestrator/data/paper_case.json``).
+    """
+    return Scenario(plant=f"{vehicle}.fmu", controller=f"{law}.fmu", trajectory=trajectory,
+                    x0=paper_start(law).x0)
 
 
 def _same_fmu(used: str | Path, ours: str) -> bool:
@@ -77,9 +84,11 @@ def paper_differences(sc: Scenario, info: Mapping[str, Any]) -> list[str]:
         out.append("disturbance off (paper: on)" if not sc.disturbance_on else "disturbance on (paper: off)")
     if sc.model_error != ref.model_error:
         out.append(f"model error {sc.model_error:+g} (paper: {ref.model_error:g})")
-    for i, (a, b) in enumerate(zip(sc.x0, ref.x0)):
+    used_x0 = info.get("x0") or (sc.x0 if sc.x0 is not None else paper_start(law).x0)  # as the plan resolved it
+    for i, (a, b) in enumerate(zip(used_x0, ref.x0)):
         if not math.isclose(a, b, rel_tol=X0_TOLERANCE, abs_tol=X0_TOLERANCE):
-            out.append(f"{STATE0_NAMES[i]} = {_fmt_x0(i, a)} (paper: {_fmt_x0(i, b)})")
+            note = ", calibrated: the paper states no heading" if STATE0_NAMES[i] == "psi0" else ""
+            out.append(f"{STATE0_NAMES[i]} = {_fmt_x0(i, a)} (paper: {_fmt_x0(i, b)}{note})")
     out.extend(f"--set {s}" for s in sc.sets)
     if sc.mapping:
         out.append(f"--map {sc.mapping}")
@@ -94,6 +103,6 @@ def scenario_of(info: Mapping[str, Any]) -> Scenario | None:
         return None
     known = {f.name for f in dataclasses.fields(Scenario)}
     data = {k: v for k, v in fields.items() if k in known}
-    if isinstance(data.get("x0"), list):
+    if isinstance(data.get("x0"), list):  # None: the paper's start (the plan's info has the x0 used)
         data["x0"] = tuple(data["x0"])
     return Scenario(**data)

@@ -12,6 +12,8 @@ description once, and computes every parameter value:
   terms; thrust limits unchanged), when the plant exposes our parameter names;
 * the gains are the paper's preset for the vehicle and the trajectory
   (``controller_fmu/data/gains.json``);
+* the plant's start x0..r0 is the scenario's ``x0`` or, when it gives none, the paper's start for the
+  controller's law with its calibrated psi0 (:mod:`orchestrator.paper_start`); the plan records which;
 * any variable can be overridden with ``set`` entries ``component.variable=value`` or
   ``variable=value`` (the component is then the single one that has it), last.
 
@@ -35,6 +37,7 @@ from .errors import FmuError, ScenarioError
 from .fmu import FmuDescription, describe_fmu
 from .mapping import Aliases, ComponentView, load_mapping, merge_aliases, parse_mapping
 from .master import CoSimulation
+from .paper_start import resolve_x0
 from .scenario import Scenario
 
 ROLES = ("controller", "plant", "reference", "disturbance")
@@ -57,11 +60,14 @@ class Plan:
     gain_preset: str
     nominal_model: str
     limits: tuple[float | None, float | None]    #: the plant's tau_u_max [N], tau_r_max [N m] as used
+    x0: tuple[float, ...] = ()                   #: the initial state the run uses (given or the paper's start)
+    x0_source: str = ""                          #: where x0 came from (orchestrator.paper_start)
 
     def info(self) -> dict[str, Any]:
         """What the plan derived, for the manifest (``derived``) and the summary."""
         return {"aliases": self.aliases, "vehicle": self.vehicle, "law": self.law,
                 "gain_preset": self.gain_preset, "nominal_model": self.nominal_model,
+                "x0": list(self.x0), "x0_source": self.x0_source,
                 "parameters": self.parameters, "paths": {k: str(v) for k, v in self.paths.items()},
                 "limits": {"tau_u_max": self.limits[0], "tau_r_max": self.limits[1]},
                 "builds": {k: {"version": d.md.version, "generation_tool": d.md.generationTool}
@@ -204,8 +210,11 @@ def plan_scenario(sc: Scenario, build_missing: bool = True) -> Plan:
     _check_roles(paths, views)
     plant, ctrl = views["plant"], views["controller"]
     params: dict[str, dict[str, float]] = {r: {} for r in ROLES}
+    start = resolve_x0(sc.x0, _identity_name(descriptions["controller"], "controller"))  # None: the paper's start
     if plant.has(STATE0_NAMES, "parameter"):
-        params["plant"].update(dict(zip(STATE0_NAMES, sc.x0)))
+        params["plant"].update(dict(zip(STATE0_NAMES, start.x0)))
+    else:
+        start = start._replace(x0=(), source="not applied: the plant has no parameters x0, y0, psi0, u0, v0, r0")
     user = parse_sets(sc.sets, views)
     if "trajectory" in user.get("reference", {}):
         raise ScenarioError("set the path with --trajectory (linear/complex), not reference.trajectory: the gain "
@@ -234,7 +243,7 @@ def plan_scenario(sc: Scenario, build_missing: bool = True) -> Plan:
     for comp, values in user.items():  # user overrides last
         params[comp].update(values)
     return Plan(sc, paths, descriptions, views, aliases, {k: v for k, v in params.items() if v}, vehicle, law,
-                preset, nominal_doc, _limits(plant, user_plant))
+                preset, nominal_doc, _limits(plant, user_plant), start.x0, start.source)
 
 
 def build_cosimulation(sc: Scenario, echo: Any = None, build_missing: bool = True) -> tuple[CoSimulation, dict]:

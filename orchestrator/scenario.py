@@ -13,7 +13,6 @@ from pathlib import Path
 from typing import Any
 
 from controller_fmu.reference import FINAL_TIME
-from plant_fmu.initial_state import PAPER_INITIAL_STATE
 
 from .errors import ScenarioError
 from .fmu_solvers import SolverOptions
@@ -30,7 +29,7 @@ class Scenario:
     trajectory: str = "linear"
     t_final: float | None = None           # default: 80 s linear, 120 s complex
     h: float = 0.05
-    x0: tuple[float, ...] = PAPER_INITIAL_STATE
+    x0: tuple[float, ...] | None = None    # default: the paper's start for this controller (paper_start.py)
     disturbance_on: bool = True
     model_error: float = 0.0
     ordering: str = "gauss-seidel"
@@ -85,7 +84,7 @@ class Scenario:
             raise ScenarioError(f"{where}: t_final must be > 0, not {self.t_final!r}")
         if not isinstance(self.disturbance_on, bool):
             raise ScenarioError(f"{where}: disturbance_on must be true or false, not {self.disturbance_on!r}")
-        if not (isinstance(self.x0, tuple) and len(self.x0) == 6 and
+        if self.x0 is not None and not (isinstance(self.x0, tuple) and len(self.x0) == 6 and
                 all(isinstance(v, num) and not isinstance(v, bool) and math.isfinite(v) for v in self.x0)):
             raise ScenarioError(f"{where}: x0 must be six finite numbers x, y, psi, u, v, r; got {self.x0!r}")
         for name in ("sets", "alias_lines"):

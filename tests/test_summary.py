@@ -21,6 +21,7 @@ from orchestrator.build import fmu_dir
 from orchestrator.heading import HeadingSeries, heading_figures, heading_series, path_tangent, wrap
 from orchestrator.paper_case import paper_differences, paper_scenario
 from orchestrator.paper_data import paper_row
+from orchestrator.paper_start import calibrated_psi0
 from orchestrator.scenario import Scenario
 from orchestrator.summary import (
     CHATTER_DEADBAND,
@@ -103,8 +104,12 @@ def _info(vehicle="cranger", law="bsiqv", trajectory="linear", **paths):
 
 
 def test_the_paper_scenario_is_the_default_scenario_for_the_default_case():
-    assert paper_scenario("cranger", "bsiqv", "linear") == Scenario()
+    # the default scenario gives no x0 (the paper's start of its law); the paper's case states it
+    ref = paper_scenario("cranger", "bsiqv", "linear")
+    assert dataclasses.replace(ref, x0=None) == Scenario()
+    assert ref.x0 == (0.7, 0.7, calibrated_psi0("bsiqv"), 0.0, 0.0, 0.0)
     assert paper_differences(Scenario(), _info()) == []
+    assert paper_differences(ref, _info()) == []
     sc = paper_scenario("ropos_c2", "gismc", "complex")
     assert paper_differences(sc, _info("ropos_c2", "gismc", "complex")) == []
 
@@ -115,7 +120,8 @@ def test_the_paper_scenario_is_the_default_scenario_for_the_default_case():
     (dict(t_final=20.0), "t_final 20 s (paper: 80 s)"),
     (dict(disturbance_on=False), "disturbance off"),
     (dict(model_error=0.2), "model error +0.2"),
-    (dict(x0=(0.7, 0.7, 0.0, 0.0, 0.0, 0.0)), "psi0 = 0 rad (0 deg) (paper: 0.785398 rad (45 deg))"),
+    (dict(x0=(0.7, 0.7, 0.0, 0.0, 0.0, 0.0)), f"psi0 = 0 rad (0 deg) (paper: {calibrated_psi0('bsiqv'):g} rad"),
+    (dict(x0=PAPER_INITIAL_STATE), "psi0 = 0.785398 rad (45 deg) (paper: "),
     (dict(sets=["controller.k=1.2"]), "--set controller.k=1.2"),
     (dict(mapping="m.txt"), "--map m.txt"),
 ])
@@ -125,8 +131,17 @@ def test_each_difference_from_the_paper_case_is_named(change, words):
 
 
 def test_a_value_typed_differently_is_still_the_paper_case():
-    assert paper_differences(Scenario(x0=(0.7, 0.7, math.atan2(1, 1), 0, 0, 0)), _info()) == []
-    assert PAPER_INITIAL_STATE[2] == pytest.approx(math.pi / 4)
+    psi0 = calibrated_psi0("gismc")
+    typed = (0.7, 0.7, float(f"{psi0:.17g}") * (1 + 1e-15), 0, 0, 0)
+    assert paper_differences(Scenario(controller="gismc.fmu", x0=typed), _info(law="gismc")) == []
+    assert PAPER_INITIAL_STATE[2] == pytest.approx(math.pi / 4)  # the plant FMU's own start, unchanged
+
+
+def test_the_x0_the_plan_used_decides_not_the_scenario_field():
+    # a run of the default scenario whose plan resolved another start (e.g. an older calibration) is not the case
+    info = {**_info(), "x0": [0.7, 0.7, 0.0, 0.0, 0.0, 0.0]}
+    diffs = paper_differences(Scenario(), info)
+    assert len(diffs) == 1 and diffs[0].startswith("psi0 = 0 rad") and "calibrated" in diffs[0], diffs
 
 
 def test_other_fmus_or_cases_hide_the_paper_column():
@@ -205,29 +220,35 @@ def _codes(metrics):
     return {w["code"] for w in metrics["warnings"]}
 
 
-def test_the_default_run_has_no_warning_and_shows_the_paper_column(fmus, tmp_path):
+def test_the_default_run_starts_at_the_calibrated_heading_and_shows_the_paper_column(fmus, tmp_path):
     stdout, m, col = _run(tmp_path)
-    assert m["warnings"] == []
+    manifest = json.loads((tmp_path / "run" / "manifest.json").read_text())
+    assert manifest["derived"]["x0_source"] == "calibrated psi0 of bsiqv"
+    assert col["plant.psi"][0] == calibrated_psi0("bsiqv") and col["plant.x"][0] == 0.7
     assert m["paper"]["is_paper_case"] and m["paper"]["differences"] == []
     assert stdout.splitlines()[1].split()[-3:] == ["ours", "paper", "ratio"]
     assert "paper: Table 2 of Herman 2025; this run is the paper's case unchanged" in stdout
-    assert "warning" not in stdout
-    # the figures behind the silence, measured again here
+    # from the calibrated start the law turns at full torque: the one warning is tau_r's saturation (9 s measured)
+    assert _codes(m) == {"saturation_tau_r"}
+    assert SATURATION_SHARE * 80 <= m["time_in_saturation_r"] < 1.5 * SATURATION_SHARE * 80
     for name, lim in (("tau_u", 120.0), ("tau_r", 32.0)):
         counts = _sign_changes_per_window(col["time"][:-1], col[f"controller.{name}"][:-1], lim)
         assert max(counts.values(), default=0) < CHATTER_RATE * CHATTER_WINDOW
-    assert m["time_in_saturation_u"] < SATURATION_SHARE * 80 and m["time_in_saturation_r"] < SATURATION_SHARE * 80
+    assert m["time_in_saturation_u"] < SATURATION_SHARE * 80
     assert m["final_position_error"] < m["settling_band"]
-    # the heading the issue reported: about 280 deg of swing, then stern first (about 171 deg off)
-    assert math.degrees(m["heading_swing"]) == pytest.approx(282, abs=5)
-    assert math.degrees(m["late_mean_abs_heading_offset"]) == pytest.approx(171, abs=3) and m["stern_first"]
+    # every index within a factor 1.5 of the paper's (measured worst 1.27, MIA_xe)
+    assert all(1 / 1.5 <= r <= 1.5 for r in m["paper"]["ratios"].values()), m["paper"]["ratios"]
+    # the heading: about 308 deg of swing, then stern first (about 172 deg off the path tangent)
+    assert math.degrees(m["heading_swing"]) == pytest.approx(308, abs=5)
+    assert math.degrees(m["late_mean_abs_heading_offset"]) == pytest.approx(172, abs=3) and m["stern_first"]
     psi_d = np.arctan2(col["reference.yd_dot"], col["reference.xd_dot"])
     off = np.abs(np.angle(np.exp(1j * (col["plant.psi"] - psi_d))))
     assert m["late_mean_abs_heading_offset"] == pytest.approx(off[col["time"] >= 60.0].mean(), rel=1e-9)
 
 
 def test_the_readme_example_chatters_in_tau_r_and_hides_the_paper_column(fmus, tmp_path):
-    stdout, m, col = _run(tmp_path, "--set", "controller.k=1.2", "--set", "plant.n_substeps=20", "--ordering", "jacobi")
+    stdout, m, col = _run(tmp_path, "--set", "controller.k=1.2", "--set", "plant.n_substeps=20", "--ordering", "jacobi",
+                          "--x0", "0.7,0.7,pi/4,0,0,0")
     assert {"chattering_tau_r", "saturation_tau_r"} <= _codes(m) and "chattering_tau_u" not in _codes(m)
     counts = _sign_changes_per_window(col["time"][:-1], col["controller.tau_r"][:-1], 32.0)
     hot = [k for k, n in counts.items() if n >= CHATTER_RATE * CHATTER_WINDOW]
@@ -236,8 +257,9 @@ def test_the_readme_example_chatters_in_tau_r_and_hides_the_paper_column(fmus, t
     w = next(w for w in m["warnings"] if w["code"] == "chattering_tau_r")
     assert f"for {m['chatter_time_tau_r']:.0f} s" in w["message"] and "+-32 N.m" in w["message"]
     assert not m["paper"]["is_paper_case"] and m["paper"]["values"] is None
-    assert m["paper"]["differences"] == ["ordering jacobi (paper: gauss-seidel)", "--set controller.k=1.2",
-                                         "--set plant.n_substeps=20"]
+    assert m["paper"]["differences"][0] == "ordering jacobi (paper: gauss-seidel)"
+    assert m["paper"]["differences"][1].startswith("psi0 = 0.785398 rad (45 deg) (paper: ")
+    assert m["paper"]["differences"][2:] == ["--set controller.k=1.2", "--set plant.n_substeps=20"]
     assert "paper" not in stdout.splitlines()[1] and "no paper column: ordering jacobi" in stdout
     assert f"warning: {w['message']}" in stdout.splitlines()
 
@@ -264,14 +286,14 @@ def test_weak_thrust_saturates_and_never_settles(fmus, tmp_path):
 
 
 def test_a_paper_case_far_from_the_paper_warns_with_the_ratio(fmus, tmp_path):
-    # C-Ranger, BS-IQV, complex path: the paper's case as printed winds up under torque saturation
-    stdout, m, _ = _run(tmp_path, "--trajectory", "complex")
-    assert m["paper"]["is_paper_case"] and m["paper"]["table"] == paper_row("cranger", "bsiqv", "complex")["table"]
+    # ROPOS Case 1, GISMC, complex path at its calibrated heading: MIAC tau_r 2.5 x the paper's (measured)
+    stdout, m, _ = _run(tmp_path, "--plant", "ropos_c1.fmu", "--controller", "gismc.fmu", "--trajectory", "complex")
+    assert m["paper"]["is_paper_case"] and m["paper"]["table"] == paper_row("ropos_c1", "gismc", "complex")["table"]
     ratios = m["paper"]["ratios"]
     flagged = {c.removeprefix("paper_ratio_") for c in _codes(m) if c.startswith("paper_ratio_")}
     expect = {k for k, r in ratios.items() if not 0.5 <= r <= 2.0 and not (
         k in summary.POSITION_INDICES and abs(m[k] - m["paper"]["values"][k]) <= RATIO_FLOOR_POSITION)}
-    assert flagged == expect and "MIA_ye" in flagged
+    assert flagged == expect and "MIAC_tau_r" in flagged
     assert stdout.splitlines()[1].split()[-3:] == ["ours", "paper", "ratio"]
 
 
@@ -279,5 +301,7 @@ def test_a_shorter_horizon_or_another_heading_hides_the_paper_column(fmus, tmp_p
     stdout, m, _ = _run(tmp_path, "--t-final", "20", "--x0", "0.7,0.7,0,0,0,0", "-q")
     assert not m["paper"]["is_paper_case"]
     assert m["paper"]["differences"] == ["t_final 20 s (paper: 80 s)",
-                                         "psi0 = 0 rad (0 deg) (paper: 0.785398 rad (45 deg))"]
+                                         f"psi0 = 0 rad (0 deg) (paper: {calibrated_psi0('bsiqv'):g} rad "
+                                         f"({math.degrees(calibrated_psi0('bsiqv')):g} deg), calibrated: the paper "
+                                         "states no heading)"]
     assert stdout == ""

@@ -7,7 +7,9 @@ here, on the client, with the plant FMU's start values read once per plant:
 * ``scale:plant.A,...`` -> ``plant.A = start(A) x value``;
 * ``nominal_model = keeps`` -> ``controller.A = start(A) (x (1 + model_error) for inertia and drag)`` for
   every plant parameter A that a factor changes (without it the plan copies the changed plant value);
-* ``error.A`` -> ``controller.A = plant's A x (1 + model_error) x (1 + value)`` (plant's A as the case sets it).
+* ``error.A`` -> ``controller.A = plant's A x (1 + model_error) x (1 + value)`` (plant's A as the case sets it);
+* a base without ``x0`` -> the paper's start of the case's controller (its calibrated psi0,
+  :mod:`orchestrator.paper_start`), written into the case as numbers.
 
 Values enter the ``--set`` strings as ``repr(float)``, which reads back to the same double.  Each case is
 keyed by a hash of its scenario, the engine and the build identities of its FMUs (:func:`case_key`).
@@ -54,8 +56,20 @@ class CampaignCase:
         return Scenario(**data)
 
 
+def explicit_x0(sc: Scenario) -> Any:
+    """The scenario's x0, or the paper's start of its controller's law when it gives none (an InitialState).
+
+    A case always carries its x0 as numbers, so that its key changes with the calibration of psi0.
+    """
+    from ..paper_start import controller_law, resolve_x0
+
+    return resolve_x0(sc.x0, None if sc.x0 is not None else controller_law(sc.controller))
+
+
 def scenario_dict(sc: Scenario) -> dict[str, Any]:
-    """The JSON-able fields of a scenario (x0 as a list)."""
+    """The JSON-able fields of a scenario (x0 as a list; the paper's start of its law if it gives none)."""
+    if sc.x0 is None:
+        sc = dataclasses.replace(sc, x0=explicit_x0(sc).x0)
     data = dataclasses.asdict(sc)
     data["x0"] = list(data["x0"])
     return data
@@ -93,7 +107,6 @@ def apply_factors(base: Scenario, factors: Sequence[Factor], values: Mapping[str
     by_name.update({m.name: m for f in factors for m in f.members})
     fields: dict[str, Any] = {}
     sets = list(base.sets)
-    x0 = list(base.x0)
     nominal_model = values.get("nominal_model", nominal_model)
     for name, value in values.items():
         f = by_name[name]
@@ -101,10 +114,12 @@ def apply_factors(base: Scenario, factors: Sequence[Factor], values: Mapping[str
             fields[name] = value
         elif f.kind == "scenario":
             fields[name] = float(value)
-        elif f.kind == "x0":
-            x0[STATE_COMPONENTS.index(f.targets[0])] = float(value)
-    fields["x0"] = tuple(x0)
     sc = dataclasses.replace(base, **fields)
+    x0 = list(explicit_x0(sc).x0)
+    for name, value in values.items():
+        if by_name[name].kind == "x0":
+            x0[STATE_COMPONENTS.index(by_name[name].targets[0])] = float(value)
+    sc = dataclasses.replace(sc, x0=tuple(x0))
     starts = plant_starts(sc.plant)
     changed: list[str] = []
     for name, value in values.items():

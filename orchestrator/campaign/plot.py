@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ..paper_start import calibrated_psi0
 from .store import read_manifest, read_table
 
 DEFAULT_METRICS = ("RMS_e", "MIAC_tau")
@@ -85,7 +86,10 @@ def _line(ax: Any, frame: Any, factor: str, metric: str, kinds: dict[str, str]) 
         if pm is not None:
             ax.axhline(pm, color=f"C{i}", ls="--", lw=0.8, label=None if labelled else "the paper's value (dashed)")
             labelled = True
-    mark = paper_setting(factor, kinds.get(factor))
+        cal = calibrated_psi0(ctrl) if factor == "x0.psi" else None
+        if cal is not None:  # the start the paper presets use for this law
+            ax.axvline(cal, color=f"C{i}", ls=":", lw=1.2, label=f"{ctrl}: calibrated ψ0 (the paper states none)")
+    mark = paper_setting(factor, kinds.get(factor)) if factor != "x0.psi" else None
     if mark is not None:
         ax.axvline(mark, color="k", ls=":", lw=1, label=_setting_label(factor))
     ax.set_xlabel(factor)
