@@ -1,9 +1,10 @@
 """The runs of the paper suite (``iqv-paper``): which cases, their names and their scenarios.
 
 3 controllers x {C-Ranger, ROPOS Case 1, ROPOS Case 2} x {linear 80 s, complex 120 s}, with the
-paper's gains, limits, disturbance and W = 0.2 (Herman 2025, §5-§7), plus the runs the report needs as
-evidence: the symmetric twins (for the centre-of-mass-shift robustness verdict), the whole set again at
-a 0.005 s communication step, anti-windup, the Δ/Π22 alternative and ψ0 = 0.
+paper's gains, limits, disturbance and W = 0.2 (Herman 2025, §5-§7), each controller started from its
+calibrated ψ0 (:mod:`orchestrator.paper_start`; a case gives no x0), plus the runs the report needs as
+evidence: the symmetric twins, the whole set again at a 0.005 s communication step, anti-windup, the
+Δ/Π22 alternative, and the main cases and twins from the former default ψ0 = π/4.
 
 A run's name is ``<tag>/<vehicle>-<controller>-<trajectory>`` (e.g. ``main/cranger-bsiqv-linear``); the
 report finds its runs by these names.
@@ -14,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 
 from controller_fmu.laws import law_names, law_title
+from plant_fmu.initial_state import PAPER_INITIAL_STATE
 
 from .scenario import Scenario
 
@@ -26,8 +28,8 @@ INDICES = ("MIA_xe", "MIA_ye", "RMS_e", "MIAC_tau_u", "MIAC_tau_r", "MIAC_tau")
 ENERGIES = ("mean_K", "mean_K1", "mean_K2", "mean_K3")
 #: the share of the horizon at its end over which "steady" quantities are averaged
 LATE = 0.25
-#: the initial state of the psi0 evidence runs (the paper's start, heading 0 instead of pi/4)
-PSI0_ZERO = (0.7, 0.7, 0.0, 0.0, 0.0, 0.0)
+#: the initial state of the "pi4" evidence runs: the former default for every controller (psi0 = pi/4)
+PSI0_PI_4 = tuple(PAPER_INITIAL_STATE)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,8 +75,7 @@ def evidence_cases() -> list[Case]:
         Case("ropos_c1", "bsiqv", "complex", sets=("controller.delta_sign=-1",), tag="deltasign"),
         Case("cranger", "bsiqv", "linear", sets=("controller.delta_sign=-1",), tag="deltasign"),
     ]
-    # the unstated initial heading: 0 instead of pi/4, for every main case (and the baselines' twins)
-    cases += [dataclasses.replace(c, x0=PSI0_ZERO, tag="psi0") for c in main_cases()]
-    cases += [dataclasses.replace(c, x0=PSI0_ZERO, tag="sym_psi0") for c in cases
-              if c.tag == "sym" and c.controller != "bsiqv"]
+    # the former default start psi0 = pi/4 for every controller (what the report compared before the calibration)
+    cases += [dataclasses.replace(c, x0=PSI0_PI_4, tag="pi4") for c in main_cases()]
+    cases += [dataclasses.replace(c, x0=PSI0_PI_4, tag="sym_pi4") for c in cases if c.tag == "sym"]
     return cases

@@ -40,8 +40,8 @@ def path_samples(run_dir: Path, h: float) -> dict[str, list[float]]:
     return {n: data[::k, i].tolist() for i, n in enumerate(cols)}
 
 
-def result_record(case: Case, row: dict[str, Any], out_root: Path) -> dict[str, Any]:
-    """The suite's record of one run (``results.json``: case, metrics, late-window evidence)."""
+def result_record(case: Case, row: dict[str, Any], out_root: Path, x0: Sequence[float] | None = None) -> dict[str, Any]:
+    """The suite's record of one run (``results.json``: case, metrics, late-window evidence, the x0 used)."""
     ok = row.get("status") == "ok"
     error = row.get("error") if isinstance(row.get("error"), str) else None
     metrics: dict[str, Any] = {"complete": ok, "error": error}
@@ -52,6 +52,8 @@ def result_record(case: Case, row: dict[str, Any], out_root: Path) -> dict[str, 
         elif k not in BOOKKEEPING and isinstance(v, (int, float)) and not isinstance(v, bool):
             metrics[k] = _clean(v)
     extra["wall_s"] = row.get("wall_s")
+    if x0 is not None:
+        extra["x0"] = [float(v) for v in x0]
     if case.tag == "main" and ok:
         extra["path"] = path_samples(out_root / "cases" / case.name, case.h)
     return {"case": dataclasses.asdict(case), "name": case.name, "complete": ok, "error": error,
@@ -87,4 +89,5 @@ def run_suite(cases: Sequence[Case], out_root: Path, jobs: int = 2, plots_for: C
     settings = EngineSettings(engine="fmu", workers=jobs, scheduler=scheduler, progress=progress, log_every=10)
     frame = run_cases_to_table(camp_cases, out_root, settings, client=client)
     rows = {r["label"]: r for r in frame.to_dict("records")}
-    return {c.name: result_record(c, rows[c.name], out_root) for c in cases}
+    x0 = {c.label: c.scenario["x0"] for c in camp_cases}  # as the case ran (the paper's start when not given)
+    return {c.name: result_record(c, rows[c.name], out_root, x0[c.name]) for c in cases}
