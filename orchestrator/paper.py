@@ -11,12 +11,16 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+import math
 import shutil
 import sys
 import time
 from pathlib import Path
 
 from .errors import IqvError
+
+#: where the committed studies live (the report reads them when --studies is not given)
+DEFAULT_STUDIES = Path("docs/robustness")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -33,12 +37,22 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-plots", action="store_true", help="skip the per-run figure panels")
     ap.add_argument("--keep-all", action="store_true", help="keep every run's folder (time series), not only "
                     "the main and twin runs'")
-    ap.add_argument("--report-only", action="store_true", help="rebuild report.md from results.json")
+    ap.add_argument("--report-only", action="store_true", help="rebuild report.md from results.json (and the studies)")
+    ap.add_argument("--studies", type=Path, default=None, metavar="DIR",
+                    help="read the studies the report uses (heading, windup_heading, com_shift, model_error) from DIR "
+                    f"[{DEFAULT_STUDIES}]")
+    ap.add_argument("--run-studies", type=Path, default=None, metavar="DIR",
+                    help="first run the studies into DIR (campaigns/*.toml; finished cases are skipped), calibrate "
+                    "psi0 from DIR/heading (rewrites orchestrator/data/paper_case.json) and write DIR/report.md")
+    ap.add_argument("--calibrate", type=Path, default=None, metavar="DIR",
+                    help="only calibrate psi0 from the heading study in DIR/heading, rewrite "
+                    "orchestrator/data/paper_case.json and print the result")
     return ap
 
 
 def _run(args: argparse.Namespace, argv: list[str] | None) -> dict:
     from .build import build_fmus
+    from .campaign.engine import EngineSettings, open_client
     from .outputs import jsonable, versions
     from .paper_cases import evidence_cases, main_cases
     from .paper_suite import run_suite
@@ -46,17 +60,31 @@ def _run(args: argparse.Namespace, argv: list[str] | None) -> dict:
     started = datetime.datetime.now(datetime.timezone.utc)
     t0 = time.perf_counter()
     build_fmus()  # once, before the workers start
-    cases = main_cases() + ([] if args.main_only else evidence_cases())
-    # the report links the main runs' panels; drawing them costs several times a run's stepping
-    results = run_suite(cases, args.out, args.workers, lambda c: not args.no_plots and c.tag == "main",
-                        scheduler=args.scheduler, keep_all=args.keep_all)
+    client, cluster = open_client(EngineSettings(workers=args.workers, scheduler=args.scheduler))
+    try:
+        studies_s = None
+        if args.run_studies:
+            from .campaign.studies import write as write_studies_report
+            from .paper_studies import run_studies
+
+            studies_s = sum(run_studies(args.run_studies, client=client).values())
+            print(f"studies report: {write_studies_report(args.run_studies)}")
+        cases = main_cases() + ([] if args.main_only else evidence_cases())
+        # the report links the main runs' panels; drawing them costs several times a run's stepping
+        results = run_suite(cases, args.out, args.workers, lambda c: not args.no_plots and c.tag == "main",
+                            client=client, keep_all=args.keep_all)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
     import matplotlib  # noqa: F401  (used by the workers and the report: listed in the versions)
     import scipy  # noqa: F401
     payload = {"results": results, "manifest": {
         "command": ["iqv-paper", *(argv if argv is not None else sys.argv[1:])],
         "started": started.isoformat(timespec="seconds"),
         "finished": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "wall_time_s": time.perf_counter() - t0, "jobs": args.workers, "versions": versions(),
+        "wall_time_s": time.perf_counter() - t0, "studies_wall_time_s": studies_s, "jobs": args.workers,
+        "versions": versions(),
         "step_size_s": 0.05, "ordering": "gauss-seidel", "n_runs": len(cases),
         "engine": "campaign (warm Dask workers)" + (f" on {args.scheduler}" if args.scheduler else "")}}
     (args.out / "results.json").write_text(json.dumps(jsonable(payload), indent=1, allow_nan=False) + "\n")
@@ -69,6 +97,8 @@ def main(argv: list[str] | None = None) -> int:
     from .interrupt import describe, exit_status
     from .report import write_report
 
+    if args.calibrate:
+        return calibrate_command(args.calibrate)
     args.out.mkdir(parents=True, exist_ok=True)
     store = args.out / "results.json"
     try:
@@ -86,7 +116,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"iqv-paper: stopped by {describe(exc.signum)}; no report written (finished runs are in "
               f"{args.out / 'cases.jsonl'})", file=sys.stderr)
         return exit_status(exc.signum)
-    report = write_report(payload, args.out)
+    from .paper_studies import load_studies
+
+    folder = args.studies or args.run_studies or DEFAULT_STUDIES
+    studies = load_studies(folder) if folder.is_dir() else None
+    report = write_report(payload, args.out, studies)
     print(f"report: {report}")
     if args.docs:
         copy_report(args.out, args.docs)
@@ -95,6 +129,28 @@ def main(argv: list[str] | None = None) -> int:
     if failed:
         print(f"iqv-paper: error: {len(failed)} run(s) incomplete: {', '.join(failed)}", file=sys.stderr)
         return 1
+    return 0
+
+
+def calibrate_command(folder: Path) -> int:
+    """``iqv-paper --calibrate DIR``: psi0 per law from DIR/heading, written to the data file; 0 or 1."""
+    from .campaign import read_table
+    from .paper_calibration import calibrate, write_calibration
+
+    if not (folder / "heading" / "results.parquet").is_file():
+        print(f"iqv-paper: error: {folder / 'heading' / 'results.parquet'} does not exist; run "
+              f"iqv-sweep campaigns/heading.toml --out {folder / 'heading'} first", file=sys.stderr)
+        return 1
+    try:
+        cals = calibrate(read_table(folder / "heading").to_dict("records"))
+    except ValueError as exc:
+        print(f"iqv-paper: error: {exc}", file=sys.stderr)
+        return 1
+    path = write_calibration(cals, "campaigns/heading.toml", f"{folder}/heading/results.parquet")
+    for law, c in cals.items():
+        print(f"{law}: psi0 = {c.psi0:.6g} rad ({math.degrees(c.psi0):.2f} deg), D = {c.distance:.4f} "
+              f"(neighbours {c.neighbours[0]:.4f}, {c.neighbours[1]:.4f}; at pi/4 {c.at(math.pi / 4):.4f})")
+    print(f"written: {path}")
     return 0
 
 

@@ -74,7 +74,8 @@ def section_calibration(w: Writer, heading: Any, fig_dir: Path, source: str) -> 
         w(f"The heading study is missing ({source}); the calibration cannot be shown.")
         w("")
         return {}
-    cals = calibrate(heading.to_dict("records"))
+    found = calibrate(heading.to_dict("records"))
+    cals = {c: found[c] for c in CONTROLLERS if c in found}
     data = paper_case_data()
     n_h = len(next(iter(cals.values())).headings)
     w("The paper gives the start only as \"p_d0 = [0.7, 0.7]\" (read as the vehicle's position, at rest; "

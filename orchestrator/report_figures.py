@@ -61,8 +61,9 @@ def section_figures(w: Callable[[str], None], results: Mapping[str, Any], out: P
         for v in VEHICLES:
             for c in CONTROLLERS:
                 src = out / "cases" / "main" / f"{v}-{c}-{traj}" / "overview.png"
+                name = f"{v}-{c}-{traj}.png"
                 if src.is_file():
-                    name = f"{v}-{c}-{traj}.png"
                     shutil.copy2(src, fig_dir / name)
+                if (fig_dir / name).is_file():  # copied now, or kept from the run (--report-only)
                     w(f"* [{VEHICLE_TITLES[v]}, {traj}, {TITLES[c]}](figures/{name})")
     w("")

@@ -96,8 +96,8 @@ def _obs_of_run(r: Mapping[str, Any] | None) -> Obs | None:
     if r is None:
         return None
     e = r.get("extra", {})
-    return Obs(bool(r.get("complete")), e.get("late_mean_position_error", math.inf), e.get("late_mean_abs_ye", math.inf),
-               r.get("metrics", {}).get("MIAC_tau", math.nan))
+    return Obs(bool(r.get("complete")), e.get("late_mean_position_error", math.inf),
+               e.get("late_mean_abs_ye", math.inf), r.get("metrics", {}).get("MIAC_tau", math.nan))
 
 
 def _obs_of_row(r: Mapping[str, Any]) -> Obs:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -15,17 +16,33 @@ from .report_common import fmt, ratio_of, run_of
 EXPLAIN_ABOVE = 0.25
 
 
-def section_manifest(w: Callable[[str], None], man: Mapping[str, Any], results: Mapping[str, Any]) -> None:
-    """## Run manifest."""
+def section_manifest(w: Callable[[str], None], man: Mapping[str, Any], results: Mapping[str, Any],
+                     studies: Any = None) -> None:
+    """## Run manifest: the command, the studies read, the start of each controller, the versions."""
     w("## Run manifest")
     w("")
     vers = man.get("versions", {})
     w(f"* command: `{' '.join(man.get('command', []))}`; {man.get('n_runs', len(results))} runs in "
-      f"{man.get('jobs', '?')} processes, wall time {fmt(man.get('wall_time_s'), 3)} s; "
-      f"started {man.get('started', '?')}, finished {man.get('finished', '?')}")
+      f"{man.get('jobs', '?')} processes, wall time {fmt(man.get('wall_time_s'), 3)} s (studies included: "
+      f"{fmt(man.get('studies_wall_time_s'), 3)} s); started {man.get('started', '?')}, finished "
+      f"{man.get('finished', '?')}")
+    w("* regenerate all of it (the studies, the calibration, the suite, this report and docs/robustness/report.md): "
+      "`iqv-paper --docs docs/paper --run-studies docs/robustness`; from the committed results only, without "
+      "running anything: `iqv-paper --report-only --out docs/paper --studies docs/robustness`")
+    if studies is not None:
+        from .paper_studies import STUDIES
+
+        w("* campaign files and results read: " + "; ".join(
+            f"`campaigns/{n}.toml` → `{studies.folder}/{n}/results.parquet` "
+            f"({len(getattr(studies, n)) if getattr(studies, n) is not None else 'missing'} runs)" for n in STUDIES))
+    starts = {c: r["extra"].get("x0") for c in CONTROLLERS
+              if (r := run_of(results, "main", "cranger", c, "linear")) is not None}
+    start_text = ", ".join(f"{TITLES[c]} ψ0 = {x0[2]:.4f} rad ({math.degrees(x0[2]):.1f}°)"
+                           for c, x0 in starts.items() if x0)
     w("* master: Gauss–Seidel (controller, plant, sources), communication step 0.05 s, plant RK4 with 10 "
-      "substeps; initial state (0.7, 0.7, π/4) at rest; disturbance of §5.4 on; nominal model = plant "
-      "parameters, W = 0.2; gains and limits of §6–§7")
+      "substeps; initial state (0.7, 0.7, ψ0) at rest with ψ0 calibrated per controller "
+      f"({start_text or 'not recorded'}); disturbance of §5.4 on; nominal model = plant parameters, W = 0.2; "
+      "gains and limits of §6–§7")
     w("* versions: " + ", ".join(f"{k} {v}" for k, v in vers.items()))
     w("")
 

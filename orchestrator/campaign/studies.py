@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from ..paper_cases import INDICES, VEHICLE_TITLES
+from ..paper_cases import VEHICLE_TITLES
 from ..paper_data import paper_row
 from ..report_table5 import SETTLED_POSITION_ERROR
 from .store import read_manifest, read_table
@@ -31,11 +31,9 @@ VEHICLES = {**VEHICLE_TITLES, "cranger_sym": "C-Ranger twin (m13 = m23 = 0)", "r
 
 def paper_distance(row: Any) -> float:
     """Mean |log(ours / paper)| over the six indices of Tables 2-4 (NaN when the case is not the paper's)."""
-    pr = paper_row(row["plant"], row["controller"], row["trajectory"])
-    if pr is None or row["status"] != "ok":
-        return math.nan
-    vals = [abs(math.log(row[k] / pr[k])) for k in INDICES if pr.get(k) and row.get(k) and row[k] > 0]
-    return float(np.mean(vals)) if vals else math.nan
+    from ..paper_calibration import case_distance
+
+    return case_distance(row)
 
 
 def acceptable(frame: Any) -> Any:
@@ -64,43 +62,65 @@ def _angle(v: float) -> str:
 
 
 def heading_section(w: Writer, out: Path) -> None:
-    """Study 1: distance to the paper and tracking quality against the initial heading."""
+    """Study 1: distance to the paper and tracking quality against the initial heading; the calibration."""
+    from ..paper_calibration import calibrate
+    from ..paper_start import calibrated_psi0
+
     t = read_table(out / "heading")
     t["distance"] = [paper_distance(r) for r in t.to_dict("records")]
     t["acceptable"] = acceptable(t)
+    n_h = t["x0.psi"].nunique()
     w("## 1. Initial heading ψ0 (`campaigns/heading.toml`)")
     w("")
-    w(f"{len(t)} runs ({int((t['status'] == 'ok').sum())} completed): 16 headings ψ0 ∈ [−π, π) in steps of π/8, "
-      "x0 = (0.7, 0.7, ψ0) at rest, for the 18 paper cases and BS-IQV on the symmetric twins. Distance = mean "
-      "|log(ours/paper)| over the six indices of Tables 2–4 (0 = identical). Our default ψ0 = π/4.")
+    w(f"{len(t)} runs ({int((t['status'] == 'ok').sum())} completed): {n_h} headings ψ0 ∈ [−π, π) in steps of "
+      f"{360 / n_h:.4g}°, x0 = (0.7, 0.7, ψ0) at rest, for the 18 paper cases and BS-IQV on the symmetric twins. "
+      "Distance = mean |log(ours/paper)| over the six indices of Tables 2–4 (0 = identical). ψ0_c = the calibrated "
+      "heading of the controller (orchestrator/data/paper_case.json, computed from this study; the criterion is in "
+      "orchestrator/paper_calibration.py and docs/paper/report.md).")
     w("")
-    w("| vehicle | path | controller | distance at π/4 | best ψ0 | distance there | RMS_e at π/4 | RMS_e min … max "
-      "over ψ0 | acceptable headings |")
-    w("|---|---|---|---|---|---|---|---|---|")
-    default = math.pi / 4
+    w("| vehicle | path | controller | distance at ψ0_c | distance at π/4 | best ψ0 of this case | distance there | "
+      "RMS_e at ψ0_c | RMS_e min … max over ψ0 | acceptable headings |")
+    w("|---|---|---|---|---|---|---|---|---|---|")
     for (plant, traj, ctrl), g in t.groupby(["plant", "trajectory", "controller"], sort=False):
         g = g.sort_values("x0.psi")
-        at = g.iloc[int(np.argmin(np.abs(g["x0.psi"].to_numpy() - default)))]  # the row at pi/4
+        psi_c = calibrated_psi0(ctrl)
+        at = g.iloc[int(np.argmin(np.abs(np.angle(np.exp(1j * (g["x0.psi"].to_numpy() - (psi_c or 0.0)))))))]
         best = g.loc[g["distance"].idxmin()] if g["distance"].notna().any() else None
         w(f"| {VEHICLES.get(plant, plant)} | {traj} | {TITLES.get(ctrl, ctrl)} | {_f(at['distance'])} | "
+          f"{_f(_nearest(g, 'x0.psi', math.pi / 4, 'distance'))} | "
           f"{_angle(best['x0.psi']) if best is not None else '–'} | "
           f"{_f(best['distance']) if best is not None else '–'} | {_f(at['RMS_e'])} | "
           f"{_f(g['RMS_e'].min())} … {_f(g['RMS_e'].max())} | {int(g['acceptable'].sum())} of {len(g)} |")
     w("")
-    paper_cases = t[t["distance"].notna()]
-    per = paper_cases.groupby(["controller", "x0.psi"])["distance"].mean().reset_index()
-    w("Per controller, the mean distance over its six paper cases for each heading; the best heading per "
-      "controller is what a calibration of the unstated ψ0 would pick:")
+    cals = calibrate(t.to_dict("records"))
+    w("Per controller, the mean distance D over its six paper cases (the calibration criterion; one ψ0 for all six):")
     w("")
-    w("| controller | best ψ0 | mean distance there | mean distance at π/4 | mean distance at 0 |")
-    w("|---|---|---|---|---|")
-    for ctrl, g in per.groupby("controller"):
-        best = g.loc[g["distance"].idxmin()]
-        w(f"| {TITLES.get(ctrl, ctrl)} | {_angle(best['x0.psi'])} | {_f(best['distance'])} | "
-          f"{_f(_nearest(g, 'x0.psi', default, 'distance'))} | {_f(_nearest(g, 'x0.psi', 0.0, 'distance'))} |")
+    w("| controller | calibrated ψ0 | D there | D one step either side | D at π/4 | D at 0 |")
+    w("|---|---|---|---|---|---|")
+    for ctrl, c in cals.items():
+        w(f"| {TITLES.get(ctrl, ctrl)} | {_angle(c.psi0)} ({math.degrees(c.psi0):.1f}°) | {_f(c.distance)} | "
+          f"{_f(c.neighbours[0])}, {_f(c.neighbours[1])} | {_f(c.at(math.pi / 4))} | {_f(c.at(0.0))} |")
     w("")
     w("Maps: `heading/plots/RMS_e-<vehicle>-<path>.png` (RMS error against ψ0 per controller, the paper's "
-      "value dashed, our default ψ0 dotted) and `MIAC_tau-…`.")
+      "value dashed, each controller's calibrated ψ0 dotted) and `MIAC_tau-…`.")
+    w("")
+
+
+def windup_section(w: Writer, out: Path) -> None:
+    """Study 4: BS-IQV with anti_windup off/on on every heading: how many starts fail (late ‖e‖ >= 0.1 m)."""
+    t = read_table(out / "windup_heading")
+    t["acceptable"] = acceptable(t)
+    w("## 4. Windup or start: BS-IQV with anti_windup off / on × ψ0 (`campaigns/windup_heading.toml`)")
+    w("")
+    w(f"{len(t)} runs: the six paper cases of BS-IQV from {t['x0.psi'].nunique()} headings, the law as printed "
+      "(`controller.anti_windup=0`, the default) and with the integrals and adaptive estimates frozen while an input "
+      "is saturated (`=1`, ours).")
+    w("")
+    w("| vehicle | path | anti_windup | acceptable headings | median time τ_r at its limit [s] | median ŵ2c(T) |")
+    w("|---|---|---|---|---|---|")
+    for (plant, traj, aw), g in t.groupby(["plant", "trajectory", "controller.anti_windup"], sort=False):
+        w(f"| {VEHICLES.get(plant, plant)} | {traj} | {aw:g} | {int(g['acceptable'].sum())} of {len(g)} | "
+          f"{_f(g['time_in_saturation_r'].median())} | {_f(g['final_w2_hat'].median())} |")
     w("")
 
 
@@ -111,7 +131,8 @@ def com_section(w: Writer, out: Path) -> None:
     w("## 2. Centre-of-mass shift (`campaigns/com_shift.toml`)")
     w("")
     w(f"{len(t)} runs: the plant's m13 and m23 each scaled by 0, 0.5, …, 3 × nominal (7 × 7), the three "
-      "controllers, both paths; *follows*: the controller's nominal m13, m23 follow the plant (it knows M); "
+      "vehicles and controllers (each from its calibrated ψ0), both paths; *follows*: the controller's nominal "
+      "m13, m23 follow the plant (it knows M); "
       "*keeps*: the controller keeps the nominal values (it believes the nominal asymmetry).")
     w("")
     w("| vehicle | path | controller | nominal model | RMS_e at 1×1 | RMS_e at 0×0 | worst RMS_e (at m13×, m23×) | "
@@ -139,7 +160,8 @@ def model_error_section(w: Writer, out: Path) -> None:
     w("")
     w(f"{len(t)} runs: {man.get('samples')} draws (seed {man.get('seed')}) of independent relative errors, "
       "uniform within ±0.2 (the paper's W), on every inertia and drag parameter of the controller's nominal "
-      f"model; the same draws for the 18 paper cases; engine: {read_manifest(out / 'model_error').get('engine')} "
+      "model; the same draws for the 18 paper cases, each controller from its calibrated ψ0; engine: "
+      f"{read_manifest(out / 'model_error').get('engine')} "
       "(`--engine inprocess`, held to the FMU engine within 1e-9 by the tests).")
     w("")
     w("| vehicle | path | controller | RMS_e paper | RMS_e median | 5 % … 95 % | MIAC τ median | failed | "
@@ -166,7 +188,9 @@ def write(out: Path) -> Path:
     w("")
     w("Generated by `python -m orchestrator.campaign.studies docs/robustness` from the campaign tables in this "
       "folder (`<study>/results.parquet`, one row per run; `<study>/campaign.json` holds versions, FMU builds "
-      "and the campaign file). Re-run a study with `iqv-sweep campaigns/<study>.toml --out docs/robustness/<study>`"
+      "and the campaign file). Re-run every study, the calibration and both reports with `iqv-paper --docs docs/paper "
+      "--run-studies docs/robustness`, or one study with `iqv-sweep campaigns/<study>.toml --out "
+      "docs/robustness/<study>`"
       " (finished cases are skipped). \"Acceptable\" = late mean position error below "
       f"{SETTLED_POSITION_ERROR} m (the paper report's P.Error criterion).")
     w("")
@@ -187,7 +211,7 @@ def write(out: Path) -> Path:
       "case's scenario, engine and FMU builds).")
     w("")
     for name, section in (("heading", heading_section), ("com_shift", com_section),
-                          ("model_error", model_error_section)):
+                          ("model_error", model_error_section), ("windup_heading", windup_section)):
         if (out / name / "results.parquet").is_file():
             section(w, out)
     path = out / "report.md"
