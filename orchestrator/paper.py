@@ -146,7 +146,9 @@ def calibrate_command(folder: Path) -> int:
     except ValueError as exc:
         print(f"iqv-paper: error: {exc}", file=sys.stderr)
         return 1
-    path = write_calibration(cals, "campaigns/heading.toml", f"{folder}/heading/results.parquet")
+    from .paper_studies import display
+
+    path = write_calibration(cals, "campaigns/heading.toml", f"{display(folder)}/heading/results.parquet")
     for law, c in cals.items():
         print(f"{law}: psi0 = {c.psi0:.6g} rad ({math.degrees(c.psi0):.2f} deg), D = {c.distance:.4f} "
               f"(neighbours {c.neighbours[0]:.4f}, {c.neighbours[1]:.4f}; at pi/4 {c.at(math.pi / 4):.4f})")

@@ -81,7 +81,7 @@ def run_studies(folder: Path, client: Any = None, workers: int = 2, progress: bo
         plot_campaign(out)
         if name == "heading":
             cals = calibrate(table.to_dict("records"))
-            path = write_calibration(cals, f"campaigns/{name}.toml", f"{_display(folder)}/{name}/results.parquet")
+            path = write_calibration(cals, f"campaigns/{name}.toml", f"{display(folder)}/{name}/results.parquet")
             paper_case_data.cache_clear()
             log("calibrated psi0: " + ", ".join(f"{law} {c.psi0:.6g} rad (D = {c.distance:.3f})"
                                                 for law, c in cals.items()) + f" -> {path}")
@@ -90,9 +90,9 @@ def run_studies(folder: Path, client: Any = None, workers: int = 2, progress: bo
     return times
 
 
-def _display(folder: Path) -> str:
-    """``folder`` relative to the working directory when it is below it (for the data file)."""
+def display(folder: Path) -> str:
+    """``folder`` relative to the repository when it is inside it (for the data file and the report)."""
     try:
-        return str(Path(folder).resolve().relative_to(Path.cwd().resolve()))
+        return str(Path(folder).resolve().relative_to(CAMPAIGN_DIR.parent.resolve()))
     except ValueError:
         return str(folder)

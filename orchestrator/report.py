@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from .paper_data import paper_results
-from .paper_studies import Studies
+from .paper_studies import Studies, display
 from .report_calibration import section_calibration, section_travel
 from .report_common import paper_rows
 from .report_explain import (
@@ -52,7 +52,7 @@ def write_report(payload: Mapping[str, Any], out: Path, studies: Studies | None 
     section_manifest(w, payload.get("manifest", {}), results, studies)
     section_constants(w, pdata)
     heading = studies.heading if studies is not None else None
-    source = f"{studies.folder}/heading/results.parquet" if studies is not None else "no studies folder given"
+    source = f"{display(studies.folder)}/heading/results.parquet" if studies is not None else "no studies folder given"
     section_calibration(w, heading, fig_dir, source)
     big = section_tables_2_4(w, results, paper)
     section_energies(w, results, paper)

@@ -30,10 +30,10 @@ def section_manifest(w: Callable[[str], None], man: Mapping[str, Any], results: 
       "`iqv-paper --docs docs/paper --run-studies docs/robustness`; from the committed results only, without "
       "running anything: `iqv-paper --report-only --out docs/paper --studies docs/robustness`")
     if studies is not None:
-        from .paper_studies import STUDIES
+        from .paper_studies import STUDIES, display
 
         w("* campaign files and results read: " + "; ".join(
-            f"`campaigns/{n}.toml` → `{studies.folder}/{n}/results.parquet` "
+            f"`campaigns/{n}.toml` → `{display(studies.folder)}/{n}/results.parquet` "
             f"({len(getattr(studies, n)) if getattr(studies, n) is not None else 'missing'} runs)" for n in STUDIES))
     starts = {c: r["extra"].get("x0") for c in CONTROLLERS
               if (r := run_of(results, "main", "cranger", c, "linear")) is not None}

@@ -41,7 +41,9 @@ def test_a_reduced_live_run_reproduces_the_committed_numbers(suite):
             ours, theirs = payload["results"][name], committed[name]
             assert ours["extra"]["x0"] == theirs["extra"]["x0"] == [0.7, 0.7, calibrated_psi0(c), 0.0, 0.0, 0.0]
             for k in (*INDICES, "settling_time", "final_position_error"):
-                assert ours["metrics"][k] == pytest.approx(theirs["metrics"][k], rel=1e-9, abs=1e-12), (name, k)
+                want = theirs["metrics"][k]
+                assert ours["metrics"][k] == (want if want is None else pytest.approx(want, rel=1e-9, abs=1e-12)), \
+                    (name, k)
 
 
 def paper_row(vehicle, ctrl, traj):
