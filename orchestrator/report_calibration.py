@@ -53,7 +53,7 @@ def calibration_figure(heading: Any, cals: dict[str, HeadingCalibration], fig_di
         ax.plot(np.degrees(c.headings), c.distances, "k-", lw=2.2, label="D (mean of the six)")
         ax.axvline(math.degrees(c.psi0), color="k", ls=":", lw=1.2, label=f"calibrated ψ0 = {deg(c.psi0)}")
         ax.axvline(45.0, color="grey", ls="--", lw=0.8, label="former default π/4")
-        ax.set_title(f"{TITLES[law]}: min D = {c.distance:.3f}")
+        ax.set_title(f"{TITLES[law]}: ψ0_c = {deg(c.psi0)}, D = {c.distance:.3f}")
         ax.set_xlabel("ψ0 [deg]")
         ax.set_xlim(-180, 180)
         ax.grid(alpha=0.3)
