@@ -9,9 +9,13 @@ import pytest
 from helpers import probe, run_cli
 
 from orchestrator.metrics import body_frame_errors, tracking_metrics
+from plant_fmu.initial_state import PAPER_INITIAL_STATE
 
 
 def run(**scenario):
+    # the figures of these tests were measured from the former default start psi0 = pi/4 (the in-process
+    # comparison's default start too); the paper presets now start each law at its calibrated psi0
+    scenario.setdefault("x0", list(PAPER_INITIAL_STATE))
     res = probe("loop_probe", "scenario_run", {"scenario": scenario})
     assert res["complete"], res["error"]
     return res, {k: np.asarray(v) for k, v in res["data"].items()}

@@ -12,6 +12,7 @@ from controller_fmu.laws import gain_preset
 from orchestrator.inprocess import simulate_inprocess
 from orchestrator.metrics import tracking_metrics
 from plant_fmu.disturbance import paper_disturbance
+from plant_fmu.initial_state import PAPER_INITIAL_STATE
 from plant_fmu.vehicles import load_vehicle
 
 COMPARED = ["x", "y", "psi", "u", "v", "r", "tau_u_applied", "tau_r_applied", "K", "K1", "delta_zeta1",
@@ -27,7 +28,9 @@ def paper_row(vehicle, law, trajectory):
 
 @pytest.mark.parametrize("ordering", ["gauss-seidel", "jacobi"])
 def test_fmu_run_equals_the_in_process_run_of_the_same_functions(fmus, ordering):
-    fmu = probe("loop_probe", "scenario_run", {"scenario": {"ordering": ordering}, "columns": COMPARED})
+    # simulate_inprocess starts at PAPER_INITIAL_STATE unless told otherwise: the FMU run starts there too
+    fmu = probe("loop_probe", "scenario_run", {"scenario": {"ordering": ordering, "x0": list(PAPER_INITIAL_STATE)},
+                                               "columns": COMPARED})
     assert fmu["complete"], fmu["error"]
     p = load_vehicle("cranger")
     law = BsIqv(p, gain_preset("bsiqv", "cranger", "linear"))

@@ -11,20 +11,21 @@ from orchestrator.libcosim_run import run_libcosim
 from orchestrator.plan import build_cosimulation
 from orchestrator.scenario import Scenario
 from orchestrator.systemstructure import spec_from_scenario, write_osp, write_ssd
+from plant_fmu.initial_state import PAPER_INITIAL_STATE
 
 COLS = {"plant": ["x", "y", "psi", "u", "r", "tau_u_applied", "tau_r_applied"],
         "controller": ["tau_u", "tau_r", "S1", "S2"]}
 
 
 def libcosim_vs_master(folder: str, t_final: float = 80.0) -> dict:
-    sc = Scenario()
+    sc = Scenario(x0=PAPER_INITIAL_STATE)  # the stated tolerances were measured from psi0 = pi/4
     spec = spec_from_scenario(sc)
     n = int(round(t_final / sc.h))
     lc = run_libcosim(write_osp(spec, folder + "/osp"), n, COLS)
     lc_ssd = run_libcosim(write_ssd(spec, folder + "/ssd"), n, COLS)
     out = {"ssd_vs_osp": max(float(np.abs(lc[c] - lc_ssd[c]).max()) for c in lc if c != "time")}
     for ordering in ("jacobi", "gauss-seidel"):
-        cosim, _ = build_cosimulation(Scenario(ordering=ordering, t_final=t_final))
+        cosim, _ = build_cosimulation(Scenario(ordering=ordering, t_final=t_final, x0=PAPER_INITIAL_STATE))
         try:
             r = cosim.run(t_final, sc.h, ordering=ordering)
         finally:

@@ -13,6 +13,7 @@ from orchestrator.errors import IqvError
 from orchestrator.fmu import open_fmu
 from orchestrator.fmu_solvers import SolverOptions
 from orchestrator.master import Connection, CoSimulation
+from plant_fmu.initial_state import PAPER_INITIAL_STATE
 
 
 def _solver(solver: dict | None) -> SolverOptions | None:
@@ -48,7 +49,7 @@ def scenario_plants(plants: list[str], solvers: list[dict | None], t_final: floa
 
     out = {}
     for i, (plant, solver) in enumerate(zip(plants, solvers, strict=True)):
-        p = plan_scenario(Scenario(plant=plant))
+        p = plan_scenario(Scenario(plant=plant, x0=PAPER_INITIAL_STATE))  # tolerances measured from pi/4
         cosim = CoSimulation({r: p.paths[r] for r in ROLES}, parameters=p.parameters, plant="plant",
                              aliases=p.aliases, descriptions=p.descriptions, solver=_solver(solver))
         try:

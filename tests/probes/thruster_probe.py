@@ -8,6 +8,8 @@ import sys
 
 import numpy as np
 
+from plant_fmu.initial_state import PAPER_INITIAL_STATE
+
 OUT = ["tau_u", "thrust_u", "on_u", "switches_u", "t_switch_u", "tau_r", "thrust_r", "on_r", "switches_r",
        "t_switch_r"]
 
@@ -100,7 +102,7 @@ def me_loop_vs_cs_loop(thruster: str, t_final: float = 40.0, rtol: float = 1e-10
     from orchestrator.fmu_solvers import SolverOptions
     from orchestrator.scenario import Scenario
 
-    sc = Scenario(t_final=t_final)
+    sc = Scenario(t_final=t_final, x0=PAPER_INITIAL_STATE)  # the stated tolerances were measured from pi/4
     runs = {}
     for label, solver in (("cs", None), ("me", SolverOptions("cvode", rtol))):
         cosim, _ = thruster_cosimulation(sc, thruster, solver=solver)
