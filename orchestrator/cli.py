@@ -344,15 +344,7 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
         for line in input_warnings(sc):
             print(f"iqv-cosim: warning: {line}", file=sys.stderr)
         if args.write_system:
-            from .systemstructure import spec_from_scenario, write_osp, write_ssd
-
-            spec = spec_from_scenario(sc)
-            if args.write_system.suffix == ".ssp":  # one archive: the SSD and the FMUs (orchestrator.ssp)
-                from .ssp import write_ssp
-
-                print(write_ssp(spec, args.write_system))
-                return 0
-            for p in (write_osp(spec, args.write_system), write_ssd(spec, args.write_system)):
+            for p in write_system(sc, args.write_system, args.overwrite):
                 print(p)
             return 0
         out = args.out or default_out(f"{Path(sc.plant).stem}-{Path(sc.controller).stem}-{sc.trajectory}")
@@ -376,6 +368,33 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
               f"{_seconds(outcome.metrics.get('t_end'))}, h = {sc.h:g} s, {sc.ordering}: results in {out}")
         print(format_summary(outcome.metrics))
     return _finish(outcome, out)
+
+
+def write_system(sc: Scenario, target: Path, overwrite: bool) -> list[Path]:
+    """``--write-system``: the scenario as an .ssp archive, or as OSP and SSD files in a folder; the paths written.
+
+    Existing files are replaced only with ``--overwrite``; a mapping with a factor or offset has no OSP form, so
+    then only the SSD is written (with a warning).
+    """
+    from .systemstructure import spec_from_scenario, write_osp, write_ssd
+
+    spec = spec_from_scenario(sc)
+    ssp = target.suffix == ".ssp"
+    linear = [c for c in spec.connections if (c.gain, c.offset) != (1.0, 0.0)]
+    names = [target] if ssp else [target / "SystemStructure.ssd"] + ([] if linear else
+                                                                      [target / "OspSystemStructure.xml"])
+    existing = [str(p) for p in names if p.exists()]
+    if existing and not overwrite:
+        raise ScenarioError(f"{', '.join(existing)} exist(s); choose another --write-system or pass --overwrite")
+    if ssp:  # one archive: the SSD and the FMUs (orchestrator.ssp)
+        from .ssp import write_ssp
+
+        return [write_ssp(spec, target)]
+    if linear:
+        print(f"iqv-cosim: warning: connection {linear[0]} scales or offsets a value, which OspSystemStructure.xml "
+              "cannot express: wrote only SystemStructure.ssd", file=sys.stderr)
+        return [write_ssd(spec, target)]
+    return [write_osp(spec, target), write_ssd(spec, target)]
 
 
 def _seconds(t: float | None) -> str:

@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ScenarioError
+from .user_files import read_user_text
 
 #: component -> {our name: (their name, factor, offset)} with our = factor * their + offset
 Aliases = dict[str, dict[str, tuple[str, float, float]]]
@@ -78,10 +79,7 @@ def parse_mapping(text: str, where: str = "<mapping>") -> Aliases:
 
 def load_mapping(path: str | Path) -> Aliases:
     """Read a mapping file."""
-    p = Path(path)
-    if not p.is_file():
-        raise ScenarioError(f"mapping file {p}: no such file")
-    return parse_mapping(p.read_text(), str(p))
+    return parse_mapping(read_user_text(path, "mapping file"), str(path))
 
 
 def merge_aliases(*tables: Aliases) -> Aliases:

@@ -246,6 +246,7 @@ class CoSimulation:
             self.set_parameters(parameters or {})
             self.connections = list(connections) if connections is not None else match_by_name(self.views)
             self.unconnected = check_connections(self.views, self.connections)
+            self._refuse_connected_inputs()
         except BaseException:  # whatever went wrong, the FMUs loaded so far are closed
             self.close()
             raise
@@ -281,6 +282,19 @@ class CoSimulation:
                                     "only parameters and inputs can be set")
                 _check_value_type(f"{comp}.{var}", v.type, values[var])
         self.parameters = {k: self.views[k].to_real(v) for k, v in parameters.items()}
+        if getattr(self, "connections", None) is not None:
+            self._refuse_connected_inputs()
+
+    def _refuse_connected_inputs(self) -> None:
+        """A value set for an input that a connection feeds would be overwritten at the first exchange."""
+        fed = {(c.dst, c.dst_var): c for c in self.connections}
+        for comp, values in self.parameters.items():
+            for real in values:
+                c = fed.get((comp, real))
+                if c is not None:
+                    raise PlanError(f"{comp}.{real} is an input fed by {c.src}.{c.src_var} at every step, so a "
+                                    f"value set for it would be overwritten; set {c.src}'s parameters instead, "
+                                    "or leave it out")
 
     # -- running -----------------------------------------------------------------
     def _check_run(self, t_final: float, h: float, t0: float, ordering: str) -> int:

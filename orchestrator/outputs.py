@@ -103,15 +103,9 @@ class RunFolder:
         self.created = not out.exists()
         try:
             out.mkdir(parents=True, exist_ok=True)
-            fd = os.open(out / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
         except OSError as exc:
             raise ScenarioError(f"cannot create output folder {out}: {exc.strerror or exc}") from None
-        try:
-            _lock_exclusive(fd)
-        except OSError:
-            os.close(fd)
-            raise ScenarioError(f"output folder {out} is being written by another run; choose another --out") from None
-        self._lock = fd
+        self._lock = self._take_lock(out / LOCK_NAME)
         others = [p for p in out.iterdir() if p.name != LOCK_NAME]
         if others and not self.overwrite:
             self.release()
@@ -122,6 +116,27 @@ class RunFolder:
                 old.unlink(missing_ok=True)
         self.write_text("INCOMPLETE", "run in progress (or killed before it could say why)\n")
         return self
+
+    @staticmethod
+    def _take_lock(lock: Path) -> int:
+        """Lock ``lock`` (created if missing); retried when the holder before us removed the file meanwhile."""
+        while True:
+            try:
+                fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as exc:
+                raise ScenarioError(f"cannot create output folder {lock.parent}: {exc.strerror or exc}") from None
+            try:
+                _lock_exclusive(fd)
+            except OSError:
+                os.close(fd)
+                raise ScenarioError(f"output folder {lock.parent} is being written by another run; "
+                                    "choose another --out") from None
+            try:
+                if os.stat(lock).st_ino == os.fstat(fd).st_ino:
+                    return fd          # the file we locked is still the folder's lock file
+            except FileNotFoundError:
+                pass
+            os.close(fd)               # we locked a file its holder had just removed: take the new one
 
     def _write(self, name: str, write: Any) -> Path:
         final = self.path / name
@@ -161,15 +176,16 @@ class RunFolder:
     def abandon(self) -> None:
         """The run failed before it started: leave the folder as it was (remove it if this run created it)."""
         (self.path / "INCOMPLETE").unlink(missing_ok=True)
+        self.release()
         if self.created:
-            (self.path / LOCK_NAME).unlink(missing_ok=True)
             with contextlib.suppress(OSError):
                 self.path.rmdir()
-        self.release()
 
     def release(self) -> None:
-        """Drop the lock (the lock file stays empty behind, harmless)."""
+        """Remove the lock file and drop the lock (nothing of ours is left in the folder)."""
         if self._lock is not None:
+            with contextlib.suppress(OSError):  # Windows cannot remove an open file: it stays, empty
+                (self.path / LOCK_NAME).unlink()
             os.close(self._lock)
             self._lock = None
 

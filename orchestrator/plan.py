@@ -220,6 +220,7 @@ def plan_scenario(sc: Scenario, build_missing: bool = True) -> Plan:
         raise ScenarioError("set the path with --trajectory (linear/complex), not reference.trajectory: the gain "
                             "preset, the final time and the paper comparison follow --trajectory")
     user_plant = user.get("plant", {})
+    start = _start_with_sets(sc, start, user_plant)
     nominal, nominal_doc = _nominal_model(sc, plant, ctrl, user_plant)
     params["controller"].update(nominal)
     if "s23" in plant.variables and "s23" in ctrl.variables:
@@ -244,6 +245,17 @@ def plan_scenario(sc: Scenario, build_missing: bool = True) -> Plan:
         params[comp].update(values)
     return Plan(sc, paths, descriptions, views, aliases, {k: v for k, v in params.items() if v}, vehicle, law,
                 preset, nominal_doc, _limits(plant, user_plant), start.x0, start.source)
+
+
+def _start_with_sets(sc: Scenario, start: Any, user_plant: dict[str, float]) -> Any:
+    """The start after ``--set plant.psi0=...`` (recorded as such); with an explicit x0 as well, an error."""
+    given = [n for n in STATE0_NAMES if n in user_plant]
+    if not given or not start.x0:
+        return start
+    if sc.x0 is not None:
+        raise ScenarioError(f"both --x0 and --set plant.{given[0]} give the start; use one of them")
+    x0 = tuple(user_plant.get(n, v) for n, v in zip(STATE0_NAMES, start.x0))
+    return start._replace(x0=x0, source=f"{start.source}, with {', '.join(given)} from --set")
 
 
 def build_cosimulation(sc: Scenario, echo: Any = None, build_missing: bool = True) -> tuple[CoSimulation, dict]:

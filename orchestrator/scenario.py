@@ -7,7 +7,6 @@ scenario file); :mod:`orchestrator.plan` works out everything a run needs from i
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -16,6 +15,7 @@ from controller_fmu.reference import FINAL_TIME
 
 from .errors import ScenarioError
 from .fmu_solvers import SolverOptions
+from .user_files import load_user_json
 
 
 @dataclasses.dataclass
@@ -50,10 +50,7 @@ class Scenario:
     @classmethod
     def from_file(cls, path: str | Path, **overrides: Any) -> Scenario:
         """Read a JSON scenario file (keys = field names); ``overrides`` win."""
-        try:
-            data = json.loads(Path(path).read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise ScenarioError(f"scenario file {path}: {exc}") from None
+        data = load_user_json(path, "scenario file")  # bounded, UTF-8, no repeated keys
         if not isinstance(data, dict):
             raise ScenarioError(f"scenario file {path}: expected a JSON object with scenario fields")
         fields = {f.name for f in dataclasses.fields(cls)}

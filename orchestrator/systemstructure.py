@@ -27,6 +27,7 @@ from .errors import FmuError, ScenarioError
 from .fmu import describe_fmu, inspect_fmu
 from .fmu_archive import parse_untrusted_xml
 from .master import Connection
+from .user_files import read_user_bytes
 
 OSP_NS = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -238,13 +239,11 @@ def read_system(path: str | Path) -> SystemSpec:
             if (path / cand).is_file():
                 path = path / cand
                 break
-    if not path.is_file():
+    if not path.exists():
         raise ScenarioError(f"{path}: no such system-structure file")
-    if path.stat().st_size > MAX_SYSTEM_FILE_BYTES:
-        raise ScenarioError(f"{path}: {path.stat().st_size / 2**20:.1f} MiB is more than the "
-                            f"{MAX_SYSTEM_FILE_BYTES / 2**20:.0f} MiB a system-structure file may have")
+    data = read_user_bytes(path, "system-structure file", MAX_SYSTEM_FILE_BYTES)  # bounded: a FIFO stats as 0 B
     try:  # untrusted XML: no entities, no DTD, no network (orchestrator.fmu_archive)
-        root = parse_untrusted_xml(path, path.read_bytes(), "system-structure file")
+        root = parse_untrusted_xml(path, data, "system-structure file")
     except FmuError as exc:
         raise ScenarioError(str(exc)) from None
     base = path.parent

@@ -323,3 +323,46 @@ def test_solver_options_without_a_model_exchange_fmu_are_an_error(fmus, tmp_path
     line = one_error_line(res)
     assert "none of" in line and "Model Exchange" in line
     assert not (tmp_path / "x" / "timeseries.csv").exists()
+
+
+def test_a_set_that_the_run_would_overwrite_or_contradict_is_refused(fmus, tmp_path):
+    line = one_error_line(cli("--set", "plant.tau_u=5", "--t-final", "1", "--no-plots", "--out", str(tmp_path / "a")))
+    assert "plant.tau_u is an input fed by controller.tau_u" in line     # was overwritten at the first exchange
+    line = one_error_line(cli("--set", "plant.psi0=1", "--x0", "0.7,0.7,0,0,0,0", "--t-final", "1", "--no-plots",
+                              "--out", str(tmp_path / "b")))
+    assert "both --x0 and --set plant.psi0" in line
+    out = tmp_path / "c"
+    res = cli("--set", "plant.psi0=1", "--t-final", "0.5", "--no-plots", "-q", "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    derived = json.loads((out / "manifest.json").read_text())["derived"]
+    with open(out / "timeseries.csv") as fh:
+        rows = list(csv.reader(fh))
+    psi_first = float(rows[1][rows[0].index("plant.psi")])
+    assert derived["x0"][2] == psi_first == 1.0 and "psi0 from --set" in derived["x0_source"]   # the record is the run
+
+
+def test_no_lock_file_is_left_behind(fmus, tmp_path):
+    out = tmp_path / "done"
+    assert cli("--t-final", "0.5", "--no-plots", "-q", "--out", str(out)).returncode == 0
+    assert not (out / ".iqv-run.lock").exists() and (out / "timeseries.csv").exists()
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("the user's own file")
+    assert "not empty" in one_error_line(cli("--t-final", "0.5", "--no-plots", "--out", str(mine)))
+    assert sorted(p.name for p in mine.iterdir()) == ["notes.txt"]       # refused: the folder as it was
+
+
+def test_write_system_keeps_existing_files_and_writes_ssd_alone_for_a_scaled_mapping(fmus, tmp_path):
+    sysdir = tmp_path / "sys"
+    assert cli("--write-system", str(sysdir)).returncode == 0
+    before = (sysdir / "SystemStructure.ssd").read_bytes()
+    line = one_error_line(cli("--write-system", str(sysdir), "--trajectory", "complex"))
+    assert "exist(s)" in line and "--overwrite" in line
+    assert (sysdir / "SystemStructure.ssd").read_bytes() == before               # was replaced silently
+    assert cli("--write-system", str(sysdir), "--trajectory", "complex", "--overwrite").returncode == 0
+    assert (sysdir / "SystemStructure.ssd").read_bytes() != before
+    scaled = tmp_path / "scaled"
+    res = cli("--write-system", str(scaled), "--alias", "disturbance.f_u = f_u 2")
+    assert res.returncode == 0 and "wrote only SystemStructure.ssd" in res.stderr, res.stderr   # was: error, empty DIR
+    assert sorted(p.name for p in scaled.iterdir()) == ["SystemStructure.ssd"]
+    assert 'factor="2' in (scaled / "SystemStructure.ssd").read_text()
