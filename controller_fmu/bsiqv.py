@@ -385,7 +385,7 @@ class Law(LawBase):
     TITLE = "BS-IQV"
     GAINS = ("g1", "g2", "k", "delta", "mu1", "mu2", "beta1", "beta2", "rho1", "rho2")
     GAIN_UNITS = {
-        "g1": "1/s", "g2": "1/s", "k": "1/s", "delta": "m", "mu1": "1", "mu2": "1",
+        "g1": "1/s", "g2": "1/s", "k": "1/s", "delta": "m", "mu1": "m/N", "mu2": "rad/(N.m)",
         "beta1": "N", "beta2": "N.m", "rho1": "N", "rho2": "N.m",
     }
     GAIN_DOC = {
@@ -393,8 +393,8 @@ class Law(LawBase):
         "g2": "integral gain of the yaw sliding surface S2 = g2*int(zeta3e) + zeta3e (eq. 37)",
         "k": "kinematic convergence rate of sigma, K = k*I (eq. 33)",
         "delta": "error margin Delta = [delta, 0]: offset of the controlled point along body x (eq. 27)",
-        "mu1": "inverse adaptation rate, dw1_hat/dt = |S1|/mu1 (eq. 46) [m/N = s^2/kg]",
-        "mu2": "inverse adaptation rate, dw2c_hat/dt = |S2|/mu2 (eq. 46) [rad/(N.m) = rad s^2/(kg m^2)]",
+        "mu1": "inverse adaptation rate, dw1_hat/dt = |S1|/mu1 (eq. 46)",
+        "mu2": "inverse adaptation rate, dw2c_hat/dt = |S2|/mu2 (eq. 46)",
         "beta1": "constant switching gain of the surge channel (eqs. 40, 48)",
         "beta2": "constant switching gain of the yaw (zeta3) channel (eqs. 41, 49)",
         "rho1": "margin in the gain function Lambda1 (eq. 50)",

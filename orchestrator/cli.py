@@ -341,6 +341,7 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
                 print(format_summary(outcome.metrics))
             return _finish(outcome, out)
         sc = scenario_from_args(args)
+        sc.check("command line")  # a value the run would refuse is an error before any warning about it
         for line in input_warnings(sc):
             print(f"iqv-cosim: warning: {line}", file=sys.stderr)
         if args.write_system:

@@ -9,12 +9,12 @@ returns the inputs left open.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 from collections.abc import Mapping, Sequence
 
 from .errors import PlanError
 from .mapping import ComponentView
+from .suggest import near_names
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,7 +83,7 @@ def check_connections(views: Mapping[str, ComponentView], connections: Sequence[
         sv, dv = views[c.src].real_variables.get(c.src_var), views[c.dst].real_variables.get(c.dst_var)
         for v, comp, var in ((sv, c.src, c.src_var), (dv, c.dst, c.dst_var)):
             if v is None:
-                near = difflib.get_close_matches(var, views[comp].real_variables, n=3)
+                near = near_names(var, views[comp].real_variables)
                 hint = f"; did you mean {', '.join(near)}?" if near else ""
                 raise PlanError(f"connection {c}: {comp} has no variable named '{var}'{hint}")
         if sv.causality != "output":

@@ -14,7 +14,6 @@ The subclasses (:class:`orchestrator.fmu.Fmu` for FMI 2.0 co-simulation,
 
 from __future__ import annotations
 
-import difflib
 import os
 import platform as _platform
 import shutil
@@ -25,6 +24,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from .errors import FmuError
+from .suggest import near_names
 
 if TYPE_CHECKING:
     from .fmu_archive import ArchiveLimits
@@ -226,7 +226,7 @@ class FmuParticipant:
         try:
             return self.variables[name]
         except KeyError:
-            near = difflib.get_close_matches(name, self.variables, n=3)
+            near = near_names(name, self.variables)
             hint = f"; did you mean {', '.join(near)}?" if near else ""
             raise FmuError(f"{self.name} ({self.path.name}): no variable named '{name}'{hint}") from None
 

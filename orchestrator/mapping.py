@@ -19,13 +19,13 @@ linear transformation on each connection (an N/E swap is two lines, a sign flip 
 from __future__ import annotations
 
 import ast
-import difflib
 import math
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
 from .errors import ScenarioError
+from .suggest import near_names
 from .user_files import read_user_text
 
 #: component -> {our name: (their name, factor, offset)} with our = factor * their + offset
@@ -112,7 +112,7 @@ class ComponentView:
         self.aliases = dict(aliases or {})
         for ours, (theirs, factor, offset) in self.aliases.items():
             if theirs not in self.real_variables:
-                near = difflib.get_close_matches(theirs, list(self.real_variables), n=3)
+                near = near_names(theirs, self.real_variables)
                 hint = f"; did you mean {', '.join(near)}?" if near else ""
                 raise ScenarioError(f"mapping {where}.{ours} = {theirs}: {source} has no variable '{theirs}'{hint}")
             if not (math.isfinite(factor) and math.isfinite(offset)) or factor == 0.0:

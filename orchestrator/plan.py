@@ -39,6 +39,7 @@ from .mapping import Aliases, ComponentView, load_mapping, merge_aliases, parse_
 from .master import CoSimulation
 from .paper_start import resolve_x0
 from .scenario import Scenario
+from .suggest import near_names
 
 ROLES = ("controller", "plant", "reference", "disturbance")
 STATE0_NAMES = ("x0", "y0", "psi0", "u0", "v0", "r0")
@@ -127,7 +128,7 @@ def parse_sets(sets: list[str], views: dict[str, ComponentView]) -> dict[str, di
         if "." in key and key.split(".", 1)[0] in views:
             comp, var = key.split(".", 1)
             if var not in views[comp].variables:
-                near = difflib.get_close_matches(var, list(views[comp].variables), n=3)
+                near = near_names(var, views[comp].variables)
                 hint = f"; did you mean {', '.join(near)}?" if near else ""
                 raise ScenarioError(f"--set {item!r}: component '{comp}' has no variable '{var}'{hint}")
         else:
@@ -135,7 +136,7 @@ def parse_sets(sets: list[str], views: dict[str, ComponentView]) -> dict[str, di
                       and view.variables[key].causality in ("parameter", "input")]
             if not owners:
                 known = [v for view in views.values() for v in view.variables]
-                near = difflib.get_close_matches(key.split(".")[-1], known, n=3)
+                near = near_names(key.split(".")[-1], known)
                 comp, _, var = key.partition(".")
                 near_comp = difflib.get_close_matches(comp, list(views), n=1) if var else []
                 if near_comp:  # a misspelt component: suggest the whole corrected name

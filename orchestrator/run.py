@@ -64,8 +64,14 @@ def run_scenario(sc: Scenario, out_dir: Path | None = None, plots: bool | Figure
         raise
     info = plan.info()
     info["scenario"] = dataclasses.asdict(sc)
-    info["title"] = f"{Path(sc.plant).stem} / {Path(sc.controller).stem} / {sc.trajectory}"
+    info["title"] = f"{fmu_label(plan, 'plant')} / {fmu_label(plan, 'controller')} / {sc.trajectory}"
     return _run(cosim, info, 0.0, sc.final_time, sc.h, sc.ordering, folder, plots, progress, command)
+
+
+def fmu_label(plan: Plan, role: str) -> str:
+    """``cranger``, or ``cranger (FMI 3.0)`` for an FMI 3.0 build of it (its file has the same name)."""
+    d = plan.descriptions[role]
+    return Path(plan.paths[role]).stem + ("" if d.fmi_version.startswith("2") else f" (FMI {d.fmi_version})")
 
 
 def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | None = None,

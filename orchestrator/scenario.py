@@ -77,6 +77,17 @@ class Scenario:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, num) or not math.isfinite(v):
                 raise ScenarioError(f"{where}: {name} must be a finite number, not {v!r}")
+        from controller_fmu.reference import TRAJECTORIES
+
+        from .master import ORDERINGS
+
+        for name, allowed in (("ordering", ORDERINGS), ("trajectory", TRAJECTORIES)):
+            if getattr(self, name) not in allowed:
+                raise ScenarioError(f"{where}: {name} must be one of {', '.join(allowed)}, not {getattr(self, name)!r}")
+        if self.h <= 0:
+            raise ScenarioError(f"{where}: h must be > 0, not {self.h!r}")
+        if self.model_error <= -1:
+            raise ScenarioError(f"{where}: model_error {self.model_error!r} must be a fraction > -1 (0.2 for +20 %)")
         if self.t_final is not None and self.t_final <= 0:
             raise ScenarioError(f"{where}: t_final must be > 0, not {self.t_final!r}")
         if not isinstance(self.disturbance_on, bool):

@@ -48,6 +48,8 @@ UNITS: dict[str, dict[str, int]] = {
     "kg/m": {"kg": 1, "m": -1},
     "kg.m/s": {"kg": 1, "m": 1, "s": -1},
     "kg.m2/s": {"kg": 1, "m": 2, "s": -1},
+    "m/N": {"kg": -1, "s": 2},                       # BS-IQV's mu1: dw1_hat/dt = |S1|/mu1 (eq. 46)
+    "rad/(N.m)": {"rad": 1, "kg": -1, "m": -2, "s": 2},  # BS-IQV's mu2
     "1": {},
 }
 

@@ -70,7 +70,7 @@ def test_an_existing_output_folder_is_not_overwritten(fmus, tmp_path):
     (["--set", "m11"], "expected name=value"),
     (["--set", "plant.x=3"], "plant.x is an output"),
     (["--disturbance", "cranger.fmu"], "matches outputs of several components"),
-    (["--step", "0"], "step size h = 0.0 must be a positive number"),
+    (["--step", "0"], "h must be > 0, not 0.0"),
     (["--set", "plant.m33=1"], "M is not positive definite"),
     (["--x0", "1,2,3"], "expected six"),
 ])
@@ -229,6 +229,8 @@ def test_version_help_and_explain():
     (["--set", "plnat.m11=300"], "; did you mean plant.m11?"),
     (["--set", "controller.kk=1"], "component 'controller' has no variable 'kk'; did you mean k"),
     (["--set", "tau_u_mx=100"], "; did you mean tau_u_max"),
+    (["--set", "controller.K=1"], "has no variable 'K'; did you mean k?"),            # was: no suggestion
+    (["--set", "controller.Delta=0.1"], "did you mean delta,"),
     (["--list-params", "bsiqf"], "; did you mean bsiqv.fmu"),
     (["--no-plots", "--panels"], "--panels sets how figures are drawn, but --no-plots draws none"),
     (["--no-plots", "--animate"], "--animate sets how figures are drawn, but --no-plots draws none"),
@@ -366,3 +368,28 @@ def test_write_system_keeps_existing_files_and_writes_ssd_alone_for_a_scaled_map
     assert res.returncode == 0 and "wrote only SystemStructure.ssd" in res.stderr, res.stderr   # was: error, empty DIR
     assert sorted(p.name for p in scaled.iterdir()) == ["SystemStructure.ssd"]
     assert 'factor="2' in (scaled / "SystemStructure.ssd").read_text()
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--model-error", "1e400"], "model_error must be a finite number, not inf"),    # was a warning, then an error
+    (["--step", "-1"], "h must be > 0"),
+    (["--model-error", "-1"], "must be a fraction > -1"),
+])
+def test_values_the_run_refuses_are_one_error_line_before_any_warning(fmus, tmp_path, args, words):
+    line = one_error_line(cli("--t-final", "1", "--no-plots", "--out", str(tmp_path / "o"), *args))
+    assert words in line and not (tmp_path / "o").exists()
+
+
+def test_a_scenario_file_with_a_bad_ordering_or_trajectory_is_refused(fmus, tmp_path):
+    for key, value in (("ordering", "foo"), ("trajectory", "circle")):
+        path = tmp_path / f"{key}.json"
+        path.write_text(json.dumps({key: value}))
+        line = one_error_line(cli("--scenario", str(path), "--no-plots", "--out", str(tmp_path / "o")))
+        assert f"{key} must be one of" in line and repr(value) in line
+
+
+def test_an_fmi3_plant_is_named_as_such_in_the_run_title(fmus, tmp_path):
+    out = tmp_path / "f3"
+    assert cli("--plant", "fmi3/cranger.fmu", "--t-final", "1", "--no-plots", "-q", "--out", str(out)).returncode == 0
+    title = json.loads((out / "manifest.json").read_text())["derived"]["title"]
+    assert title == "cranger (FMI 3.0) / bsiqv / linear"             # was "cranger / bsiqv / linear", as FMI 2.0's

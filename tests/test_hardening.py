@@ -205,16 +205,8 @@ def test_a_truncated_library_is_one_line_not_a_bus_error(fmus, tmp_path, keep):
 
 
 def test_a_signal_outside_the_stepping_stops_at_once(fmus, tmp_path):
-    # a scenario file that never arrives (a FIFO) and a build: no FMU is loaded, so the signal stops at once
-    fifo = tmp_path / "never.json"
-    os.mkfifo(fifo)
-    proc = subprocess.Popen(_cli("--scenario", str(fifo), "--out", str(tmp_path / "o")), env=_env(tmp_path),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
-    time.sleep(1.5)
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=30)
-    assert proc.returncode == 143
-    assert err.strip() == "iqv-cosim: interrupted by SIGTERM; nothing of this run was written"
+    # a build (all FMUs, several seconds): no FMU is loaded, so the signal stops it at once. (iqv-cosim's own
+    # waiting points outside FMU code are gone: a FIFO scenario is refused unread, its build of 4 FMUs takes 0.5 s.)
     dest = tmp_path / "fmus"
     proc = subprocess.Popen([sys.executable, "-m", "orchestrator.build", "--force", "--dest", str(dest)],
                             env=_env(tmp_path), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)

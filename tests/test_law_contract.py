@@ -219,3 +219,18 @@ def test_kernels_unpack_and_build_their_tuples_in_field_order(name):
     law = make(name)
     assert list(law.kernel_constants) == [float(v) for v in law.constants]
     assert law.constants._fields == module.Constants._fields
+
+
+def test_bsiqv_adaptation_gains_carry_their_units(fmus):
+    """mu1, mu2 of eq. 46 (dw_hat/dt = |S|/mu, w1 in N, w2c in N.m): m/N and rad/(N.m), in the FMU too (was "1")."""
+    from fmpy import read_model_description
+
+    from controller_fmu.bsiqv import Law
+    from plant_fmu.slave_base import UNITS
+
+    assert Law.GAIN_UNITS["mu1"] == "m/N" and Law.GAIN_UNITS["mu2"] == "rad/(N.m)"
+    assert UNITS["m/N"] == {"kg": -1, "s": 2}                      # m / (kg m s^-2)
+    assert UNITS["rad/(N.m)"] == {"rad": 1, "kg": -1, "m": -2, "s": 2}
+    md = read_model_description(str(fmus / "bsiqv.fmu"))
+    units = {v.name: v.unit or (v.declaredType.unit if v.declaredType else None) for v in md.modelVariables}
+    assert units["mu1"] == "m/N" and units["mu2"] == "rad/(N.m)"
