@@ -284,10 +284,6 @@ def assess(data: Mapping[str, np.ndarray], metrics: Mapping[str, Any], info: Map
                                        f"{c.peak_rate:.0f} sign changes/s (threshold {CHATTER_RATE:g}/s), "
                                        f"amplitude +-{c.amplitude:.3g} {unit}", c.time, CHATTER_MIN_TIME, "s"))
     warnings += _saturation_warnings(metrics, limits, float(t[-1] - t[0]))
-    if heading is not None and heading.stern_first:
-        warnings.append(RunWarning("stern_first", f"the vessel goes along its path stern first: mean |psi - psi_d| "
-                                   f"= {math.degrees(heading.late_offset):.0f} deg over the last {LATE_SHARE:.0%} of "
-                                   "the run (threshold 90 deg)", math.degrees(heading.late_offset), 90.0, "deg"))
     final = metrics.get("final_position_error")
     settling = metrics.get("settling_time")
     if settling is None or (isinstance(settling, float) and math.isnan(settling)):
@@ -327,6 +323,10 @@ def summary_lines(metrics: Mapping[str, Any]) -> list[str]:
         if values and row.key in values:
             line += f"{values[row.key]:>11.4g}{ratios.get(row.key, math.nan):>8.2f}"
         lines.append(line)
+    if metrics.get("stern_first"):  # a property of the run, shown with the table (not a warning: see issue 11)
+        lines.append(f"note: the vessel goes along its path stern first (mean |psi - psi_d| = "
+                     f"{math.degrees(metrics.get('late_mean_abs_heading_offset', math.nan)):.0f} deg > 90 deg over "
+                     f"the last {LATE_SHARE:.0%} of the run)")
     diffs = paper.get("differences") or []
     if values:
         table = f"Table {paper['table']}" if paper.get("table") else "Tables 2-4"

@@ -228,12 +228,10 @@ def test_the_default_run_starts_at_the_calibrated_heading_and_shows_the_paper_co
     assert m["paper"]["is_paper_case"] and m["paper"]["differences"] == []
     assert stdout.splitlines()[1].split()[-3:] == ["ours", "paper", "ratio"]
     assert "paper: Table 2 of Herman 2025; this run is the paper's case unchanged" in stdout
-    # from the calibrated start the law turns at full torque: tau_r's saturation (9 s measured); then it goes
-    # stern first, which is a warning too (it was a plain line under the table)
-    assert _codes(m) == {"saturation_tau_r", "stern_first"}
-    w = next(w for w in m["warnings"] if w["code"] == "stern_first")
-    assert w["value"] == pytest.approx(math.degrees(m["late_mean_abs_heading_offset"])) and w["threshold"] == 90.0
-    assert f"warning: {w['message']}" in stdout
+    # from the calibrated start the law turns at full torque: the one warning is tau_r's saturation (9 s measured);
+    # the stern-first travel is a note under the table (a property of the paper's law, not a fault of the run)
+    assert _codes(m) == {"saturation_tau_r"}
+    assert "note: the vessel goes along its path stern first (mean |psi - psi_d| = 172 deg > 90 deg" in stdout
     assert SATURATION_SHARE * 80 <= m["time_in_saturation_r"] < 1.5 * SATURATION_SHARE * 80
     for name, lim in (("tau_u", 120.0), ("tau_r", 32.0)):
         counts = _sign_changes_per_window(col["time"][:-1], col[f"controller.{name}"][:-1], lim)
