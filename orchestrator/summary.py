@@ -261,18 +261,28 @@ def _ratio_warnings(metrics: Mapping[str, Any], paper: PaperComparison) -> list[
     return out
 
 
+def _vehicle_warnings(info: Mapping[str, Any]) -> list[RunWarning]:
+    """``--vehicle`` naming another vehicle than the plant FMU says it is: its gains tune another hull."""
+    plant = (info.get("identities") or {}).get("plant") or {}
+    vehicle = info.get("vehicle")
+    if vehicle and plant.get("name") and plant.get("kind") == "plant" and plant["name"] != vehicle:
+        return [RunWarning("vehicle_mismatch", f"the gains are the preset for {vehicle}, but the plant FMU is "
+                           f"{plant['name']} (--vehicle chose them)", 0.0, 0.0, "")]
+    return []
+
+
 def assess(data: Mapping[str, np.ndarray], metrics: Mapping[str, Any], info: Mapping[str, Any]) -> Assessment:
     """The :class:`Assessment` of a run (``metrics`` from :func:`~orchestrator.metrics.tracking_metrics`)."""
     complete = bool(metrics.get("complete", True))
     paper = compare_with_paper(info, complete)
     t = np.asarray(data.get("time", ()), dtype=float)
+    warnings: list[RunWarning] = _vehicle_warnings(info)
     if len(t) < 2 or "MIA_xe" not in metrics:
-        return Assessment(None, {}, (), paper)
+        return Assessment(None, {}, tuple(warnings), paper)
     limits = info.get("limits", {})
     heading = None
     if all(k in data for k in ("psi", "xd_dot", "yd_dot")):
         heading = heading_figures(t, heading_series(data))
-    warnings: list[RunWarning] = []
     chatters: dict[str, Chatter] = {}
     for name, unit in (("tau_u", "N"), ("tau_r", "N.m")):
         # the commanded input; its last row repeats the last command (no step is taken at t_final)

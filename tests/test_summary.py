@@ -307,3 +307,11 @@ def test_a_shorter_horizon_or_another_heading_hides_the_paper_column(fmus, tmp_p
                                          f"({math.degrees(calibrated_psi0('bsiqv')):g} deg), calibrated: the paper "
                                          "states no heading)"]
     assert stdout == ""
+
+
+def test_a_gain_preset_for_another_vehicle_than_the_plant_is_a_warning(fmus, tmp_path):
+    stdout, m, _ = _run(tmp_path, "--vehicle", "ropos_c1", "--t-final", "5")
+    assert "vehicle_mismatch" in _codes(m)                              # was silent
+    assert "warning: the gains are the preset for ropos_c1, but the plant FMU is cranger" in stdout
+    manifest = json.loads((tmp_path / "run" / "manifest.json").read_text())
+    assert manifest["derived"]["gain_preset"] == "bsiqv / ropos_c1 / linear"    # and --vehicle did choose them
