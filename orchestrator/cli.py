@@ -30,7 +30,7 @@ from plant_fmu.vehicles import vehicle_names
 
 from . import __version__, interrupt
 from .animate import ANIMATION_FORMATS
-from .errors import IqvError, ScenarioError
+from .errors import FmuError, IqvError, ScenarioError
 from .fmu_archive import ArchiveLimits
 from .fmu_solvers import DEFAULT_RTOL, DEFAULT_SUBSTEPS, METHODS
 from .mapping import number
@@ -38,6 +38,7 @@ from .master import ORDERINGS
 from .plan import ROLES
 from .plots import FORMATS, PNG_DPI
 from .scenario import Scenario
+from .suggest import near_names
 from .summary import GLOSSARY, format_summary
 
 #: the FMU options' defaults (None in the parser, so that a given option can be told from a default)
@@ -229,7 +230,14 @@ def list_params(args: argparse.Namespace) -> str:
     if args.list_params in ROLES:
         plan = plan_scenario(scenario_from_args(args))
         return listing(plan.paths[args.list_params], plan.parameters.get(args.list_params, {}))
-    return listing(resolve_fmu(args.list_params))
+    try:
+        return listing(resolve_fmu(args.list_params))
+    except FmuError:
+        near = [r for r in near_names(args.list_params, ROLES, n=1) if "/" not in args.list_params]
+        if near and not Path(args.list_params).suffix:  # a misspelt role, not an FMU name
+            raise ScenarioError(f"--list-params {args.list_params}: neither an FMU nor a role; did you mean "
+                                f"{near[0]} (roles: {', '.join(ROLES)})?") from None
+        raise
 
 
 class Progress:

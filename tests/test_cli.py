@@ -232,6 +232,7 @@ def test_version_help_and_explain():
     (["--set", "controller.K=1"], "has no variable 'K'; did you mean k?"),            # was: no suggestion
     (["--set", "controller.Delta=0.1"], "did you mean delta,"),
     (["--list-params", "bsiqf"], "; did you mean bsiqv.fmu"),
+    (["--list-params", "controler"], "neither an FMU nor a role; did you mean controller (roles: "),  # was: no FMU
     (["--no-plots", "--panels"], "--panels sets how figures are drawn, but --no-plots draws none"),
     (["--no-plots", "--animate"], "--animate sets how figures are drawn, but --no-plots draws none"),
 ])
