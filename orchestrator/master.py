@@ -225,6 +225,11 @@ class CoSimulation:
         self.fmus: dict[str, FmuParticipant] = {}
         self.runs = 0
         descriptions = descriptions or {}
+        # from the first FMU loaded until close(), a signal is only recorded (an exception raised inside a
+        # PythonFMU callback, e.g. while it instantiates, would be fmi2Fatal); the stepping loop stops at the next
+        # step (5d34c70 added the release but not this hold: a Ctrl-C while an FMU instantiated was "Fatal")
+        interrupt.hold()
+        self._held = True
         try:
             for name, path in components.items():
                 self.fmus[name] = open_fmu(path, name=name, echo=echo, description=descriptions.get(name),

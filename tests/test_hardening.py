@@ -34,19 +34,31 @@ def _cli(*args: str) -> list[str]:
 
 @pytest.mark.parametrize("sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_signal_ends_the_run_cleanly_and_keeps_the_rows(fmus, tmp_path, sig, status):
-    out = tmp_path / "run"
-    proc = subprocess.Popen(_cli("--t-final", "4000", "--out", str(out), "--no-plots", "-q"), env=_env(tmp_path),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
-    deadline = time.monotonic() + 60   # the four FMUs are unzipped into TMPDIR once the co-simulation holds them
-    while (len(os.listdir(tmp_path / "tmp")) < 4 or not (out / "INCOMPLETE").exists()) and time.monotonic() < deadline:
-        time.sleep(0.01)   # the FMUs are unpacked and the run folder is claimed (CI once signalled before the claim)
-    time.sleep(1.0)  # into the stepping (the whole run would take several seconds)
-    proc.send_signal(sig)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == status, err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and "interrupted by " + signal.Signals(sig).name in lines[0], err
-    assert "Traceback" not in err and "fatal" not in err.lower()
+    # The signal must land while the run steps. On a loaded machine the setup after the folder's claim can
+    # outlast the wait; a signal there is a clean "nothing of this run was written" (checked), and the test
+    # tries again with a longer wait (CI saw this once in four runs with 1 s).
+    for attempt, wait in enumerate((1.0, 3.0, 8.0)):
+        out = tmp_path / f"run{attempt}"
+        proc = subprocess.Popen(_cli("--t-final", "4000", "--out", str(out), "--no-plots", "-q"),
+                                env=_env(tmp_path), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                cwd=REPO)
+        deadline = time.monotonic() + 60   # the four FMUs are unzipped into TMPDIR once the co-simulation holds them
+        while (len(os.listdir(tmp_path / "tmp")) < 4 or not (out / "INCOMPLETE").exists()) \
+                and time.monotonic() < deadline:
+            time.sleep(0.01)   # the FMUs are unpacked and the run folder is claimed
+        time.sleep(wait)  # into the stepping (the whole run would take several seconds)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+        assert proc.returncode == status, err
+        lines = err.strip().splitlines()
+        assert len(lines) == 1 and "interrupted by " + signal.Signals(sig).name in lines[0], err
+        assert "Traceback" not in err and "fatal" not in err.lower()
+        assert os.listdir(tmp_path / "tmp") == []                            # FMUs freed, folders removed
+        if (out / "timeseries.csv").exists():
+            break
+        assert "nothing of this run was written" in err and not out.exists(), err     # stopped in the setup
+    else:
+        pytest.fail("the signal never landed in the stepping (waited up to 8 s after the setup)")
     marker = (out / "INCOMPLETE").read_text()
     assert "interrupted by " + signal.Signals(sig).name in marker
     rows = (out / "timeseries.csv").read_text().splitlines()
@@ -55,7 +67,6 @@ def test_a_signal_ends_the_run_cleanly_and_keeps_the_rows(fmus, tmp_path, sig, s
     assert f"t = {t_last:.6g} s" in marker
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["complete"] is False and "interrupted" in manifest["error"]
-    assert os.listdir(tmp_path / "tmp") == []                                # FMUs freed, folders removed
 
 
 def test_two_runs_on_one_folder_one_gets_it(fmus, tmp_path):
@@ -221,3 +232,36 @@ def test_a_signal_outside_the_stepping_stops_at_once(fmus, tmp_path):
                if "orchestrator.build_worker" in " ".join(p.info["cmdline"] or [])
                and str(tmp_path) in " ".join(p.info["cmdline"] or [])]
     assert workers == []
+
+
+SIGNAL_WHILE_INSTANTIATING = """
+import json, os, signal
+from orchestrator import interrupt
+from orchestrator.fmu2 import Fmu
+from orchestrator.plan import plan_scenario
+from orchestrator.scenario import Scenario
+
+real = Fmu.instantiate
+def instantiate(self, *a, **k):          # a Ctrl-C arrives while the controller FMU instantiates
+    if self.name == "controller":
+        os.kill(os.getpid(), signal.SIGINT)
+    return real(self, *a, **k)
+Fmu.instantiate = instantiate
+with interrupt.deferred_signals():
+    interrupt.stop_at_once(True)         # as iqv-cosim: outside FMU code a signal stops at once
+    try:
+        with plan_scenario(Scenario(t_final=10.0)).cosimulation() as cosim:
+            r = cosim.run(10.0, 0.05)
+        print(json.dumps({"interrupted_by": r.interrupted_by, "rows": len(r.time), "complete": r.complete}))
+    except BaseException as exc:
+        print(json.dumps({"raised": type(exc).__name__ + ": " + str(exc)}))
+"""
+
+
+def test_a_signal_while_an_fmu_instantiates_is_recorded_and_ends_the_run_at_the_first_step(fmus, tmp_path):
+    # old code: the signal raised Interrupted inside PythonFMU's instantiate ("Fatal py exception encountered")
+    res = subprocess.run([sys.executable, "-c", SIGNAL_WHILE_INSTANTIATING], env=_env(tmp_path), capture_output=True,
+                         text=True, cwd=REPO, timeout=120)
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    assert out == {"interrupted_by": int(signal.SIGINT), "rows": 2, "complete": False}, (out, res.stderr)
+    assert os.listdir(tmp_path / "tmp") == []
