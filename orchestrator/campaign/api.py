@@ -23,6 +23,8 @@ from .. import interrupt
 from .cases import CampaignCase
 from .engine import EngineSettings, run_cases
 from .expand import expand
+from .factors import DEFAULT_MAX_CASES
+from .folder import claim_folder, definition, factor_doc, mark_complete, mark_incomplete
 from .spec import Campaign, load_campaign
 from .store import load_rows, prepare, table, write_manifest, write_table
 
@@ -36,8 +38,25 @@ class CampaignInterrupted(Exception):
         self.table = table
 
 
+def _compiled(frame: Any) -> str | None:
+    """What the rows say about numba on the workers: the version if any case ran compiled."""
+    if not len(frame) or "compiled" not in frame.columns:
+        return None
+    from importlib.metadata import PackageNotFoundError, version
+
+    n = int(frame["compiled"].fillna(False).astype(bool).sum())
+    if n == 0:
+        return "not used (the workers ran the pure-Python path)"
+    try:
+        v = version("numba")
+    except PackageNotFoundError:
+        v = "?"
+    return f"{v} (the workers' compiled path, {n} of {len(frame)} case(s))"
+
+
 def _manifest(camp: Campaign | None, cases: Sequence[CampaignCase], settings: EngineSettings, started: str,
               wall: float, run: Any, frame: Any, extra: dict[str, Any] | None) -> dict[str, Any]:
+    """The manifest; ``run`` None: the one written when the campaign starts (``complete`` false)."""
     from ..outputs import versions
 
     vers = versions()
@@ -48,6 +67,9 @@ def _manifest(camp: Campaign | None, cases: Sequence[CampaignCase], settings: En
             vers[pkg] = version(pkg)
         except PackageNotFoundError:
             vers[pkg] = "not installed"
+    numba = _compiled(frame)
+    if numba is not None:
+        vers["numba"] = numba
     from .expand import builds_of
 
     fmus: dict[str, str] = {}
@@ -59,33 +81,39 @@ def _manifest(camp: Campaign | None, cases: Sequence[CampaignCase], settings: En
             for role, ident in builds_of(c.to_scenario()).items():
                 fmus.setdefault(c.scenario[role], ident)
     counts = frame["status"].value_counts().to_dict() if len(frame) else {}
-    out = {"versions": vers, "started": started,
-           "finished": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    keys = {c.key for c in cases}
+    complete = run is not None and run.interrupted_by is None and len(frame) == len(keys)
+    out = {"complete": complete, "versions": vers, "started": started,
+           "finished": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds") if run else None,
            "wall_time_s": wall, "n_cases": len(cases), "status_counts": counts,
-           "ran_now": len(run.rows), "interrupted_by": run.interrupted_by, "cluster": run.cluster,
-           "dashboard": run.dashboard, "engine": settings.engine, "fmu_builds": fmus}
+           "ran_now": len(run.rows) if run else 0, "interrupted_by": run.interrupted_by if run else None,
+           "cluster": run.cluster if run else None, "dashboard": run.dashboard if run else None,
+           "engine": settings.engine, "fmu_builds": fmus}
     if camp is not None:
         out["campaign"] = {"name": camp.name, "description": camp.description, "design": camp.design,
                            "samples": camp.samples, "seed": camp.seed, "nominal_model": camp.nominal_model,
-                           "factors": [_factor_doc(f) for f in camp.factors], "file": camp.source,
+                           "factors": [factor_doc(f) for f in camp.factors], "file": camp.source,
                            "base": dict(cases[0].scenario) if cases else None}
+        out["definition"] = definition(camp)
     out.update(extra or {})
     return out
-
-
-def _factor_doc(f: Any) -> dict[str, Any]:
-    return {"name": f.name, "kind": f.kind, "targets": list(f.targets),
-            "levels": list(f.levels) if f.levels is not None else None,
-            "distribution": str(f.distribution) if f.distribution else None}
 
 
 def run_cases_to_table(cases: Sequence[CampaignCase], out_dir: str | Path, settings: EngineSettings,
                        camp: Campaign | None = None, retry_failed: bool = False,
                        on_row: Callable[[dict[str, Any]], None] | None = None, client: Any = None,
-                       extra_manifest: dict[str, Any] | None = None) -> Any:
-    """Run the cases not finished in ``out_dir`` yet, then write the table and the manifest; return the table."""
+                       extra_manifest: dict[str, Any] | None = None, overwrite: bool = False) -> Any:
+    """Run the cases not finished in ``out_dir`` yet, then write the table and the manifest; return the table.
+
+    With ``camp`` the folder is claimed for it first (:func:`orchestrator.campaign.folder.claim_folder`:
+    another campaign there is refused unless ``overwrite``).  ``out_dir/INCOMPLETE`` and ``complete:
+    false`` in ``campaign.json`` mark the folder from the start until every case has a row.
+    """
     out_dir = Path(out_dir)
-    prepare(out_dir)
+    if camp is not None:
+        claim_folder(out_dir, camp, overwrite)
+    else:
+        prepare(out_dir)
     if camp is not None and camp.source:
         (out_dir / "campaign.toml").write_text(camp.source)
     started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
@@ -94,15 +122,30 @@ def run_cases_to_table(cases: Sequence[CampaignCase], out_dir: str | Path, setti
     keys = {c.key for c in cases}
     finished = {k for k, r in done.items() if k in keys and (r.get("status") == "ok" or not retry_failed)}
     todo = [c for c in cases if c.key not in finished]
-    interrupt.clear()
-    run = run_cases(todo, out_dir, settings, total=len(cases), on_row=on_row, client=client)
     rows = {k: r for k, r in done.items() if k in keys}
+    mark_incomplete(out_dir, "campaign in progress (or killed before it could say why)")
+    write_manifest(out_dir, _manifest(camp, cases, settings, started, 0.0, None, table(rows.values()),
+                                      extra_manifest))
+    interrupt.clear()
+    try:
+        run = run_cases(todo, out_dir, settings, total=len(cases), on_row=on_row, client=client)
+    except BaseException as exc:
+        mark_incomplete(out_dir, f"stopped by an error before every case ran: {type(exc).__name__}: "
+                                 f"{' '.join(str(exc).split())[:300]}")
+        raise
     rows.update({r["key"]: r for r in run.rows})
     frame = table(rows.values())
     if len(frame):
         write_table(frame, out_dir)
-    write_manifest(out_dir, _manifest(camp, cases, settings, started, time.perf_counter() - t0, run, frame,
-                                      extra_manifest))
+    manifest = _manifest(camp, cases, settings, started, time.perf_counter() - t0, run, frame, extra_manifest)
+    write_manifest(out_dir, manifest)
+    if manifest["complete"]:
+        mark_complete(out_dir)
+    else:
+        why = (f"stopped by {interrupt.describe(run.interrupted_by)}" if run.interrupted_by is not None
+               else "stopped early")
+        mark_incomplete(out_dir, f"{why} with {len(frame)} of {len(keys)} case(s) finished; run the same "
+                                 "campaign into this folder again to go on")
     if run.interrupted_by is not None:
         raise CampaignInterrupted(run.interrupted_by, frame)
     return frame
@@ -110,22 +153,31 @@ def run_cases_to_table(cases: Sequence[CampaignCase], out_dir: str | Path, setti
 
 def run_campaign(campaign: Campaign | str | Path, out_dir: str | Path, workers: int | None = None,
                  scheduler: str | None = None, engine: str | None = None, keep_timeseries: bool | None = None,
-                 retry_failed: bool = False, progress: bool = True, batch: int | None = None,
-                 client: Any = None, on_row: Callable[[dict[str, Any]], None] | None = None) -> Any:
+                 retry_failed: bool = False, progress: bool = False, batch: int | None = None,
+                 client: Any = None, on_row: Callable[[dict[str, Any]], None] | None = None,
+                 overwrite: bool = False, max_cases: int = DEFAULT_MAX_CASES) -> Any:
     """Run a campaign (a :class:`Campaign` or a campaign file) into ``out_dir``; return the results table.
 
     Cases already finished in ``out_dir`` (same scenario, engine and FMU builds) are skipped; with
     ``retry_failed`` the failed ones run again.  ``workers``: LocalCluster processes (default: one per
     core); ``scheduler``: an existing cluster's address; ``client``: an existing ``distributed.Client``.
-    ``engine``/``keep_timeseries`` override the campaign's.  Raises :class:`CampaignInterrupted` after
-    SIGINT/SIGTERM and :class:`~orchestrator.campaign.factors.CampaignError` (one line) for a bad campaign.
+    ``workers`` is not used with ``client``.  ``engine``/``keep_timeseries`` override the campaign's.
+    ``progress``: a progress line on stderr (a library call is quiet by default).  ``overwrite``: replace
+    another campaign found in ``out_dir`` (otherwise refused).  ``max_cases``: refuse a larger campaign
+    before any case is made.  Raises :class:`CampaignInterrupted` after SIGINT/SIGTERM and
+    :class:`~orchestrator.campaign.factors.CampaignError` (one line) for a bad campaign.
     """
     import dataclasses
 
-    camp = load_campaign(campaign) if isinstance(campaign, (str, Path)) else campaign
+    from .checks import check_batch, check_workers
+
+    if client is None:
+        check_workers(workers, scheduler)
+    check_batch(batch)
+    camp = load_campaign(campaign, max_cases) if isinstance(campaign, (str, Path)) else campaign
     changes = {k: v for k, v in (("engine", engine), ("keep_timeseries", keep_timeseries)) if v is not None}
     camp = dataclasses.replace(camp, **changes)
-    cases = expand(camp)
+    cases = expand(camp, max_cases)
     settings = EngineSettings(engine=camp.engine, workers=workers, scheduler=scheduler, batch=batch,
                               progress=progress)
-    return run_cases_to_table(cases, out_dir, settings, camp, retry_failed, on_row, client)
+    return run_cases_to_table(cases, out_dir, settings, camp, retry_failed, on_row, client, overwrite=overwrite)

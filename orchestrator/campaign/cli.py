@@ -10,7 +10,8 @@ Examples::
     iqv-sweep campaigns/heading.toml --out runs/heading --scheduler tcp://HOST:8786
     iqv-sweep plot runs/heading
 
-Re-running into the same folder skips the finished cases.  Exit status 0 when the campaign ran (failed
+Re-running into the same folder skips the finished cases; a folder holding another campaign is refused
+unless --overwrite.  Exit status 0 when the campaign ran (failed
 cases are results: see the ``status`` and ``error`` columns), 1 with one line for a bad campaign, 130 /
 143 after Ctrl-C / SIGTERM (finished cases kept).
 """
@@ -24,21 +25,25 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import IqvError
-from .factors import CampaignError, parse_vary
+from .factors import DEFAULT_MAX_CASES, CampaignError, parse_vary
 
 #: iqv-cosim options that iqv-sweep refuses (one line) instead of ignoring: they act on one run's folder
 #: or are iqv-cosim's own commands
-NOT_TAKEN = {"system": "--system", "write_system": "--write-system", "overwrite": "--overwrite",
+NOT_TAKEN = {"system": "--system", "write_system": "--write-system",
              "fmt": "--format", "panels": "--panels", "animate": "--animate", "list_params": "--list-params",
              "explain": "--explain"}
 
 
 def parser() -> argparse.ArgumentParser:
     """iqv-cosim's scenario options plus the campaign's."""
+    from .. import __version__
     from ..cli import parser as cosim_parser
 
     ap = cosim_parser()
     ap.prog = "iqv-sweep"
+    for action in ap._actions:
+        if isinstance(action, argparse._VersionAction):
+            action.version = f"iqv-sweep {__version__}"
     ap.description = ("Run a campaign of closed-loop co-simulations (a base scenario plus factors: full grid or "
                       "random designs) on Dask and write one results table. The scenario options are iqv-cosim's; "
                       "given with a campaign file they override its [base]. 'iqv-sweep plot DIR' redraws the maps.")
@@ -46,6 +51,8 @@ def parser() -> argparse.ArgumentParser:
     ap.set_defaults(plant=None, controller=None, reference=None, disturbance=None)
     helps: dict[str, str] = {dest: argparse.SUPPRESS for dest in NOT_TAKEN}
     helps.update({"out": "the campaign's folder (required; a re-run into it skips the finished cases)",
+                  "overwrite": "replace another campaign found in --out (its rows, table, manifest, plots); "
+                               "without it such a folder is refused",
              "no_plots": "skip the robustness maps at the end (iqv-sweep plot DIR draws them later)",
              "quiet": "no progress bar or lines, no summary"})
     for action in ap._actions:  # iqv-cosim's options that mean something else here (refused if given)
@@ -66,13 +73,15 @@ def parser() -> argparse.ArgumentParser:
     g = ap.add_argument_group("engine")
     g.add_argument("--engine", choices=("fmu", "inprocess"),
                    help="fmu: the FMUs through our master (default); inprocess: our vehicles and laws without FMI")
-    g.add_argument("--workers", type=int, help="LocalCluster worker processes [one per core]")
+    g.add_argument("--workers", type=int, help="LocalCluster worker processes, 1 to 4 per core [one per core]")
     g.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster, e.g. tcp://HOST:8786")
     g.add_argument("--batch", type=int, help="cases per Dask task [1 for fmu, up to 64 for inprocess]")
     g.add_argument("--keep-timeseries", action="store_true", dest="keep_timeseries",
                    help="write a run folder (timeseries.csv, metrics.json, manifest.json) per case under DIR/cases/")
     g.add_argument("--retry-failed", action="store_true", dest="retry_failed",
                    help="run the failed cases of an earlier run again (default: skip every finished case)")
+    g.add_argument("--max-cases", type=int, dest="max_cases", default=DEFAULT_MAX_CASES, metavar="N",
+                   help=f"refuse a campaign of more cases, before any is made [{DEFAULT_MAX_CASES:,}]")
     g.add_argument("--dry-run", action="store_true", dest="dry_run", help="check and list the cases, run nothing")
     return ap
 
@@ -99,8 +108,7 @@ def campaign_from_args(args: argparse.Namespace) -> Any:
     defaults = parser()
     for dest, opt in NOT_TAKEN.items():
         if hasattr(args, dest) and getattr(args, dest) != defaults.get_default(dest):
-            hint = ("a re-run into the same --out resumes the campaign" if dest == "overwrite" else
-                    "use it with iqv-cosim on one case; --keep-timeseries keeps every case's run folder")
+            hint = "use it with iqv-cosim on one case; --keep-timeseries keeps every case's run folder"
             raise CampaignError(f"{opt} is an iqv-cosim option that iqv-sweep does not take ({hint})")
     names = [f.name for f in dataclasses.fields(Scenario) if f.name not in ("x0", "disturbance_on", "sets",
                                                                              "alias_lines")]
@@ -110,13 +118,13 @@ def campaign_from_args(args: argparse.Namespace) -> Any:
     if args.no_disturbance:
         fields["disturbance_on"] = False
     if args.campaign is not None:
-        camp = load_campaign(args.campaign)
+        camp = load_campaign(args.campaign, args.max_cases)
     else:
         base = Scenario.from_file(args.scenario) if args.scenario else Scenario()
         camp = Campaign(base=base, name=args.name or "campaign")
     if args.scenario and args.campaign is not None:
         raise CampaignError("--scenario and a campaign file both give the base scenario; use one")
-    camp = with_overrides(camp, fields, args.sets, [parse_vary(v) for v in args.vary])
+    camp = with_overrides(camp, fields, args.sets, [parse_vary(v, args.max_cases) for v in args.vary])
     if args.aliases:
         camp.base.alias_lines = list(camp.base.alias_lines) + list(args.aliases)
     changes = {k: getattr(args, k) for k in ("design", "samples", "seed", "nominal_model", "engine", "name")
@@ -147,25 +155,29 @@ def apply_limits(args: argparse.Namespace) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from .api import CampaignInterrupted, run_cases_to_table
+    from .checks import check_batch, check_workers
     from .engine import EngineSettings
     from .expand import expand
 
     if args.out is None:
         raise CampaignError("--out DIR is required (the campaign's folder; a re-run into it resumes)")
+    if args.max_cases < 1:
+        raise CampaignError(f"--max-cases {args.max_cases}: a positive number of cases")
+    check_workers(args.workers, args.scheduler)
+    check_batch(args.batch)
     apply_limits(args)
     camp = campaign_from_args(args)
-    cases = expand(camp)
+    cases = expand(camp, args.max_cases)
     if args.dry_run:
         for c in cases:
             print(c.index, c.key, " ".join(f"{k}={v}" for k, v in c.factors.items()))
-        print(f"{len(cases)} case(s); nothing run (--dry-run)")
+        if not args.quiet:
+            print(f"{len(cases)} case(s); nothing run (--dry-run)")
         return 0
     settings = EngineSettings(engine=camp.engine, workers=args.workers, scheduler=args.scheduler,
                               batch=args.batch, progress=not args.quiet)
-    if args.batch is not None and args.batch < 1:
-        raise CampaignError(f"--batch {args.batch}: a positive number of cases per task")
     try:
-        frame = run_cases_to_table(cases, args.out, settings, camp, args.retry_failed)
+        frame = run_cases_to_table(cases, args.out, settings, camp, args.retry_failed, overwrite=args.overwrite)
     except CampaignInterrupted as exc:
         from .. import interrupt
 
@@ -174,13 +186,15 @@ def _run(args: argparse.Namespace) -> int:
               "run the same command again to go on", file=sys.stderr)
         return interrupt.exit_status(exc.signum)
     ok = int((frame["status"] == "ok").sum())
-    print(f"{len(frame)} case(s): {ok} ok, {len(frame) - ok} failed; table: {args.out / 'results.parquet'} "
-          f"(and results.csv), manifest: {args.out / 'campaign.json'}")
+    if not args.quiet:
+        print(f"{len(frame)} case(s): {ok} ok, {len(frame) - ok} failed; table: {args.out / 'results.parquet'} "
+              f"(and results.csv), manifest: {args.out / 'campaign.json'}")
     if not args.no_plots:
         from .plot import plot_campaign
 
         for p in plot_campaign(args.out):
-            print(p)
+            if not args.quiet:
+                print(p)
     return 0
 
 

@@ -16,6 +16,9 @@
   that its death would take with it.
 * SIGINT/SIGTERM (:func:`orchestrator.interrupt.deferred_signals`): no new case starts, queued tasks are
   cancelled, the cluster is closed (its worker processes end) and every finished case is kept.
+* Scratch files: our LocalCluster's workers keep Dask's local directory and their temporary files (the
+  extracted FMUs, ``iqv_fmu_*``) in one temporary folder of ours (:class:`ScratchCluster`), removed
+  when the cluster closes, after a signal too; nothing is left in the working directory or in TMPDIR.
 """
 
 from __future__ import annotations
@@ -26,6 +29,8 @@ import importlib.util
 import logging
 import os
 import queue
+import shutil
+import tempfile
 import time
 import uuid
 from collections.abc import Callable, Sequence
@@ -76,10 +81,45 @@ def dashboard_available() -> bool:
     return importlib.util.find_spec("bokeh") is not None
 
 
-def open_client(settings: EngineSettings) -> tuple[Any, Any]:
-    """(client, cluster or None); one line if the scheduler cannot be reached or the setting is bad."""
+def _scratch_cluster(n: int) -> Any:
+    """A :class:`distributed.LocalCluster` of ``n`` one-thread worker processes whose scratch files (Dask's
+    local directory, the workers' TMPDIR) live in a temporary folder that :meth:`close` removes."""
     import dask
-    from distributed import Client, LocalCluster
+    from distributed import LocalCluster
+
+    class ScratchCluster(LocalCluster):
+        """LocalCluster + its scratch folder (``scratch``), removed after the workers have ended."""
+
+        scratch = ""
+
+        def close(self, *args: Any, **kwargs: Any) -> Any:
+            try:
+                return super().close(*args, **kwargs)
+            finally:
+                if self.scratch:
+                    shutil.rmtree(self.scratch, ignore_errors=True)
+
+    scratch = tempfile.mkdtemp(prefix="iqv_sweep_")
+    try:
+        with dask.config.set({**CLUSTER_CONFIG, "temporary-directory": scratch}):
+            cluster = ScratchCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                     silence_logs=logging.ERROR, local_directory=scratch,
+                                     env={"TMPDIR": scratch, "TEMP": scratch, "TMP": scratch})
+    except BaseException:
+        shutil.rmtree(scratch, ignore_errors=True)
+        raise
+    cluster.scratch = scratch
+    return cluster
+
+
+def open_client(settings: EngineSettings) -> tuple[Any, Any]:
+    """(client, cluster or None); one line if the scheduler cannot be reached or the setting is bad.
+
+    Our own cluster is a :class:`ScratchCluster` (see the module docstring): close it when done.
+    """
+    from distributed import Client
+
+    from .checks import check_workers
 
     if settings.scheduler:
         try:
@@ -87,15 +127,15 @@ def open_client(settings: EngineSettings) -> tuple[Any, Any]:
         except (OSError, TimeoutError, ValueError) as exc:
             raise CampaignError(f"cannot reach the Dask scheduler at {settings.scheduler}: "
                                 f"{' '.join(str(exc).split()) or type(exc).__name__}") from None
-    n = settings.workers or os.cpu_count() or 1
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise CampaignError(f"--workers {settings.workers!r}: a positive number of worker processes")
+    check_workers(settings.workers, None)
+    n = settings.workers if settings.workers is not None else (os.cpu_count() or 1)
     use_compiled_path()
-    with dask.config.set(CLUSTER_CONFIG):
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=":0",
-                               silence_logs=logging.ERROR)
-    return Client(cluster, set_as_default=False), cluster
+    cluster = _scratch_cluster(n)
+    try:
+        return Client(cluster, set_as_default=False), cluster
+    except BaseException:
+        cluster.close()
+        raise
 
 
 def use_compiled_path() -> None:

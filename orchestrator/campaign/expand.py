@@ -16,8 +16,9 @@ from ..errors import IqvError
 from ..plan import ROLES, plan_scenario, resolve_fmu
 from ..scenario import Scenario
 from .cases import CampaignCase, apply_factors, build_identity, flatten, make_case
+from .checks import check_case_count, check_inprocess, check_set_values, check_values
 from .design import design_points
-from .factors import CampaignError
+from .factors import DEFAULT_MAX_CASES, CampaignError
 from .spec import Campaign
 
 
@@ -43,20 +44,25 @@ def _shape(sc: Scenario) -> tuple[Any, ...]:
 
 
 def check_cases(cases: Iterable[CampaignCase], engine: str) -> None:
-    """Plan the first case of every distinct combination; raise one line naming the case if it fails."""
-    seen: set[tuple[Any, ...]] = set()
+    """Plan the first case of every distinct combination and check every case's ``--set`` values against
+    the variables' types (each distinct entry once); raise one line naming the case if one fails."""
+    views: dict[tuple[Any, ...], Any] = {}
+    checked: set[tuple[tuple[Any, ...], str]] = set()
     for case in cases:
         sc = case.to_scenario()
         shape = _shape(sc)
-        if shape in seen:
-            continue
-        seen.add(shape)
         try:
-            plan = plan_scenario(sc)
-            if engine == "inprocess":
-                from .inprocess_engine import inprocess_inputs
+            if shape not in views:
+                plan = plan_scenario(sc)
+                if engine == "inprocess":
+                    from .inprocess_engine import inprocess_inputs
 
-                inprocess_inputs(plan)
+                    check_inprocess(sc)
+                    inprocess_inputs(plan)
+                views[shape] = plan.views
+            todo = [item for item in sc.sets if (shape, item) not in checked]
+            check_set_values(todo, views[shape])
+            checked.update((shape, item) for item in todo)
         except IqvError as exc:
             raise CampaignError(f"case {case.index} ({_describe(case.factors)}): {exc}") from None
 
@@ -65,9 +71,13 @@ def _describe(values: Mapping[str, Any]) -> str:
     return ", ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}" for k, v in values.items()) or "base"
 
 
-def expand(camp: Campaign) -> list[CampaignCase]:
-    """Every case of the campaign, in design order, checked (see the module docstring)."""
+def expand(camp: Campaign, max_cases: int = DEFAULT_MAX_CASES) -> list[CampaignCase]:
+    """Every case of the campaign, in design order, checked (see the module docstring).
+
+    More than ``max_cases`` cases are refused before any is made.
+    """
     camp.check()
+    check_case_count(camp.factors, camp.samples, max_cases)
     points = design_points(camp.factors, camp.design, camp.samples, camp.seed)
     keep = "timeseries" if camp.keep_timeseries else "none"
     builds: dict[tuple[str, ...], dict[str, str]] = {}
@@ -75,7 +85,7 @@ def expand(camp: Campaign) -> list[CampaignCase]:
     for i, point in enumerate(points):
         try:
             sc = apply_factors(camp.base, camp.factors, point.values, camp.nominal_model, _plant_starts)
-            sc.check(f"case {i}")
+            check_values(sc, "scenario")
             fmus = tuple(getattr(sc, r) for r in ROLES)
             if fmus not in builds:
                 builds[fmus] = builds_of(sc)

@@ -49,6 +49,9 @@ NUMERIC_SCENARIO = ("model_error", "h", "t_final")
 CATEGORICAL = ("plant", "controller", "trajectory", "ordering", "nominal_model")
 NOMINAL_MODELS = ("follows", "keeps")
 DISTRIBUTIONS = ("uniform", "normal")
+#: the default limit on the number of cases of a campaign (``iqv-sweep --max-cases N`` raises it); a single
+#: factor may not have more levels either, so that ``a:b:n`` with a huge n is refused before it is built
+DEFAULT_MAX_CASES = 1_000_000
 
 
 class CampaignError(ScenarioError):
@@ -124,8 +127,8 @@ class Factor:
 
 
 def _num(text: Any, where: str) -> float:
-    if isinstance(text, bool):
-        raise CampaignError(f"{where}: {text!r} is not a number")
+    if isinstance(text, bool) or not isinstance(text, (int, float, str)):
+        raise CampaignError(f"{where}: expected a number, not {text!r} ({_toml_type(text)})")
     if isinstance(text, (int, float)):
         value = float(text)
     else:
@@ -138,21 +141,32 @@ def _num(text: Any, where: str) -> float:
     return value
 
 
-def linspace_levels(start: Any, stop: Any, num: Any, where: str, endpoint: bool = True) -> tuple[float, ...]:
-    """``num`` points from ``start`` to ``stop`` (inclusive unless ``endpoint`` is false), as floats."""
+def linspace_levels(start: Any, stop: Any, num: Any, where: str, endpoint: bool = True,
+                    max_levels: int = DEFAULT_MAX_CASES) -> tuple[float, ...]:
+    """``num`` points from ``start`` to ``stop`` (inclusive unless ``endpoint`` is false), as floats.
+
+    ``num`` is an integer (a string of digits from the command line); more than ``max_levels`` points are
+    refused before any is made.
+    """
     a, b = _num(start, where), _num(stop, where)
     if isinstance(num, bool) or not (isinstance(num, int) or (isinstance(num, str) and num.strip().isdigit())):
         raise CampaignError(f"{where}: the number of points {num!r} must be a positive integer")
     n = int(num)
+    if n > max_levels:
+        raise CampaignError(f"{where}: {n:,} points, more than the limit of {max_levels:,} cases "
+                            "(--max-cases N raises it)")
     if n < 1 or (n == 1 and a != b and endpoint):
         raise CampaignError(f"{where}: {n} point(s) from {a:g} to {b:g}: give n >= 2 (or a single value)")
     return tuple(float(v) for v in np.linspace(a, b, n, endpoint=endpoint))
 
 
-def parse_values(spec: Any, where: str, categorical: bool) -> tuple[tuple[Any, ...] | None, Distribution | None]:
+def parse_values(spec: Any, where: str, categorical: bool,
+                 max_levels: int = DEFAULT_MAX_CASES) -> tuple[tuple[Any, ...] | None, Distribution | None]:
     """Levels or a distribution from a campaign-file value or a command-line string."""
+    if isinstance(spec, bool):
+        raise CampaignError(f"{where}: expected numbers (a number, a list, \"a:b:n\" or a table), not {spec!r}")
     if isinstance(spec, Mapping):
-        return _parse_table(spec, where, categorical)
+        return _parse_table(spec, where, categorical, max_levels)
     if isinstance(spec, (list, tuple)):
         if not spec:
             raise CampaignError(f"{where}: an empty list of values")
@@ -161,7 +175,7 @@ def parse_values(spec: Any, where: str, categorical: bool) -> tuple[tuple[Any, .
         return tuple(_num(v, where) for v in spec), None
     if not isinstance(spec, str):
         if categorical:
-            raise CampaignError(f"{where}: expected a list of names, not {spec!r}")
+            raise CampaignError(f"{where}: expected a list of names (strings), not {spec!r} ({_toml_type(spec)})")
         return (_num(spec, where),), None
     text = spec.strip()
     m = re.fullmatch(r"(uniform|normal)\s*\((.*),(.*)\)", text)
@@ -173,23 +187,31 @@ def parse_values(spec: Any, where: str, categorical: bool) -> tuple[tuple[Any, .
         return tuple(_category(v, where) for v in text.split(",")), None
     if text.count(":") == 2:
         a, b, n = text.split(":")
-        return linspace_levels(a, b, n.strip(), where), None
+        return linspace_levels(a, b, n.strip(), where, max_levels=max_levels), None
     if ":" in text:
         raise CampaignError(f"{where}: {text!r}: expected a:b:n (n points from a to b inclusive), "
                             "a list a,b,c, uniform(a,b) or normal(mu,sigma)")
     return tuple(_num(v, where) for v in text.split(",")), None
 
 
-def _parse_table(spec: Mapping[str, Any], where: str,
-                 categorical: bool) -> tuple[tuple[Any, ...] | None, Distribution | None]:
+def _parse_table(spec: Mapping[str, Any], where: str, categorical: bool,
+                 max_levels: int = DEFAULT_MAX_CASES) -> tuple[tuple[Any, ...] | None, Distribution | None]:
     keys = set(spec) - {"scale", "name"}
     if keys == {"values"}:
-        return parse_values(spec["values"], where, categorical)
+        return parse_values(spec["values"], where, categorical, max_levels)
     if keys and keys <= {"start", "stop", "num", "endpoint"} and {"start", "stop", "num"} <= keys:
         endpoint = spec.get("endpoint", True)
         if not isinstance(endpoint, bool):
             raise CampaignError(f"{where}: endpoint must be true or false, not {endpoint!r}")
-        return linspace_levels(spec["start"], spec["stop"], spec["num"], where, endpoint), None
+        num = spec["num"]
+        if isinstance(num, bool) or not isinstance(num, int):  # a table is TOML: num = 16, not "16"
+            raise CampaignError(f"{where}: num must be an integer (num = 16), not {num!r} "
+                                f"({_toml_type(num)})")
+        for key in ("start", "stop"):
+            if isinstance(spec[key], bool) or not isinstance(spec[key], (int, float, str)):
+                raise CampaignError(f"{where}: {key} must be a number or a string like \"-pi\", not {spec[key]!r} "
+                                    f"({_toml_type(spec[key])})")
+        return linspace_levels(spec["start"], spec["stop"], num, where, endpoint, max_levels), None
     if len(keys) == 1 and next(iter(keys)) in DISTRIBUTIONS and not categorical:
         kind = next(iter(keys))
         pair = spec[kind]
@@ -198,6 +220,23 @@ def _parse_table(spec: Mapping[str, Any], where: str,
         return None, _distribution(kind, pair[0], pair[1], where)
     raise CampaignError(f"{where}: expected values = [...], start/stop/num[/endpoint], uniform = [a, b] or "
                         f"normal = [mu, sigma]; got keys {', '.join(sorted(keys)) or '(none)'}")
+
+
+def _toml_type(value: Any) -> str:
+    """The TOML name of a value's type, for messages."""
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, int):
+        return "an integer"
+    if isinstance(value, float):
+        return "a float"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, Mapping):
+        return "a table"
+    if isinstance(value, (list, tuple)):
+        return "an array"
+    return f"a {type(value).__name__}"
 
 
 def _distribution(kind: str, a: Any, b: Any, where: str) -> Distribution:
@@ -210,8 +249,10 @@ def _distribution(kind: str, a: Any, b: Any, where: str) -> Distribution:
 
 
 def _category(value: Any, where: str) -> str:
-    if not isinstance(value, str) or not value.strip():
-        raise CampaignError(f"{where}: {value!r} is not a name")
+    if not isinstance(value, str):
+        raise CampaignError(f"{where}: expected a name (a string), not {value!r} ({_toml_type(value)})")
+    if not value.strip():
+        raise CampaignError(f"{where}: an empty name")
     return value.strip()
 
 
@@ -267,8 +308,10 @@ def linked_factor(name: str, tables: Sequence[Mapping[str, Any]]) -> Factor:
     return Factor(name, "linked", tuple(members), tuple(levels), None, tuple(members.values()))
 
 
-def make_factor(name: str, spec: Any) -> Factor:
+def make_factor(name: str, spec: Any, max_levels: int = DEFAULT_MAX_CASES) -> Factor:
     """A :class:`Factor` from a name and its values (a campaign-file entry or a ``--vary`` string)."""
+    if not isinstance(name, str) or not name.strip():
+        raise CampaignError(f"factor {name!r}: a factor's name is a non-empty string")
     if isinstance(spec, (list, tuple)) and spec and all(isinstance(v, Mapping) for v in spec):
         return linked_factor(name, spec)
     scale = None
@@ -278,7 +321,7 @@ def make_factor(name: str, spec: Any) -> Factor:
             raise CampaignError(f"factor {name!r}: scale = [\"plant.m13\", ...] expected, not {scale!r}")
     kind, targets = classify(name, scale)
     where = f"factor {name!r}"
-    levels, dist = parse_values(spec, where, kind == "categorical")
+    levels, dist = parse_values(spec, where, kind == "categorical", max_levels)
     if kind == "categorical" and name == "nominal_model":
         bad = [v for v in levels if v not in NOMINAL_MODELS]
         if bad:
@@ -294,9 +337,9 @@ def make_factor(name: str, spec: Any) -> Factor:
     return Factor(name, kind, targets, levels, dist)
 
 
-def parse_vary(text: str) -> Factor:
+def parse_vary(text: str, max_levels: int = DEFAULT_MAX_CASES) -> Factor:
     """A factor from ``--vary NAME=VALUES`` (``x0.psi=-pi:pi:16``, ``controller=bsiqv.fmu,gismc.fmu``)."""
     if "=" not in text:
         raise CampaignError(f"--vary {text!r}: expected NAME=VALUES, e.g. x0.psi=-pi:pi:16")
     name, values = text.split("=", 1)
-    return make_factor(name.strip(), values)
+    return make_factor(name.strip(), values, max_levels)

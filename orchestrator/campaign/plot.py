@@ -8,6 +8,9 @@
 
 Other categorical factors (plant, trajectory, nominal_model, ...) split the maps into one figure each.
 With more than two numeric factors the first two are mapped and the worst case over the others is shown.
+Every axis and colour bar names its quantity and unit (:func:`axis_label`: metrics from
+:data:`orchestrator.summary.UNITS`, component parameters from their FMU's ``unit`` attribute, relative
+errors and scale factors as ``[-]``); every plot with more than one series has a legend.
 """
 
 from __future__ import annotations
@@ -22,6 +25,55 @@ from .store import read_manifest, read_table
 
 DEFAULT_METRICS = ("RMS_e", "MIAC_tau")
 GROUPING = ("plant", "trajectory", "nominal_model")
+#: the units of the late-window statistics and other columns the summary's table does not list
+EXTRA_UNITS = {"late_mean_abs_ye": "m", "late_mean_abs_xe": "m", "late_mean_position_error": "m",
+               "late_ye_trend": "m/s", "late_mean_u": "m/s", "late_heading_offset": "rad", "max_abs_S2": "-",
+               "wall_s": "s", "step_s": "s"}
+#: the factors of the scenario itself: (quantity, unit)
+SCENARIO_FACTORS = {"x0.x": ("initial x", "m"), "x0.y": ("initial y", "m"), "x0.psi": ("initial heading ψ0", "rad"),
+                    "x0.u": ("initial surge speed u0", "m/s"), "x0.v": ("initial sway speed v0", "m/s"),
+                    "x0.r": ("initial yaw rate r0", "rad/s"), "h": ("communication step h", "s"),
+                    "t_final": ("horizon", "s"), "model_error": ("model error (relative)", "-")}
+DEFAULT_FMUS = {"reference": "reference.fmu", "disturbance": "disturbance.fmu"}
+
+
+def _fmu_unit(frame: Any, role: str, var: str) -> str | None:
+    """The unit the component's FMU states for ``var`` (None if it states none or cannot be read)."""
+    from ..errors import IqvError
+    from ..fmu import describe_fmu
+    from ..plan import resolve_fmu
+
+    name = DEFAULT_FMUS.get(role)
+    if role in frame.columns and frame[role].nunique() >= 1:
+        name = f"{frame[role].iloc[0]}.fmu"
+    if name is None:
+        return None
+    try:
+        v = describe_fmu(resolve_fmu(name, build_missing=False)).variables.get(var)
+    except (IqvError, OSError, ValueError):
+        return None
+    unit = getattr(v, "unit", None) or getattr(getattr(v, "declaredType", None), "unit", None)
+    return str(unit) if unit else None
+
+
+def axis_label(name: str, frame: Any, kind: str | None = None) -> str:
+    """``quantity [unit]`` of a factor or metric column, for an axis or a colour bar."""
+    from ..summary import UNITS
+
+    if name in UNITS or name in EXTRA_UNITS:
+        return f"{name} [{UNITS.get(name) or EXTRA_UNITS[name]}]"
+    if name in SCENARIO_FACTORS:
+        what, unit = SCENARIO_FACTORS[name]
+        return f"{what} [{unit}]"
+    if name.startswith("error."):
+        return f"relative error of the nominal {name[6:]} [-]"
+    if kind == "scale" or name.startswith("scale:"):
+        return f"{name}: factor on the plant FMU's values [-]"
+    role, _, var = name.partition(".")
+    if var and role in ("plant", "controller", "reference", "disturbance"):
+        unit = _fmu_unit(frame, role, var)
+        return f"{name} [{unit}]" if unit else f"{name} [unit not stated by the FMU]"
+    return f"{name} [-]"
 
 
 def paper_setting(factor: str, kind: str | None = None) -> float | None:
@@ -92,8 +144,8 @@ def _line(ax: Any, frame: Any, factor: str, metric: str, kinds: dict[str, str]) 
     mark = paper_setting(factor, kinds.get(factor)) if factor != "x0.psi" else None
     if mark is not None:
         ax.axvline(mark, color="k", ls=":", lw=1, label=_setting_label(factor))
-    ax.set_xlabel(factor)
-    ax.set_ylabel(metric)
+    ax.set_xlabel(axis_label(factor, frame, kinds.get(factor)))
+    ax.set_ylabel(axis_label(metric, frame) + " (worst case over the other factors)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
 
@@ -118,18 +170,17 @@ def _heatmaps(fig: Any, frame: Any, fx: str, fy: str, metric: str, kinds: dict[s
                            shading="flat")
         yy, xx = np.meshgrid(ys, xs, indexing="ij")
         ax.plot(xx[bad], yy[bad], "x", color="r", ms=6, label="failed")
-        ax.plot(xx[uns & ~bad], yy[uns & ~bad], "o", mfc="none", color="w", ms=5, label="did not settle")
-        for f, setter in ((fx, ax.axvline), (fy, ax.axhline)):
+        ax.plot(xx[uns & ~bad], yy[uns & ~bad], "o", mfc="none", color="w", mec="k", ms=5, label="did not settle")
+        for i, (f, setter) in enumerate(((fx, ax.axvline), (fy, ax.axhline))):
             mark = paper_setting(f, kinds.get(f))
             if mark is not None:
-                setter(mark, color="k", ls=":", lw=1)
+                setter(mark, color="k", ls=":", lw=1, label="the paper's setting" if i == 0 or
+                       paper_setting(fx, kinds.get(fx)) is None else None)
         ax.set_title(ctrl)
-        ax.set_xlabel(fx)
-        ax.set_ylabel(fy)
-    handles, labels = axes[0].get_legend_handles_labels()
-    if handles:
-        axes[0].legend(handles[:2], labels[:2], fontsize=7, loc="upper right")
-    fig.colorbar(im, ax=list(axes), label=metric)
+        ax.set_xlabel(axis_label(fx, frame, kinds.get(fx)))
+        ax.set_ylabel(axis_label(fy, frame, kinds.get(fy)))
+        ax.legend(fontsize=7, loc="upper right")
+    fig.colorbar(im, ax=list(axes), label=axis_label(metric, frame))
 
 
 def _edges(v: np.ndarray) -> np.ndarray:
@@ -148,9 +199,9 @@ def _ecdf(ax: Any, frame: Any, metric: str) -> None:
                     label=f"{ctrl} ({len(sub) - ok.size} of {len(sub)} failed)")
         pm = _paper_metric(sub, ctrl, metric)
         if pm is not None:
-            ax.axvline(pm, color=f"C{i}", ls="--", lw=0.8)
-    ax.set_xlabel(metric)
-    ax.set_ylabel("share of cases ≤ value")
+            ax.axvline(pm, color=f"C{i}", ls="--", lw=0.8, label=f"{ctrl}: the paper's value (dashed)")
+    ax.set_xlabel(axis_label(metric, frame) + " (log scale)")
+    ax.set_ylabel("share of cases ≤ value [-]")
     ax.set_xscale("log")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
@@ -158,6 +209,19 @@ def _ecdf(ax: Any, frame: Any, metric: str) -> None:
 
 def plot_campaign(out_dir: str | Path, metrics: list[str] | None = None) -> list[Path]:
     """Draw the maps of a campaign folder into ``out_dir/plots``; return the files written."""
+    import matplotlib.pyplot as plt
+
+    written = []
+    for name, fig in campaign_figures(out_dir, metrics):
+        name.parent.mkdir(exist_ok=True)
+        fig.savefig(name, dpi=90, bbox_inches="tight")
+        plt.close(fig)
+        written.append(name)
+    return written
+
+
+def campaign_figures(out_dir: str | Path, metrics: list[str] | None = None) -> list[tuple[Path, Any]]:
+    """The maps of a campaign folder as (file to write, matplotlib figure), not saved yet."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -172,8 +236,7 @@ def plot_campaign(out_dir: str | Path, metrics: list[str] | None = None) -> list
     design = manifest.get("campaign", {}).get("design")
     randomised = design in ("random", "lhs", "sobol")
     plots = out_dir / "plots"
-    plots.mkdir(exist_ok=True)
-    written = []
+    figures = []
     for metric in metrics or DEFAULT_METRICS:
         if metric not in frame.columns:
             continue
@@ -191,8 +254,5 @@ def plot_campaign(out_dir: str | Path, metrics: list[str] | None = None) -> list
             if other:
                 title += f" (worst over {', '.join(other)})"
             fig.suptitle(title, fontsize=10)
-            name = plots / f"{metric}{'-' + tag if tag else ''}.png".replace("/", "_")
-            fig.savefig(name, dpi=90, bbox_inches="tight")
-            plt.close(fig)
-            written.append(name)
-    return written
+            figures.append((plots / f"{metric}{'-' + tag if tag else ''}.png".replace("/", "_"), fig))
+    return figures

@@ -37,7 +37,7 @@ from typing import Any
 
 from ..scenario import Scenario
 from .design import DESIGNS
-from .factors import NOMINAL_MODELS, CampaignError, Factor, make_factor
+from .factors import DEFAULT_MAX_CASES, NOMINAL_MODELS, CampaignError, Factor, make_factor
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -46,6 +46,11 @@ else:  # pragma: no cover
 
 ENGINES = ("fmu", "inprocess")
 CAMPAIGN_KEYS = ("name", "description", "design", "samples", "seed", "engine", "nominal_model", "keep_timeseries")
+#: the type each [campaign] key takes: (Python types, how a message names it)
+CAMPAIGN_TYPES: dict[str, tuple[tuple[type, ...], str]] = {
+    "name": ((str,), "a string"), "description": ((str,), "a string"), "design": ((str,), "a string"),
+    "samples": ((int,), "an integer"), "seed": ((int,), "an integer"), "engine": ((str,), "a string"),
+    "nominal_model": ((str,), "a string"), "keep_timeseries": ((bool,), "true or false")}
 
 
 @dataclasses.dataclass
@@ -66,15 +71,23 @@ class Campaign:
 
     def check(self) -> None:
         """One line naming the first bad setting (the factors check themselves when made)."""
+        for key, (types, what) in CAMPAIGN_TYPES.items():
+            value = getattr(self, key)
+            if value is None and key in ("design", "samples"):
+                continue
+            if (isinstance(value, bool) and bool not in types) or not isinstance(value, types):
+                raise CampaignError(f"[campaign] {key} must be {what}, not {value!r}")
         if self.engine not in ENGINES:
             raise CampaignError(f"engine {self.engine!r}: use {' or '.join(ENGINES)}")
         if self.nominal_model not in NOMINAL_MODELS:
             raise CampaignError(f"nominal_model {self.nominal_model!r}: use {' or '.join(NOMINAL_MODELS)}")
         if self.design is not None and self.design not in DESIGNS:
             raise CampaignError(f"design {self.design!r}: use one of {', '.join(DESIGNS)}")
-        if not isinstance(self.keep_timeseries, bool):
-            raise CampaignError(f"keep_timeseries must be true or false, not {self.keep_timeseries!r}")
         self.base.check("campaign base scenario")
+        if self.engine == "inprocess":
+            from .checks import check_inprocess
+
+            check_inprocess(self.base, self.keep_timeseries)
 
 
 def _base(table: Any, where: str) -> Scenario:
@@ -98,8 +111,12 @@ def _base(table: Any, where: str) -> Scenario:
     return sc
 
 
-def load_campaign(path: str | Path) -> Campaign:
-    """Read a campaign file (TOML); one line naming the problem if it is not a valid campaign."""
+def load_campaign(path: str | Path, max_cases: int = DEFAULT_MAX_CASES) -> Campaign:
+    """Read a campaign file (TOML); one line naming the problem if it is not a valid campaign.
+
+    ``max_cases``: no factor may have more levels (the whole campaign is checked by
+    :func:`orchestrator.campaign.checks.check_case_count`).
+    """
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -114,6 +131,8 @@ def load_campaign(path: str | Path) -> Campaign:
         raise CampaignError(f"campaign file {path}: unknown table(s) {', '.join(unknown)} "
                             "(use [campaign], [base], [factors])")
     head = data.get("campaign", {})
+    if not isinstance(head, dict):
+        raise CampaignError(f"campaign file {path}: [campaign] must be a table of settings")
     bad = sorted(set(head) - set(CAMPAIGN_KEYS))
     if bad:
         raise CampaignError(f"campaign file {path}: [campaign]: unknown key(s) {', '.join(bad)} "
@@ -121,8 +140,12 @@ def load_campaign(path: str | Path) -> Campaign:
     factors_table = data.get("factors", {})
     if not isinstance(factors_table, dict):
         raise CampaignError(f"campaign file {path}: [factors] must be a table of name = values")
+    for key, value in head.items():
+        types, what = CAMPAIGN_TYPES[key]
+        if (isinstance(value, bool) and bool not in types) or not isinstance(value, types):
+            raise CampaignError(f"campaign file {path}: [campaign] {key} must be {what}, not {value!r}")
     camp = Campaign(base=_base(data.get("base", {}), f"campaign file {path}"),
-                    factors=[make_factor(n, v) for n, v in factors_table.items()],
+                    factors=[make_factor(n, v, max_cases) for n, v in factors_table.items()],
                     name=head.get("name", path.stem), description=head.get("description", ""),
                     design=head.get("design"), samples=head.get("samples"), seed=head.get("seed", 0),
                     engine=head.get("engine", "fmu"), nominal_model=head.get("nominal_model", "follows"),

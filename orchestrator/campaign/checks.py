@@ -1,0 +1,147 @@
+"""Checks made before a campaign's first case runs: what the engine can honour, the size, every value.
+
+* :func:`check_inprocess` -- the in-process engine runs our vehicles and laws without FMI: it refuses,
+  naming the option, what only the FMU engine honours (solver options, another reference or
+  disturbance FMU, a mapping, kept time series);
+* :func:`count_cases` / :func:`check_case_count` -- the number of cases is the product of the grid
+  factors' level counts times the random designs' ``samples``; it is computed from the factors and
+  checked against ``max_cases`` before any case is made;
+* :func:`check_workers` -- a LocalCluster takes 1 to :data:`WORKERS_PER_CORE` x cores worker processes;
+* :func:`check_values` -- a case's scenario values that :meth:`~orchestrator.scenario.Scenario.check`
+  does not look at: the step h > 0, the ordering and the path by name;
+* :func:`check_set_values` -- every ``comp.var=value`` a case sets fits the variable's type (an
+  Integer parameter takes an integral value, a Boolean 0 or 1) and its declared min/max.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+from ..errors import IqvError
+from ..scenario import Scenario
+from .factors import DEFAULT_MAX_CASES, CampaignError, Factor
+
+#: a LocalCluster may have at most this many worker processes per core (more only on a cluster of your own)
+WORKERS_PER_CORE = 4
+#: Scenario fields that only the FMU engine honours (Model Exchange integration), with their iqv-cosim option
+SOLVER_FIELDS = (("solver", "--solver"), ("rtol", "--rtol"), ("atol", "--atol"), ("substeps", "--substeps"))
+
+
+def _same_fmu(name: str, default: str) -> bool:
+    from ..plan import resolve_fmu
+
+    try:
+        return resolve_fmu(name, build_missing=False) == resolve_fmu(default, build_missing=False)
+    except IqvError:
+        return False
+
+
+def check_inprocess(sc: Scenario, keep_timeseries: bool = False) -> None:
+    """Refuse (one line naming the option) what ``--engine inprocess`` cannot honour for ``sc``."""
+    use = "; use --engine fmu"
+    for field, opt in SOLVER_FIELDS:
+        value = getattr(sc, field)
+        if value is not None:
+            raise CampaignError(f"--engine inprocess cannot honour {opt} {value} (solver options are for Model "
+                                f"Exchange FMUs; the in-process engine steps our own vehicle model){use}")
+    defaults = Scenario()
+    for role in ("reference", "disturbance"):
+        if not _same_fmu(getattr(sc, role), getattr(defaults, role)):
+            raise CampaignError(f"--engine inprocess cannot honour --{role} {getattr(sc, role)} (it runs the "
+                                f"paper's {role} only, {getattr(defaults, role)}){use}")
+    if sc.mapping:
+        raise CampaignError(f"--engine inprocess cannot honour --map {sc.mapping} (it runs our own FMUs' "
+                            f"models only, without a mapping){use}")
+    if sc.alias_lines:
+        raise CampaignError(f"--engine inprocess cannot honour --alias {sc.alias_lines[0]} (it runs our own FMUs' "
+                            f"models only, without a mapping){use}")
+    if keep_timeseries:
+        raise CampaignError("--engine inprocess cannot honour --keep-timeseries (it keeps one table row per "
+                            f"case, no run folders){use}")
+
+
+def count_cases(factors: Sequence[Factor], samples: int | None) -> int:
+    """The number of cases: the product of the grid factors' level counts (x samples with random factors)."""
+    n = math.prod(len(f.levels) for f in factors if not f.random and f.levels is not None)
+    if any(f.random for f in factors) and isinstance(samples, int) and not isinstance(samples, bool):
+        n *= max(samples, 0)
+    return n
+
+
+def check_case_count(factors: Sequence[Factor], samples: int | None, max_cases: int = DEFAULT_MAX_CASES) -> int:
+    """:func:`count_cases`, refused with one line above ``max_cases``; returns the count."""
+    if isinstance(max_cases, bool) or not isinstance(max_cases, int) or max_cases < 1:
+        raise CampaignError(f"--max-cases {max_cases!r}: a positive number of cases")
+    n = count_cases(factors, samples)
+    if n > max_cases:
+        sizes = [f"{f.name} {len(f.levels)}" for f in factors if not f.random and f.levels is not None]
+        if any(f.random for f in factors):
+            sizes.append(f"samples {samples}")
+        raise CampaignError(f"the campaign has {n:,} cases ({' x '.join(sizes)}), more than the limit of "
+                            f"{max_cases:,}; --max-cases N raises it")
+    return n
+
+
+def check_workers(workers: Any, scheduler: str | None) -> None:
+    """One line for a number of LocalCluster workers we will not start (None: one per core)."""
+    if workers is None:
+        return
+    if scheduler:
+        raise CampaignError(f"--workers {workers} is for the LocalCluster iqv-sweep starts; with --scheduler "
+                            "the cluster's own workers run the cases")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise CampaignError(f"--workers {workers!r}: a positive number of worker processes")
+    cores = os.cpu_count() or 1
+    if workers > WORKERS_PER_CORE * cores:
+        raise CampaignError(f"--workers {workers}: more than {WORKERS_PER_CORE} per core ({WORKERS_PER_CORE * cores} "
+                            f"on this machine's {cores} core(s)); for more, start a Dask cluster and give "
+                            "--scheduler ADDRESS")
+
+
+def check_values(sc: Scenario, where: str) -> None:
+    """The scenario's own check, then the values it does not check (h > 0, ordering, path)."""
+    from controller_fmu.reference import TRAJECTORIES
+
+    from ..master import ORDERINGS
+
+    sc.check(where)
+    if sc.h <= 0:
+        raise CampaignError(f"{where}: the step h must be > 0, not {sc.h!r}")
+    if sc.ordering not in ORDERINGS:
+        raise CampaignError(f"{where}: ordering {sc.ordering!r}: use {' or '.join(ORDERINGS)}")
+    if sc.trajectory not in TRAJECTORIES:
+        raise CampaignError(f"{where}: trajectory {sc.trajectory!r}: use {' or '.join(TRAJECTORIES)}")
+    if sc.model_error <= -1.0:
+        raise CampaignError(f"{where}: model_error {sc.model_error!r} must be a fraction > -1 (e.g. 0.2 for +20 %)")
+
+
+def check_set_values(items: Iterable[str], views: Any) -> None:
+    """Every ``comp.var=value`` fits its variable (``views``: a plan's component views); one line if not."""
+    from ..plan import parse_sets
+
+    for item in items:
+        for comp, values in parse_sets([item], views).items():
+            for var, value in values.items():
+                v = views[comp].variables[var]
+                if v.type in ("Integer", "Enumeration") and not (math.isfinite(value) and value.is_integer()):
+                    raise CampaignError(f"{comp}.{var} = {value!r}: {comp}.{var} is an {v.type} variable; "
+                                        "give a whole number")
+                if v.type == "Boolean" and value not in (0.0, 1.0):
+                    raise CampaignError(f"{comp}.{var} = {value!r}: {comp}.{var} is a Boolean; give 0 or 1")
+                for side, bound in (("min", v.min), ("max", v.max)):
+                    try:
+                        b = float(bound) if bound is not None else math.nan
+                    except ValueError:
+                        continue
+                    if math.isfinite(value) and (value < b if side == "min" else value > b):
+                        raise CampaignError(f"{comp}.{var} = {value!r}: outside the FMU's declared range "
+                                            f"({side} = {b:g})")
+
+
+def check_batch(batch: Any) -> None:
+    """One line for a number of cases per task that is not a positive integer (None: the engine's default)."""
+    if batch is not None and (isinstance(batch, bool) or not isinstance(batch, int) or batch < 1):
+        raise CampaignError(f"--batch {batch!r}: a positive number of cases per task")

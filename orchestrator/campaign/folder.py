@@ -1,0 +1,129 @@
+"""Claiming a campaign's folder: the same campaign resumes, another one is refused unless ``overwrite``.
+
+What a campaign *is* for this purpose is its definition (:func:`definition`): the engine, the design
+(its name, ``samples``, ``seed``), the nominal-model setting, the factors (names, kinds, targets, levels
+or distributions) and the base scenario.  ``campaign.json`` records it from the first moment of a run
+(``complete: false`` until the run ends), so a folder is recognised even after a kill.  The name, the
+description and ``keep_timeseries`` are not part of it.  A manifest written before the definition was
+recorded is compared on what it holds (engine, design, samples, seed, nominal model, factors).
+
+``overwrite`` removes the earlier campaign's files (rows, table, manifest, plots, kept run folders) and
+nothing else.  A folder that holds other files but no campaign is refused unless ``overwrite``.
+
+While a campaign runs, ``DIR/INCOMPLETE`` says so; it is removed when every case has a row, and
+says why otherwise (stopped by a signal, an error), as iqv-cosim's run folders do.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+from .factors import CampaignError
+from .spec import Campaign
+from .store import CSV_FILE, MANIFEST_FILE, ROWS_FILE, TABLE_FILE, prepare, read_manifest
+
+INCOMPLETE = "INCOMPLETE"
+#: the files and folders a campaign writes into its folder (what ``overwrite`` removes)
+CAMPAIGN_FILES = (ROWS_FILE, TABLE_FILE, CSV_FILE, MANIFEST_FILE, "campaign.toml", INCOMPLETE)
+CAMPAIGN_DIRS = ("cases", "plots")
+#: the keys of the definition that a manifest without one still records
+LEGACY_KEYS = ("engine", "design", "samples", "seed", "nominal_model", "factors")
+
+
+def factor_doc(f: Any) -> dict[str, Any]:
+    """A factor as the manifest records it."""
+    return {"name": f.name, "kind": f.kind, "targets": list(f.targets),
+            "levels": list(f.levels) if f.levels is not None else None,
+            "distribution": str(f.distribution) if f.distribution else None}
+
+
+def _design(design: str | None, factors: list[dict[str, Any]]) -> str:
+    return design or ("random" if any(f.get("distribution") for f in factors) else "grid")
+
+
+def _plain(value: Any) -> Any:
+    return json.loads(json.dumps(value, default=str))
+
+
+def definition(camp: Campaign) -> dict[str, Any]:
+    """What makes two campaigns the same one (see the module docstring), JSON-able."""
+    factors = [factor_doc(f) for f in camp.factors]
+    return _plain({"engine": camp.engine, "design": _design(camp.design, factors), "samples": camp.samples,
+                   "seed": camp.seed, "nominal_model": camp.nominal_model, "factors": factors,
+                   "base": dataclasses.asdict(camp.base)})
+
+
+def recorded_definition(manifest: dict[str, Any]) -> dict[str, Any] | None:
+    """The definition a manifest records (the legacy subset for an older manifest); None if none."""
+    if isinstance(manifest.get("definition"), dict):
+        return manifest["definition"]
+    head = manifest.get("campaign")
+    if not isinstance(head, dict):
+        return None
+    factors = head.get("factors") or []
+    return _plain({"engine": manifest.get("engine", "fmu"), "design": _design(head.get("design"), factors),
+                   "samples": head.get("samples"), "seed": head.get("seed", 0),
+                   "nominal_model": head.get("nominal_model", "follows"), "factors": factors})
+
+
+def _difference(old: dict[str, Any], new: dict[str, Any]) -> str | None:
+    for key in new:
+        if key not in old:
+            continue
+        if old[key] != new[key]:
+            if key == "factors":
+                a, b = [f.get("name") for f in old[key]], [f.get("name") for f in new[key]]
+                return f"factors {', '.join(map(str, a))} there, {', '.join(map(str, b))} here" if a != b else \
+                    "the factors' levels or distributions"
+            if key == "base":
+                fields = sorted(k for k in new[key] if old[key].get(k) != new[key].get(k))
+                return f"the base scenario ({', '.join(fields)})"
+            return f"{key} {old[key]!r} there, {new[key]!r} here"
+    return None
+
+
+def claim_folder(out_dir: Path, camp: Campaign, overwrite: bool = False) -> None:
+    """Make sure ``out_dir`` may hold ``camp``: refuse another campaign or foreign files unless ``overwrite``,
+    in which case the earlier campaign's files are removed first."""
+    if out_dir.is_dir():
+        try:
+            manifest = read_manifest(out_dir)
+        except (ValueError, OSError):
+            manifest = None
+        if manifest is not None and not isinstance(manifest, dict):
+            manifest = None
+        ours = [n for n in (*CAMPAIGN_FILES, *CAMPAIGN_DIRS) if (out_dir / n).exists()]
+        if manifest is None and not overwrite:
+            raise CampaignError(f"--out {out_dir}: {MANIFEST_FILE} is not readable JSON; --overwrite starts the "
+                                "campaign afresh there")
+        old = recorded_definition(manifest or {})
+        why = _difference(old, definition(camp)) if old is not None else None
+        foreign = not ours and any(out_dir.iterdir())
+        if not overwrite:
+            if why is not None:
+                name = (manifest or {}).get("campaign", {}).get("name", "?")
+                raise CampaignError(f"--out {out_dir} holds another campaign ({name!r}: {why}); choose another "
+                                    "folder, or --overwrite to replace it")
+            if foreign:
+                raise CampaignError(f"--out {out_dir} is not empty and holds no campaign; choose a new or empty "
+                                    "folder, or --overwrite to write the campaign's files into it")
+        elif ours:
+            for n in CAMPAIGN_FILES:
+                (out_dir / n).unlink(missing_ok=True)
+            for n in CAMPAIGN_DIRS:
+                shutil.rmtree(out_dir / n, ignore_errors=True)
+    prepare(out_dir)
+
+
+def mark_incomplete(out_dir: Path, reason: str) -> None:
+    """Write ``DIR/INCOMPLETE`` with the reason (one line)."""
+    (out_dir / INCOMPLETE).write_text(reason.rstrip("\n") + "\n", encoding="utf-8")
+
+
+def mark_complete(out_dir: Path) -> None:
+    """Remove ``DIR/INCOMPLETE``."""
+    (out_dir / INCOMPLETE).unlink(missing_ok=True)
