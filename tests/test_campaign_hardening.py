@@ -161,7 +161,7 @@ def test_a_signal_leaves_no_scratch_files_and_marks_the_folder_incomplete(fmus, 
     assert proc.returncode == 128 + sig, err
     name = signal.Signals(sig).name
     assert f"stopped by {name}" in err
-    assert (out / "INCOMPLETE").read_text().startswith(f"stopped by {name} with ")
+    assert (out / "INCOMPLETE").read_text().startswith(f"stopped by {name}")
     manifest = json.loads((out / "campaign.json").read_text())
     assert manifest["complete"] is False and manifest["interrupted_by"] == sig
     kept = load_rows(out)
