@@ -75,6 +75,23 @@ def test_inprocess_engine_refuses_options_it_cannot_honour(fmus, tmp_path, extra
     assert not out.exists()
 
 
+def test_inprocess_engine_refuses_a_third_party_plant_even_with_a_vehicle_preset(fmus, tmp_path):
+    import zipfile
+
+    foreign = tmp_path / "their_vessel.fmu"     # our plant without our identity: a third-party FMU with our names
+    with zipfile.ZipFile(fmus / "cranger.fmu") as zin, zipfile.ZipFile(foreign, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                assert b'<Tool name="iqv-cosim">' in data
+                data = data.replace(b'<Tool name="iqv-cosim">', b'<Tool name="someone-else">')
+            zout.writestr(item, data)
+    res = _sweep("--engine", "inprocess", "--plant", str(foreign), "--vehicle", "cranger", "--t-final", "2",
+                 "--vary", "x0.psi=0,1", "--out", str(tmp_path / "o"), "-q")
+    _one_line(res, f"--engine inprocess cannot honour --plant {foreign}: not an iqv-cosim plant FMU")
+    assert not (tmp_path / "o").exists()
+
+
 def test_inprocess_refusal_holds_in_the_python_api(fmus, tmp_path):
     camp = Campaign(base=Scenario(t_final=2.0), factors=[make_factor("x0.psi", [0.0, 1.0])])
     with pytest.raises(CampaignError, match="cannot honour --keep-timeseries"):
@@ -311,7 +328,8 @@ def test_every_map_has_units_on_its_axes_and_a_legend(client, tmp_path):
     ('[campaign]\nname = 5\n[factors]\n"x0.psi" = [0, 1]\n', "[campaign] name must be a string, not 5"),
     ('[campaign]\nsamples = "10"\n[factors]\n"x0.psi" = [0, 1]\n', "[campaign] samples must be an integer, not '10'"),
     ('[campaign]\nkeep_timeseries = "yes"\n[factors]\n"x0.psi" = [0, 1]\n', "keep_timeseries must be true or false"),
-    ('[factors]\n"x0.psi" = {start = 0, stop = 1, num = "3"}\n', "num must be an integer (num = 16), not '3' (a string)"),
+    ('[factors]\n"x0.psi" = {start = 0, stop = 1, num = "3"}\n',
+     "num must be an integer (num = 16), not '3' (a string)"),
     ('[factors]\n"x0.psi" = true\n', "factor 'x0.psi': expected numbers"),
     ('[factors]\ncontroller = ["bsiqv.fmu", 2]\n', "expected a name (a string), not 2 (an integer)"),
     ('[factors]\n"x0.psi" = [0, 1979-05-27]\n', "expected a number, not datetime.date(1979, 5, 27)"),

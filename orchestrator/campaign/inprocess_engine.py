@@ -57,6 +57,12 @@ def inprocess_inputs(plan: Plan) -> InprocessInputs:
     from controller_fmu.laws import law_class
     from plant_fmu.vehicles import MODEL_PARAMETER_NAMES, load_vehicle, vehicle_from_dict
 
+    for role in ("plant", "controller"):
+        ident = plan.descriptions[role].identity
+        if ident is None or ident.kind != role:  # a third-party FMU: a --vehicle preset does not make it ours
+            raise ScenarioError(f"--engine inprocess cannot honour --{role} {getattr(plan.scenario, role)}: not an "
+                                f"iqv-cosim {role} FMU (the in-process engine runs our own vehicles and laws "
+                                "only); use --engine fmu")
     if plan.vehicle is None or plan.law is None or plan.aliases:
         raise ScenarioError("--engine inprocess runs our own vehicles and laws only (the plant and the controller "
                             "must be iqv-cosim FMUs, without a mapping); use --engine fmu")

@@ -171,11 +171,13 @@ def _heatmaps(fig: Any, frame: Any, fx: str, fy: str, metric: str, kinds: dict[s
         yy, xx = np.meshgrid(ys, xs, indexing="ij")
         ax.plot(xx[bad], yy[bad], "x", color="r", ms=6, label="failed")
         ax.plot(xx[uns & ~bad], yy[uns & ~bad], "o", mfc="none", color="w", mec="k", ms=5, label="did not settle")
-        for i, (f, setter) in enumerate(((fx, ax.axvline), (fy, ax.axhline))):
+        shown: set[str] = set()
+        for f, setter in ((fx, ax.axvline), (fy, ax.axhline)):
             mark = paper_setting(f, kinds.get(f))
             if mark is not None:
-                setter(mark, color="k", ls=":", lw=1, label="the paper's setting" if i == 0 or
-                       paper_setting(fx, kinds.get(fx)) is None else None)
+                label = _setting_label(f)
+                setter(mark, color="k", ls=":", lw=1, label=None if label in shown else label)
+                shown.add(label)
         ax.set_title(ctrl)
         ax.set_xlabel(axis_label(fx, frame, kinds.get(fx)))
         ax.set_ylabel(axis_label(fy, frame, kinds.get(fy)))
