@@ -225,7 +225,7 @@ def test_max_cases_raises_the_limit(fmus, tmp_path):
 
 
 @pytest.mark.parametrize("vary, says", [
-    ("ordering=gauss-seidel,foo", "case 1 (ordering=foo): scenario: ordering 'foo': use gauss-seidel or jacobi"),
+    ("ordering=gauss-seidel,foo", "case 1 (ordering=foo): scenario: ordering must be one of gauss-seidel, jacobi"),
     ("plant.n_substeps=10,1.5", "case 1 (plant.n_substeps=1.5): plant.n_substeps = 1.5: plant.n_substeps is an "
                                 "Integer variable"),
     ("controller.anti_windup=0,2.5", "controller.anti_windup = 2.5"),
@@ -240,10 +240,10 @@ def test_linked_factor_values_are_checked_too(fmus, tmp_path):
     f = tmp_path / "c.toml"
     f.write_text('[base]\nt_final = 2.0\n[factors]\npair = [{h = 0.05, "x0.psi" = 0.0}, {h = -1.0, "x0.psi" = 1.0}]\n')
     out = tmp_path / "o"
-    _one_line(_sweep(str(f), "--out", str(out), "-q"), "case 1 (h=-1, x0.psi=1): scenario: the step h must be > 0")
+    _one_line(_sweep(str(f), "--out", str(out), "-q"), "case 1 (h=-1, x0.psi=1): scenario: h must be > 0, not -1.0")
     f.write_text('[factors]\npair = [{t_final = 2.0, "x0.psi" = 0.0}, {t_final = 0.0, "x0.psi" = 1.0}]\n')
     _one_line(_sweep(str(f), "--out", str(out), "-q"), "t_final must be > 0")
-    _one_line(_sweep("--step", "-1", "--vary", "x0.psi=0,1", "--out", str(out), "-q"), "the step h must be > 0")
+    _one_line(_sweep("--step", "-1", "--vary", "x0.psi=0,1", "--out", str(out), "-q"), "h must be > 0, not -1.0")
     assert not out.exists()
 
 

@@ -7,8 +7,8 @@
   factors' level counts times the random designs' ``samples``; it is computed from the factors and
   checked against ``max_cases`` before any case is made;
 * :func:`check_workers` -- a LocalCluster takes 1 to :data:`WORKERS_PER_CORE` x cores worker processes;
-* :func:`check_values` -- a case's scenario values that :meth:`~orchestrator.scenario.Scenario.check`
-  does not look at: the step h > 0, the ordering and the path by name;
+* :func:`check_values` -- a case's scenario values (:meth:`~orchestrator.scenario.Scenario.check`: types,
+  h > 0, t_final > 0, model_error > -1, the ordering and the path by name), for every case;
 * :func:`check_set_values` -- every ``comp.var=value`` a case sets fits the variable's type (an
   Integer parameter takes an integral value, a Boolean 0 or 1) and its declared min/max.
 """
@@ -102,20 +102,9 @@ def check_workers(workers: Any, scheduler: str | None) -> None:
 
 
 def check_values(sc: Scenario, where: str) -> None:
-    """The scenario's own check, then the values it does not check (h > 0, ordering, path)."""
-    from controller_fmu.reference import TRAJECTORIES
-
-    from ..master import ORDERINGS
-
+    """A case's scenario values, checked before the first case runs: :meth:`Scenario.check` (types, h > 0,
+    t_final > 0, model_error > -1, the ordering and the path by name); one line naming the first bad one."""
     sc.check(where)
-    if sc.h <= 0:
-        raise CampaignError(f"{where}: the step h must be > 0, not {sc.h!r}")
-    if sc.ordering not in ORDERINGS:
-        raise CampaignError(f"{where}: ordering {sc.ordering!r}: use {' or '.join(ORDERINGS)}")
-    if sc.trajectory not in TRAJECTORIES:
-        raise CampaignError(f"{where}: trajectory {sc.trajectory!r}: use {' or '.join(TRAJECTORIES)}")
-    if sc.model_error <= -1.0:
-        raise CampaignError(f"{where}: model_error {sc.model_error!r} must be a fraction > -1 (e.g. 0.2 for +20 %)")
 
 
 def check_set_values(items: Iterable[str], views: Any) -> None:
