@@ -63,3 +63,17 @@ def test_the_readers_accept_what_they_should(tmp_path):
     assert read_user_text(path, "f", max_bytes=path.stat().st_size).startswith("{")
     with pytest.raises(ScenarioError, match="larger than"):
         read_user_text(path, "f", max_bytes=path.stat().st_size - 1)
+
+
+def test_campaign_files_are_read_the_same_way(tmp_path):
+    fifo = tmp_path / "c.toml"
+    os.mkfifo(fifo)
+    deep = tmp_path / "deep.toml"
+    deep.write_text("a = " + "[" * 5000 + "]" * 5000 + "\n")
+    bad = tmp_path / "bad.toml"
+    bad.write_bytes(b'x = "\xff"\n')
+    for path, words in ((fifo, "not a regular file"), (deep, "nested too deeply"), (bad, "not UTF-8")):
+        res = run_cli("-m", "orchestrator.campaign.cli", str(path), "--dry-run", "--out", str(tmp_path / "o"),
+                      timeout=60)
+        lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+        assert res.returncode == 1 and len(lines) == 1 and words in lines[0] and str(path) in lines[0], res.stderr

@@ -35,7 +35,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from ..errors import ScenarioError
 from ..scenario import Scenario
+from ..user_files import read_user_text
 from .design import DESIGNS
 from .factors import DEFAULT_MAX_CASES, NOMINAL_MODELS, CampaignError, Factor, make_factor
 
@@ -118,14 +120,16 @@ def load_campaign(path: str | Path, max_cases: int = DEFAULT_MAX_CASES) -> Campa
     :func:`orchestrator.campaign.checks.check_case_count`).
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise CampaignError(f"campaign file {path}: {exc.strerror or exc}") from None
+    try:  # bounded, a regular UTF-8 file (a FIFO or /dev/zero is not read: orchestrator.user_files)
+        text = read_user_text(path, "campaign file")
+    except ScenarioError as exc:
+        raise CampaignError(str(exc)) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise CampaignError(f"campaign file {path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise CampaignError(f"campaign file {path}: nested too deeply to be a campaign") from None
     unknown = sorted(set(data) - {"campaign", "base", "factors"})
     if unknown:
         raise CampaignError(f"campaign file {path}: unknown table(s) {', '.join(unknown)} "
