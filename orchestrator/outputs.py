@@ -77,6 +77,39 @@ OUTPUT_PATTERNS = ("timeseries.csv", "metrics.json", "manifest.json", "INCOMPLET
 LOCK_NAME = ".iqv-run.lock"
 
 
+def lock_folder(folder: Path) -> int:
+    """Lock ``folder`` for one run or campaign (``folder/.iqv-run.lock``, created if missing); the descriptor.
+
+    Non-blocking: a folder another process holds is one :class:`ScenarioError` line.  The lock is retried
+    when the holder before us removed the file between our open and our lock.
+    """
+    lock = Path(folder) / LOCK_NAME
+    while True:
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise ScenarioError(f"cannot create output folder {lock.parent}: {exc.strerror or exc}") from None
+        try:
+            _lock_exclusive(fd)
+        except OSError:
+            os.close(fd)
+            raise ScenarioError(f"output folder {lock.parent} is being written by another run; "
+                                "choose another --out") from None
+        try:
+            if os.stat(lock).st_ino == os.fstat(fd).st_ino:
+                return fd          # the file we locked is still the folder's lock file
+        except FileNotFoundError:
+            pass
+        os.close(fd)               # we locked a file its holder had just removed: take the new one
+
+
+def unlock_folder(folder: Path, fd: int) -> None:
+    """Remove the lock file and drop the lock of :func:`lock_folder` (nothing of ours stays in the folder)."""
+    with contextlib.suppress(OSError):  # Windows cannot remove an open file: it stays, empty
+        (Path(folder) / LOCK_NAME).unlink()
+    os.close(fd)
+
+
 class RunFolder:
     """An output folder claimed by one run.
 
@@ -105,7 +138,7 @@ class RunFolder:
             out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise ScenarioError(f"cannot create output folder {out}: {exc.strerror or exc}") from None
-        self._lock = self._take_lock(out / LOCK_NAME)
+        self._lock = lock_folder(out)
         others = [p for p in out.iterdir() if p.name != LOCK_NAME]
         if others and not self.overwrite:
             self.release()
@@ -116,27 +149,6 @@ class RunFolder:
                 old.unlink(missing_ok=True)
         self.write_text("INCOMPLETE", "run in progress (or killed before it could say why)\n")
         return self
-
-    @staticmethod
-    def _take_lock(lock: Path) -> int:
-        """Lock ``lock`` (created if missing); retried when the holder before us removed the file meanwhile."""
-        while True:
-            try:
-                fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
-            except OSError as exc:
-                raise ScenarioError(f"cannot create output folder {lock.parent}: {exc.strerror or exc}") from None
-            try:
-                _lock_exclusive(fd)
-            except OSError:
-                os.close(fd)
-                raise ScenarioError(f"output folder {lock.parent} is being written by another run; "
-                                    "choose another --out") from None
-            try:
-                if os.stat(lock).st_ino == os.fstat(fd).st_ino:
-                    return fd          # the file we locked is still the folder's lock file
-            except FileNotFoundError:
-                pass
-            os.close(fd)               # we locked a file its holder had just removed: take the new one
 
     def _write(self, name: str, write: Any) -> Path:
         final = self.path / name
@@ -184,9 +196,7 @@ class RunFolder:
     def release(self) -> None:
         """Remove the lock file and drop the lock (nothing of ours is left in the folder)."""
         if self._lock is not None:
-            with contextlib.suppress(OSError):  # Windows cannot remove an open file: it stays, empty
-                (self.path / LOCK_NAME).unlink()
-            os.close(self._lock)
+            unlock_folder(self.path, self._lock)
             self._lock = None
 
 

@@ -339,3 +339,18 @@ def test_campaign_file_types_are_one_line(fmus, tmp_path, text, says):
     f = tmp_path / "c.toml"
     f.write_text(text)
     _one_line(_sweep(str(f), "--out", str(tmp_path / "o"), "--dry-run"), says)
+
+
+def test_a_second_sweep_into_a_folder_being_written_is_refused(fmus, tmp_path):
+    out = tmp_path / "run"
+    cmd = ["--t-final", "10", "--vary", "x0.psi=-3:3:8", "--workers", "1", "--out", str(out), "-q", "--no-plots"]
+    env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
+    first = subprocess.Popen([sys.executable, "-m", "orchestrator.campaign.cli", *cmd], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
+    _wait_rows(out / "cases.jsonl", 1, first)
+    second = _sweep(*cmd)                                   # was: both ran the same cases into one table
+    _one_line(second, f"output folder {out} is being written by another run")
+    _, err = first.communicate(timeout=300)
+    assert first.returncode == 0, err
+    assert len(load_rows(out)) == 8 and len((out / "cases.jsonl").read_text().splitlines()) == 8
+    assert not (out / ".iqv-run.lock").exists()             # nothing of the lock stays behind

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import interrupt
+from ..outputs import lock_folder, unlock_folder
 from .cases import CampaignCase
 from .engine import EngineSettings, run_cases
 from .expand import expand
@@ -110,6 +111,17 @@ def run_cases_to_table(cases: Sequence[CampaignCase], out_dir: str | Path, setti
     false`` in ``campaign.json`` mark the folder from the start until every case has a row.
     """
     out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    lock = lock_folder(out_dir)  # a second iqv-sweep into the same folder is refused (one line)
+    try:
+        return _run_locked(cases, out_dir, settings, camp, retry_failed, on_row, client, extra_manifest, overwrite)
+    finally:
+        unlock_folder(out_dir, lock)
+
+
+def _run_locked(cases: Sequence[CampaignCase], out_dir: Path, settings: EngineSettings, camp: Campaign | None,
+                retry_failed: bool, on_row: Callable[[dict[str, Any]], None] | None, client: Any,
+                extra_manifest: dict[str, Any] | None, overwrite: bool) -> Any:
     if camp is not None:
         claim_folder(out_dir, camp, overwrite)
     else:

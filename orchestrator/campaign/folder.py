@@ -22,6 +22,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+from ..outputs import LOCK_NAME
 from .factors import CampaignError
 from .spec import Campaign
 from .store import CSV_FILE, MANIFEST_FILE, ROWS_FILE, TABLE_FILE, prepare, read_manifest
@@ -102,7 +103,7 @@ def claim_folder(out_dir: Path, camp: Campaign, overwrite: bool = False) -> None
                                 "campaign afresh there")
         old = recorded_definition(manifest or {})
         why = _difference(old, definition(camp)) if old is not None else None
-        foreign = not ours and any(out_dir.iterdir())
+        foreign = not ours and any(p.name != LOCK_NAME for p in out_dir.iterdir())
         if not overwrite:
             if why is not None:
                 name = (manifest or {}).get("campaign", {}).get("name", "?")
