@@ -74,12 +74,3 @@ def resolve_x0(x0: tuple[float, ...] | None, law: str | None) -> InitialState:
     if x0 is not None:
         return InitialState(tuple(float(v) for v in x0), SOURCE_GIVEN)
     return paper_start(law)
-
-
-def controller_law(controller: str) -> str | None:
-    """The law of a controller FMU named as in a scenario (our FMUs' identity), None for a third-party one."""
-    from .fmu import describe_fmu
-    from .plan import resolve_fmu
-
-    ident = describe_fmu(resolve_fmu(controller)).identity
-    return ident.name if ident is not None and ident.kind == "controller" else None

@@ -263,3 +263,9 @@ def build_cosimulation(sc: Scenario, echo: Any = None, build_missing: bool = Tru
     """The :class:`CoSimulation` of a scenario and what its plan derived (:meth:`Plan.info`)."""
     p = plan_scenario(sc, build_missing)
     return p.cosimulation(echo), p.info()
+
+
+def controller_law(controller: str) -> str | None:
+    """The law of a controller FMU named as in a scenario (our FMUs' identity), None for a third-party one."""
+    ident = describe_fmu(resolve_fmu(controller)).identity
+    return ident.name if ident is not None and ident.kind == "controller" else None

@@ -61,7 +61,8 @@ def explicit_x0(sc: Scenario) -> Any:
 
     A case always carries its x0 as numbers, so that its key changes with the calibration of psi0.
     """
-    from ..paper_start import controller_law, resolve_x0
+    from ..paper_start import resolve_x0
+    from ..plan import controller_law
 
     return resolve_x0(sc.x0, None if sc.x0 is not None else controller_law(sc.controller))
 
