@@ -45,6 +45,7 @@ from .identity import fmu_version
 from .native_build import build_native_plant, native_input_files
 from .native_build import model_identifier as native_model_identifier
 from .native_build import source_hash as native_source_hash
+from .one_line_parser import OneLineParser
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -290,7 +291,7 @@ def main(argv: list[str] | None = None) -> int:
     from .build_fmi3 import FMI3_TARGETS
 
     listing = "\n".join(f"  {t.name + '.fmu':<24} {t.doc}" for t in [*TARGETS.values(), *FMI3_TARGETS.values()])
-    ap = argparse.ArgumentParser(
+    ap = OneLineParser(
         prog="iqv-build", description="Build the iqv-cosim FMUs into fmus/.",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog=f"targets:\n{listing}\n\nThe PythonFMU FMUs (FMI 2.0 Co-Simulation; fmi3/*: FMI 3.0) need a Python with "

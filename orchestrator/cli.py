@@ -23,7 +23,6 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import NoReturn
 
 from controller_fmu.reference import FINAL_TIME, TRAJECTORIES
 from plant_fmu.vehicles import vehicle_names
@@ -35,6 +34,7 @@ from .fmu_archive import ArchiveLimits
 from .fmu_solvers import DEFAULT_RTOL, DEFAULT_SUBSTEPS, METHODS
 from .mapping import number
 from .master import ORDERINGS
+from .one_line_parser import OneLineParser
 from .plan import ROLES
 from .plots import FORMATS, PNG_DPI
 from .scenario import Scenario
@@ -60,13 +60,6 @@ Outputs in --out: timeseries.csv, metrics.json (indices, warnings, paper compari
 and overview.png (every panel on one page; --panels adds each panel as its own file, --animate a GIF).
 
 {GLOSSARY}"""
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """argparse with its usage errors as one line (``prog: error: ...; see --help``), exit status 2."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 #: options whose value may start with "-" (a negative first number): "--x0 -1,0,..." is read as "--x0=-1,0,..."
@@ -182,7 +175,8 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
         sc = Scenario.from_file(args.scenario, **fields)
     else:
         sc = Scenario(**{k: v for k, v in fields.items() if v is not None})
-    sc.sets = list(sc.sets) + list(args.sets)
+    given = {item.split("=", 1)[0].strip() for item in args.sets}   # the command line overrides the file's --set
+    sc.sets = [item for item in sc.sets if item.split("=", 1)[0].strip() not in given] + list(args.sets)
     sc.alias_lines = list(args.aliases)
     return sc
 
@@ -353,8 +347,14 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
         for line in input_warnings(sc):
             print(f"iqv-cosim: warning: {line}", file=sys.stderr)
         if args.write_system:
-            for p in write_system(sc, args.write_system, args.overwrite):
-                print(p)
+            unused = [flag for flag, v in (("--out", args.out), ("--no-plots", args.no_plots), ("--format", args.fmt),
+                                           ("--panels", args.panels), ("--animate", args.animate)) if v]
+            if unused:
+                raise ScenarioError(f"--write-system writes the system files and runs nothing, so {', '.join(unused)} "
+                                    "would do nothing; run the files with --system FILE and give them there")
+            for p in write_system(sc, args.write_system, args.overwrite, ordering_given=args.ordering is not None):
+                if not args.quiet:
+                    print(p)
             return 0
         out = args.out or default_out(f"{Path(sc.plant).stem}-{Path(sc.controller).stem}-{sc.trajectory}")
         outcome = run_scenario(sc, out, plots=plots, overwrite=args.overwrite, progress=progress, command=command)
@@ -373,17 +373,18 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
         print("iqv-cosim: interrupted", file=sys.stderr)
         return 130
     if not args.quiet:
-        print(f"{Path(sc.plant).name} + {Path(sc.controller).name}, {sc.trajectory} path, "
+        print(f"{_fmu_name(sc.plant)} + {_fmu_name(sc.controller)}, {sc.trajectory} path, "
               f"{_seconds(outcome.metrics.get('t_end'))}, h = {sc.h:g} s, {sc.ordering}: results in {out}")
         print(format_summary(outcome.metrics))
     return _finish(outcome, out)
 
 
-def write_system(sc: Scenario, target: Path, overwrite: bool) -> list[Path]:
+def write_system(sc: Scenario, target: Path, overwrite: bool, ordering_given: bool = False) -> list[Path]:
     """``--write-system``: the scenario as an .ssp archive, or as OSP and SSD files in a folder; the paths written.
 
     Existing files are replaced only with ``--overwrite``; a mapping with a factor or offset has no OSP form, so
-    then only the SSD is written (with a warning).
+    then only the SSD is written (with a warning).  What the files cannot hold gets a warning line each: the
+    master's ordering (none of the formats has one) and, in OspSystemStructure.xml, the stop time.
     """
     from .systemstructure import spec_from_scenario, write_osp, write_ssd
 
@@ -399,11 +400,26 @@ def write_system(sc: Scenario, target: Path, overwrite: bool) -> list[Path]:
         from .ssp import write_ssp
 
         return [write_ssp(spec, target)]
+    if ordering_given or sc.ordering != "gauss-seidel":
+        print(f"iqv-cosim: warning: the system files hold no master ordering; run them with --system FILE "
+              f"--ordering {sc.ordering}", file=sys.stderr)
     if linear:
         print(f"iqv-cosim: warning: connection {linear[0]} scales or offsets a value, which OspSystemStructure.xml "
               "cannot express: wrote only SystemStructure.ssd", file=sys.stderr)
         return [write_ssd(spec, target)]
+    from .run import SYSTEM_DURATION
+
+    if sc.final_time != SYSTEM_DURATION:
+        print(f"iqv-cosim: warning: OspSystemStructure.xml holds no stop time (SystemStructure.ssd does; --system "
+              f"runs it {SYSTEM_DURATION:g} s): run it with --system FILE --t-final {sc.final_time:g}",
+              file=sys.stderr)
     return [write_osp(spec, target), write_ssd(spec, target)]
+
+
+def _fmu_name(name: str) -> str:
+    """``cranger.fmu``, ``fmi3/cranger.fmu`` (the FMI 3.0 build has the same file name)."""
+    p = Path(name)
+    return f"{p.parent.name}/{p.name}" if p.parent.name == "fmi3" else p.name
 
 
 def _seconds(t: float | None) -> str:

@@ -62,6 +62,8 @@ def parse_mapping(text: str, where: str = "<mapping>") -> Aliases:
         try:
             lhs, rhs = (part.strip() for part in line.split("=", 1))
             comp, ours = lhs.split(".", 1)
+            if not (comp.isidentifier() and ours and not any(c.isspace() for c in ours)):
+                raise ValueError   # e.g. a JSON file given as the mapping
             parts = rhs.split()
             theirs = parts[0]
             factor = number(parts[1]) if len(parts) > 1 else 1.0
@@ -69,7 +71,8 @@ def parse_mapping(text: str, where: str = "<mapping>") -> Aliases:
             if len(parts) > 3:
                 raise ValueError
         except (ValueError, IndexError, SyntaxError):
-            raise ScenarioError(f"{where}, line {no}: cannot read {raw.strip()!r} "
+            shown = raw.strip() if len(raw.strip()) <= 60 else raw.strip()[:57] + "..."
+            raise ScenarioError(f"{where}, line {no}: cannot read {shown!r} "
                            "(expected 'component.our_name = their_name [factor [offset]]')") from None
         if ours in out.get(comp, {}):
             raise ScenarioError(f"{where}, line {no}: {comp}.{ours} is mapped twice")

@@ -243,7 +243,8 @@ class CoSimulation:
                                 f"(components: {', '.join(self.fmus)})")
             if solver is not None and not any(getattr(f, "interface", None) == "ModelExchange"
                                               for f in self.fmus.values()):
-                raise PlanError(f"the solver options ({solver.method}) integrate Model Exchange FMUs, and none of "
+                raise PlanError("the solver options (--solver, --rtol, --atol, --substeps) integrate Model Exchange "
+                                f"FMUs, and none of "
                                 f"{', '.join(f.path.name for f in self.fmus.values())} runs as one (each is "
                                 "co-simulation only); leave them out, or use an FMU with Model Exchange")
             self.views = {n: ComponentView(f.variables, (aliases or {}).get(n), n, f.path.name)

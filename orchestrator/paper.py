@@ -18,13 +18,14 @@ import time
 from pathlib import Path
 
 from .errors import IqvError
+from .one_line_parser import OneLineParser
 
 #: where the committed studies live (the report reads them when --studies is not given)
 DEFAULT_STUDIES = Path("docs/robustness")
 
 
 def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="iqv-paper", description=__doc__.split("\n\n")[0],
+    ap = OneLineParser(prog="iqv-paper", description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, default=Path("runs/paper"), help="run folders and report [runs/paper]")
     ap.add_argument("--docs", type=Path, default=None,
@@ -61,6 +62,7 @@ def _run(args: argparse.Namespace, argv: list[str] | None) -> dict:
     t0 = time.perf_counter()
     build_fmus()  # once, before the workers start
     client, cluster = open_client(EngineSettings(workers=args.workers, scheduler=args.scheduler))
+    args.out.mkdir(parents=True, exist_ok=True)  # once the cluster is up (a refusal leaves no folder)
     try:
         studies_s = None
         if args.run_studies:
@@ -99,13 +101,13 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.calibrate:
         return calibrate_command(args.calibrate)
-    args.out.mkdir(parents=True, exist_ok=True)
     store = args.out / "results.json"
+    refusal = _refusal(args, store)  # checked before anything is created
+    if refusal:
+        print(f"iqv-paper: error: {refusal}", file=sys.stderr)
+        return 1
     try:
         if args.report_only:
-            if not store.is_file():
-                print(f"iqv-paper: error: {store} does not exist; run without --report-only first", file=sys.stderr)
-                return 1
             payload = json.loads(store.read_text())
         else:
             payload = _run(args, argv)
@@ -130,6 +132,19 @@ def main(argv: list[str] | None = None) -> int:
         print(f"iqv-paper: error: {len(failed)} run(s) incomplete: {', '.join(failed)}", file=sys.stderr)
         return 1
     return 0
+
+
+def _refusal(args: argparse.Namespace, store: Path) -> str | None:
+    """What makes the command unusable, found before any folder is created (None: go on)."""
+    if args.workers < 1:
+        return f"--workers {args.workers}: a positive number of worker processes"
+    if args.out.exists() and not args.out.is_dir():
+        return f"--out {args.out} is a file; choose a folder"
+    if args.report_only and not store.is_file():
+        return f"{store} does not exist; run without --report-only first"
+    if args.studies is not None and not args.studies.is_dir():
+        return f"--studies {args.studies}: no such folder (it holds the studies the report uses)"
+    return None
 
 
 def calibrate_command(folder: Path) -> int:

@@ -25,12 +25,13 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import types
 from pathlib import Path
 from typing import Any
 
 from controller_fmu.laws import gain_preset
 from controller_fmu.reference import TRAJECTORIES
-from plant_fmu.vehicles import DRAG_NAMES, INERTIA_NAMES, MODEL_PARAMETER_NAMES
+from plant_fmu.vehicles import DRAG_NAMES, INERTIA_NAMES, LIMIT_NAMES, MODEL_PARAMETER_NAMES, ParameterError, validate
 
 from .build import TARGETS, ensure_fmu, fmu_dir
 from .errors import FmuError, ScenarioError
@@ -148,6 +149,9 @@ def parse_sets(sets: list[str], views: dict[str, ComponentView]) -> dict[str, di
                 raise ScenarioError(f"--set {item!r}: '{key}' exists in {', '.join(owners)}; "
                                     f"write e.g. {owners[0]}.{key}={val}")
             comp, var = owners[0], key
+        if var in out.get(comp, {}) and out[comp][var] != value:
+            raise ScenarioError(f"--set {item!r}: {comp}.{var} is set twice (to {out[comp][var]:g} and {value:g}); "
+                                "give it once")
         out.setdefault(comp, {})[var] = value
     return out
 
@@ -186,9 +190,26 @@ def _nominal_model(sc: Scenario, plant: ComponentView, ctrl: ComponentView,
     plant_model.update({k: v for k, v in user_plant.items() if k in MODEL_PARAMETER_NAMES})
     if set(plant_model) != set(MODEL_PARAMETER_NAMES):
         return {}, "controller FMU defaults (the plant does not expose our parameter names)"
+    _check_plant_sets(plant, plant_model, user_plant)
     scale = 1.0 + sc.model_error
     nominal = {k: (v * scale if k in INERTIA_NAMES + DRAG_NAMES else v) for k, v in plant_model.items()}
     return {k: v for k, v in nominal.items() if k in ctrl.variables}, f"plant parameters x (1 + {sc.model_error:g})"
+
+
+def _check_plant_sets(plant: ComponentView, plant_model: dict[str, float], user_plant: dict[str, float]) -> None:
+    """``--set plant.m11=-5`` is the plant's error, said as such (the controller, which copies the value into its
+    nominal model, initialises first and would be blamed)."""
+    given = {k: v for k, v in user_plant.items() if k in (*MODEL_PARAMETER_NAMES, *LIMIT_NAMES)}
+    if not given:
+        return
+    values = {**plant_model, **plant.starts(LIMIT_NAMES), **given}
+    if set(LIMIT_NAMES) - set(values):
+        return
+    try:
+        validate(types.SimpleNamespace(name="plant", **values))
+    except ParameterError as exc:
+        sets = ", ".join(f"--set plant.{k}={v:g}" for k, v in given.items())
+        raise ScenarioError(f"{sets}: {str(exc).split(': ', 1)[-1]}") from None
 
 
 def _limits(plant: ComponentView, user_plant: dict[str, float]) -> tuple[float | None, float | None]:

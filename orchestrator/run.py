@@ -68,6 +68,10 @@ def run_scenario(sc: Scenario, out_dir: Path | None = None, plots: bool | Figure
     return _run(cosim, info, 0.0, sc.final_time, sc.h, sc.ordering, folder, plots, progress, command)
 
 
+#: how long a system file without a stop time runs (OspSystemStructure.xml has none) [s]
+SYSTEM_DURATION = 80.0
+
+
 def fmu_label(plan: Plan, role: str) -> str:
     """``cranger``, or ``cranger (FMI 3.0)`` for an FMI 3.0 build of it (its file has the same name)."""
     d = plan.descriptions[role]
@@ -113,7 +117,8 @@ def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | N
     first = [parts[r] for r in ("controller", "plant") if r in parts]
     cosim.order = first + [n for n in spec.components if n not in first]
     cosim.record_after = cosim.order.index(parts["plant"]) if "plant" in parts else 0
-    t_end = t_final if t_final is not None else (spec.t_final if spec.t_final is not None else spec.t0 + 80.0)
+    t_end = t_final if t_final is not None else (spec.t_final if spec.t_final is not None
+                                                 else spec.t0 + SYSTEM_DURATION)
     info = {"paths": {n: str(p) for n, p in spec.components.items()}, "parameters": spec.parameters,
             "system_file": str(path), "roles": parts, "title": f"{Path(path).name}",
             "builds": {n: {"version": f.md.version, "generation_tool": f.md.generationTool}

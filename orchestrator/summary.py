@@ -268,6 +268,10 @@ def _vehicle_warnings(info: Mapping[str, Any]) -> list[RunWarning]:
     if vehicle and plant.get("name") and plant.get("kind") == "plant" and plant["name"] != vehicle:
         return [RunWarning("vehicle_mismatch", f"the gains are the preset for {vehicle}, but the plant FMU is "
                            f"{plant['name']} (--vehicle chose them)", 0.0, 0.0, "")]
+    if str(info.get("gain_preset", "")).startswith("controller FMU defaults") and info.get("law"):
+        return [RunWarning("no_gain_preset", "the controller runs its FMU's default gains: the plant states no "
+                           "vehicle; --vehicle NAME chooses the preset of one (iqv-cosim --help lists them)",
+                           0.0, 0.0, "")]
     return []
 
 

@@ -145,7 +145,15 @@ def apply_factors(base: Scenario, factors: Sequence[Factor], values: Mapping[str
             used = starts[p] if (nominal_model == "keeps" and p in changed) else plant_now.get(p, float("nan"))
             nominal = used * scale if p in SCALED_BY_MODEL_ERROR else used
             sets.append(f"controller.{p}={nominal * (1.0 + float(value))!r}")
-    return dataclasses.replace(sc, sets=sets)
+    return dataclasses.replace(sc, sets=_last_of_each(sets))
+
+
+def _last_of_each(sets: list[str]) -> list[str]:
+    """A factor's value replaces the base's ``--set`` of the same name (a name set twice is an error in a run)."""
+    names = [item.split("=", 1)[0].strip() for item in sets]
+    if len(set(names)) == len(names):
+        return sets
+    return [item for i, (item, n) in enumerate(zip(sets, names)) if n not in names[i + 1:]]
 
 
 @lru_cache(maxsize=64)
