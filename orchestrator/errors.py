@@ -4,6 +4,8 @@
 * :class:`FmuError` -- an FMU file or instance: unusable, missing variable, an error status.
 * :class:`PlanError` -- an impossible or ambiguous co-simulation plan (connections, parameters).
 * :class:`ScenarioError` -- a bad scenario file, system file, mapping or command-line value.
+* :class:`ModelValueError` -- a scenario value the vessel model cannot use (M not positive definite, ...):
+  a single run refuses it; a campaign records the case as failed and goes on.
 * :class:`OutputError` -- a result file could not be written (full disk, permissions).
 """
 
@@ -24,6 +26,10 @@ class PlanError(IqvError):
 
 class ScenarioError(IqvError):
     """A bad scenario, system file, mapping or command-line value (raised before anything runs)."""
+
+
+class ModelValueError(ScenarioError):
+    """A parameter value the vessel model cannot use (the message names the ``--set`` and the check)."""
 
 
 class OutputError(IqvError):

@@ -34,7 +34,7 @@ from controller_fmu.reference import TRAJECTORIES
 from plant_fmu.vehicles import DRAG_NAMES, INERTIA_NAMES, LIMIT_NAMES, MODEL_PARAMETER_NAMES, ParameterError, validate
 
 from .build import TARGETS, ensure_fmu, fmu_dir
-from .errors import FmuError, ScenarioError
+from .errors import FmuError, ModelValueError, ScenarioError
 from .fmu import FmuDescription, describe_fmu
 from .mapping import Aliases, ComponentView, load_mapping, merge_aliases, parse_mapping
 from .master import CoSimulation
@@ -209,7 +209,7 @@ def _check_plant_sets(plant: ComponentView, plant_model: dict[str, float], user_
         validate(types.SimpleNamespace(name="plant", **values))
     except ParameterError as exc:
         sets = ", ".join(f"--set plant.{k}={v:g}" for k, v in given.items())
-        raise ScenarioError(f"{sets}: {str(exc).split(': ', 1)[-1]}") from None
+        raise ModelValueError(f"{sets}: {str(exc).split(': ', 1)[-1]}") from None
 
 
 def _limits(plant: ComponentView, user_plant: dict[str, float]) -> tuple[float | None, float | None]:

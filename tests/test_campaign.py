@@ -91,11 +91,13 @@ def test_inprocess_engine_equals_the_fmu_engine_on_sampled_cases(client, tmp_pat
 
 
 def test_a_failing_case_is_recorded_and_the_rest_complete(client, tmp_path):
-    # m33 = 1 makes M indefinite: the plant refuses it at initialisation (an error status, not a crash)
+    # m33 = 1 makes M indefinite
     camp = Campaign(base=Scenario(t_final=4.0), factors=[make_factor("plant.m33", [1.0, 15.0, 30.0])])
     rows = _rows(run_campaign(camp, tmp_path / "f", client=client, progress=False))
     assert [rows[i]["status"] for i in range(3)] == ["failed", "ok", "ok"]
-    assert "M is not positive definite" in rows[0]["error"] and rows[0]["reason"] == "fmu-error"
+    # refused by the plan before the FMUs start (the single run refuses it with one line): the case fails, the
+    # campaign goes on
+    assert "M is not positive definite" in rows[0]["error"] and rows[0]["reason"] == "setup"
     assert not isinstance(rows[1]["error"], str) and rows[2]["RMS_e"] > 0
     # RK4 with one 2 s substep blows the plant up; 1e-5 s for 80 s is beyond the master's recorder cap
     camp = Campaign(base=Scenario(t_final=80.0, sets=["plant.n_substeps=1"]),

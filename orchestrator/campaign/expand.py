@@ -12,7 +12,7 @@ from collections.abc import Iterable, Mapping
 from functools import lru_cache
 from typing import Any
 
-from ..errors import IqvError
+from ..errors import IqvError, ModelValueError
 from ..plan import ROLES, plan_scenario, resolve_fmu
 from ..scenario import Scenario
 from .cases import CampaignCase, apply_factors, build_identity, flatten, make_case
@@ -63,6 +63,8 @@ def check_cases(cases: Iterable[CampaignCase], engine: str) -> None:
             todo = [item for item in sc.sets if (shape, item) not in checked]
             check_set_values(todo, views[shape])
             checked.update((shape, item) for item in todo)
+        except ModelValueError:  # a value the model cannot use: that case fails when it runs, the others go on
+            continue
         except IqvError as exc:
             raise CampaignError(f"case {case.index} ({_describe(case.factors)}): {exc}") from None
 
