@@ -14,6 +14,7 @@ Example::
 from __future__ import annotations
 
 import datetime
+import shutil
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -22,12 +23,12 @@ from typing import Any
 from .. import interrupt
 from ..outputs import lock_folder, unlock_folder
 from .cases import CampaignCase
-from .engine import EngineSettings, run_cases
+from .engine import EngineSettings, open_client, run_cases
 from .expand import expand
-from .factors import DEFAULT_MAX_CASES
+from .factors import DEFAULT_MAX_CASES, CampaignError
 from .folder import claim_folder, definition, factor_doc, mark_complete, mark_incomplete
 from .spec import Campaign, load_campaign
-from .store import load_rows, prepare, table, write_manifest, write_table
+from .store import ROWS_FILE, load_rows, prepare, table, write_manifest, write_table
 
 
 class CampaignInterrupted(Exception):
@@ -108,15 +109,40 @@ def run_cases_to_table(cases: Sequence[CampaignCase], out_dir: str | Path, setti
 
     With ``camp`` the folder is claimed for it first (:func:`orchestrator.campaign.folder.claim_folder`:
     another campaign there is refused unless ``overwrite``).  ``out_dir/INCOMPLETE`` and ``complete:
-    false`` in ``campaign.json`` mark the folder from the start until every case has a row.
+    false`` in ``campaign.json`` mark the folder from the start until every case has a row.  An existing
+    scheduler (``settings.scheduler``) is reached before the folder is touched; a folder this call made is
+    removed again if it fails before any case has finished.
     """
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    lock = lock_folder(out_dir)  # a second iqv-sweep into the same folder is refused (one line)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise CampaignError(f"output folder {out_dir} is a file; choose another --out")
+    opened = client is None and settings.scheduler is not None
+    if opened:  # an unreachable scheduler is refused before the folder is claimed or made
+        client, _ = open_client(settings)
     try:
-        return _run_locked(cases, out_dir, settings, camp, retry_failed, on_row, client, extra_manifest, overwrite)
+        created = not out_dir.exists()
+        prepare(out_dir)
+        lock = lock_folder(out_dir)  # a second iqv-sweep into the same folder is refused (one line)
+        try:
+            return _run_locked(cases, out_dir, settings, camp, retry_failed, on_row, client, extra_manifest, overwrite)
+        except BaseException:
+            if created and _no_rows(out_dir):  # nothing ran: leave no folder behind that this run made
+                shutil.rmtree(out_dir, ignore_errors=True)
+            raise
+        finally:
+            unlock_folder(out_dir, lock)
     finally:
-        unlock_folder(out_dir, lock)
+        if opened:
+            client.close()
+
+
+def _no_rows(out_dir: Path) -> bool:
+    """No case has finished in ``out_dir`` (no rows file, or an empty one)."""
+    rows = out_dir / ROWS_FILE
+    try:
+        return not rows.is_file() or rows.stat().st_size == 0
+    except OSError:
+        return False
 
 
 def _run_locked(cases: Sequence[CampaignCase], out_dir: Path, settings: EngineSettings, camp: Campaign | None,

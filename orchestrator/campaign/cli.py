@@ -21,11 +21,12 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import warnings
 from pathlib import Path
 from typing import Any
 
 from ..errors import IqvError
-from .factors import DEFAULT_MAX_CASES, CampaignError, parse_vary
+from .factors import DEFAULT_MAX_CASES, KNOWN_FACTOR_NAMES, CampaignError, CampaignWarning, parse_vary
 
 #: iqv-cosim options that iqv-sweep refuses (one line) instead of ignoring: they act on one run's folder
 #: or are iqv-cosim's own commands
@@ -41,6 +42,7 @@ def parser() -> argparse.ArgumentParser:
 
     ap = cosim_parser()
     ap.prog = "iqv-sweep"
+    ap.allow_abbrev = False  # "--overw" is not --overwrite, "--h 3" is not --help
     for action in ap._actions:
         if isinstance(action, argparse._VersionAction):
             action.version = f"iqv-sweep {__version__}"
@@ -61,8 +63,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("campaign", nargs="?", type=Path, help="campaign file (TOML; see campaigns/)")
     g = ap.add_argument_group("campaign")
     g.add_argument("--vary", action="append", default=[], metavar="NAME=VALUES",
-                   help="a factor: NAME = plant.X, controller.X, disturbance.X, x0.psi, model_error, error.X, h, "
-                        "scale:plant.A,plant.B, plant, controller, trajectory, nominal_model; VALUES = a,b,c | a:b:n "
+                   help=f"a factor: NAME = {', '.join(KNOWN_FACTOR_NAMES)}; VALUES = a,b,c | a:b:n "
                         "(n points, inclusive) | uniform(a,b) | normal(mu,sigma); repeatable")
     g.add_argument("--design", help="grid (default), random, lhs or sobol")
     g.add_argument("--samples", type=int, help="random designs: number of random points")
@@ -133,6 +134,10 @@ def campaign_from_args(args: argparse.Namespace) -> Any:
         changes["keep_timeseries"] = True
     camp = dataclasses.replace(camp, **changes)
     camp.check()
+    if args.seed is not None and (camp.design or ("random" if any(f.random for f in camp.factors) else "grid")) \
+            == "grid":
+        raise CampaignError(f"--seed {args.seed}: seed is for random designs (random, lhs, sobol); a grid has no "
+                            "random draws")
     if not camp.factors:
         raise CampaignError("nothing varies: give a campaign file with [factors] or --vary NAME=VALUES")
     return camp
@@ -159,15 +164,20 @@ def _run(args: argparse.Namespace) -> int:
     from .engine import EngineSettings
     from .expand import expand
 
-    if args.out is None:
-        raise CampaignError("--out DIR is required (the campaign's folder; a re-run into it resumes)")
     if args.max_cases < 1:
         raise CampaignError(f"--max-cases {args.max_cases}: a positive number of cases")
     check_workers(args.workers, args.scheduler)
     check_batch(args.batch)
     apply_limits(args)
     camp = campaign_from_args(args)
-    cases = expand(camp, args.max_cases)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", CampaignWarning)
+        cases = expand(camp, args.max_cases)
+    for w in caught:  # ours as one line each; any other warning as Python would have shown it
+        if issubclass(w.category, CampaignWarning):
+            print(f"iqv-sweep: warning: {w.message}", file=sys.stderr)
+        else:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     if args.dry_run:
         for c in cases:
             print(c.index, c.key, " ".join(f"{k}={v}" for k, v in c.factors.items()))
@@ -203,7 +213,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if argv[:1] == ["plot"]:
             return _plot(argv[1:])
-        return _run(parser().parse_args(argv))
+        ap = parser()
+        args = ap.parse_args(argv)
+        if args.out is None:  # a malformed command line: exit status 2, as argparse's own refusals
+            ap.error("--out DIR is required (the campaign's folder; a re-run into it resumes)")
+        return _run(args)
     except IqvError as exc:
         print(f"iqv-sweep: error: {exc}", file=sys.stderr)
         return 1
@@ -216,12 +230,19 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _plot(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(prog="iqv-sweep plot", description="Robustness maps of a finished campaign.")
-    ap.add_argument("dir", type=Path, help="the campaign's folder (results.parquet)")
-    ap.add_argument("--metric", action="append", dest="metrics", help="metric(s) to map [RMS_e, MIAC_tau]")
-    args = ap.parse_args(argv)
-    from .plot import plot_campaign
+    from ..cli import OneLineParser
 
+    ap = OneLineParser(prog="iqv-sweep plot", description="Robustness maps of a finished campaign.",
+                       allow_abbrev=False)
+    ap.add_argument("dir", type=Path, help="the campaign's folder (results.parquet)")
+    ap.add_argument("--metric", action="append", dest="metrics",
+                    help="a numeric column of the results table to map (repeatable) [RMS_e, MIAC_tau]")
+    args = ap.parse_args(argv)
+    from .plot import completeness, plot_campaign
+
+    state = completeness(args.dir)
+    if state.incomplete:
+        print(f"iqv-sweep: {args.dir} is an interrupted campaign ({state.title}); the maps show those cases only")
     for p in plot_campaign(args.dir, args.metrics):
         print(p)
     return 0

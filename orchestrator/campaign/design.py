@@ -18,12 +18,13 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from .factors import CampaignError, Factor
+from .factors import CampaignError, CampaignWarning, Factor
 
 DESIGNS = ("grid", "random", "lhs", "sobol")
 
@@ -52,7 +53,14 @@ def random_points(factors: Sequence[Factor], design: str, samples: int, seed: in
 
     d = len(factors)
     engine = qmc.LatinHypercube(d=d, seed=seed) if design == "lhs" else qmc.Sobol(d=d, scramble=True, seed=seed)
-    unit = engine.random(samples)
+    with warnings.catch_warnings():  # scipy's own warning (with a source line) is replaced by ours below
+        warnings.simplefilter("ignore", UserWarning)
+        unit = engine.random(samples)
+    if design == "sobol" and samples & (samples - 1):
+        lo = 1 << (samples.bit_length() - 1)
+        warnings.warn(CampaignWarning(f"design sobol with samples = {samples}: Sobol' points keep their balance "
+                                      f"properties only for a power of 2 (e.g. {lo} or {2 * lo}); running "
+                                      f"{samples} anyway"), stacklevel=2)
     cols = [f.distribution.from_unit(unit[:, j]) for j, f in enumerate(factors)]
     return [DesignPoint({f.name: float(cols[j][i]) for j, f in enumerate(factors)}, i, seed) for i in range(samples)]
 
@@ -62,6 +70,7 @@ def design_points(factors: Sequence[Factor], design: str | None = None, samples:
     """Every case's factor values: the full grid of the level factors x the random points."""
     grid = [f for f in factors if not f.random]
     rand = [f for f in factors if f.random]
+    chosen = design is not None
     design = design or ("random" if rand else "grid")
     if design not in DESIGNS:
         raise CampaignError(f"design {design!r}: use one of {', '.join(DESIGNS)}")
@@ -72,6 +81,11 @@ def design_points(factors: Sequence[Factor], design: str | None = None, samples:
         raise CampaignError(f"design {design!r} needs at least one factor with a distribution "
                             "(uniform(a, b) or normal(mu, sigma))")
     if design != "grid":
+        if samples is None:
+            names = ", ".join(f.name for f in rand)
+            how, toml = (("--samples N", "samples = N") if chosen else
+                         ("--design random|lhs|sobol and --samples N", 'design = "random" and samples = N'))
+            raise CampaignError(f"a distribution ({names}) needs {how} (in a campaign file: [campaign] {toml})")
         if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
             raise CampaignError(f"design {design!r} needs samples = a positive integer, not {samples!r}")
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:

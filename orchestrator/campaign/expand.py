@@ -8,6 +8,7 @@ component does not have is one line here, not a thousand failed cases.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterable, Mapping
 from functools import lru_cache
 from typing import Any
@@ -18,7 +19,7 @@ from ..scenario import Scenario
 from .cases import CampaignCase, apply_factors, build_identity, flatten, make_case
 from .checks import check_case_count, check_inprocess, check_set_values, check_values
 from .design import design_points
-from .factors import DEFAULT_MAX_CASES, CampaignError
+from .factors import DEFAULT_MAX_CASES, CampaignError, Factor
 from .spec import Campaign
 
 
@@ -43,9 +44,33 @@ def _shape(sc: Scenario) -> tuple[Any, ...]:
             tuple(sc.alias_lines), names, sc.ordering)
 
 
-def check_cases(cases: Iterable[CampaignCase], engine: str) -> None:
+def set_origins(factors: Iterable[Factor]) -> dict[str, str]:
+    """``comp.var`` -> the name of the factor whose values are written as ``--set comp.var=...``."""
+    out: dict[str, str] = {}
+    for f in factors:
+        for m in (f, *f.members):
+            if m.kind in ("set", "scale"):
+                out.update({t: m.name for t in m.targets})
+            elif m.kind == "error":
+                out[f"controller.{m.targets[0]}"] = m.name
+    return out
+
+
+def _name_factor(message: str, origins: Mapping[str, str]) -> str:
+    """A plan's ``--set 'comp.var=value'`` in ``message`` -> ``factor 'NAME'`` when a factor wrote that entry."""
+    def repl(m: re.Match[str]) -> str:
+        name = origins.get(m.group(1))
+        return f"factor {name!r}" if name is not None else m.group(0)
+
+    return re.sub(r"--set '([^'=]+)=[^']*'", repl, message)
+
+
+def check_cases(cases: Iterable[CampaignCase], engine: str, origins: Mapping[str, str] | None = None) -> None:
     """Plan the first case of every distinct combination and check every case's ``--set`` values against
-    the variables' types (each distinct entry once); raise one line naming the case if one fails."""
+    the variables' types (each distinct entry once); raise one line naming the case if one fails.
+
+    ``origins`` (:func:`set_origins`): a failing entry that a factor wrote is named by that factor.
+    """
     views: dict[tuple[Any, ...], Any] = {}
     checked: set[tuple[tuple[Any, ...], str]] = set()
     for case in cases:
@@ -66,7 +91,8 @@ def check_cases(cases: Iterable[CampaignCase], engine: str) -> None:
         except ModelValueError:  # a value the model cannot use: that case fails when it runs, the others go on
             continue
         except IqvError as exc:
-            raise CampaignError(f"case {case.index} ({_describe(case.factors)}): {exc}") from None
+            raise CampaignError(f"case {case.index} ({_describe(case.factors)}): "
+                                f"{_name_factor(str(exc), origins or {})}") from None
 
 
 def _describe(values: Mapping[str, Any]) -> str:
@@ -100,7 +126,7 @@ def expand(camp: Campaign, max_cases: int = DEFAULT_MAX_CASES) -> list[CampaignC
         dup = next(c for c in cases if keys.count(c.key) > 1)
         raise CampaignError(f"two cases are the same scenario (e.g. case {dup.index}: {_describe(dup.factors)}); "
                             "remove the repeated levels")
-    check_cases(cases, camp.engine)
+    check_cases(cases, camp.engine, set_origins(camp.factors))
     return cases
 
 

@@ -52,10 +52,18 @@ DISTRIBUTIONS = ("uniform", "normal")
 #: the default limit on the number of cases of a campaign (``iqv-sweep --max-cases N`` raises it); a single
 #: factor may not have more levels either, so that ``a:b:n`` with a huge n is refused before it is built
 DEFAULT_MAX_CASES = 1_000_000
+#: every factor name (a pattern for the open families: plant.X, ...), in the order ``--help`` and the
+#: refusal of an unknown name list them; :func:`classify` takes exactly these
+KNOWN_FACTOR_NAMES = (*(f"{r}.X" for r in ROLES), *(f"x0.{s}" for s in STATE_COMPONENTS), *NUMERIC_SCENARIO,
+                      "error.X", "scale:plant.A,plant.B", *CATEGORICAL)
 
 
 class CampaignError(ScenarioError):
     """A bad campaign file, factor, design or cluster setting (one line, raised before anything runs)."""
+
+
+class CampaignWarning(UserWarning):
+    """A campaign that runs but not as well as it could (one line; ``iqv-sweep`` prints it as a warning)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -279,8 +287,7 @@ def classify(name: str, scale: Sequence[str] | None = None) -> tuple[str, tuple[
         return "error", (var,)
     if head in ROLES and var:
         return "set", (name,)
-    known = [*CATEGORICAL, *NUMERIC_SCENARIO, *(f"x0.{s}" for s in STATE_COMPONENTS), "plant.X", "controller.X",
-             "reference.X", "disturbance.X", "error.X", "scale:plant.A,plant.B"]
+    known = list(KNOWN_FACTOR_NAMES)
     near = difflib.get_close_matches(name, known, n=2)
     hint = f"; did you mean {', '.join(near)}?" if near else ""
     raise CampaignError(f"unknown factor {name!r}: use {', '.join(known)}{hint}")

@@ -1,10 +1,15 @@
 """Robustness maps of a campaign (``iqv-sweep plot DIR``, also drawn at the end of a run).
 
 * one numeric factor: the metric against the factor, one line per controller, the paper's setting of the
-  factor marked (dotted) and, for a paper case, the paper's value of the metric (dashed);
+  factor marked (dotted; for ``x0.psi`` each controller's calibrated ψ0, the default start, since the
+  paper states none) and, for a paper case, the paper's value of the metric (dashed);
 * two numeric factors: heatmaps per controller side by side with one shared colour scale; cells whose run
   failed are marked ``x``, cells that did not settle (no settling time) ``o``;
 * a random design: the metric's empirical distribution (ECDF) per controller, failures counted in the legend.
+
+An unfinished campaign (``INCOMPLETE`` in its folder, ``complete: false`` in ``campaign.json``) says so in
+every title: ``INCOMPLETE: 54 of 200 cases``.  ``metrics`` other than the table's numeric columns are
+refused (one line naming them).
 
 Other categorical factors (plant, trajectory, nominal_model, ...) split the maps into one figure each.
 With more than two numeric factors the first two are mapped and the worst case over the others is shown.
@@ -16,12 +21,14 @@ errors and scale factors as ``[-]``); every plot with more than one series has a
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from ..paper_start import calibrated_psi0
-from .store import read_manifest, read_table
+from .factors import CampaignError
+from .folder import INCOMPLETE
+from .store import FIRST_COLUMNS, read_manifest, read_table
 
 DEFAULT_METRICS = ("RMS_e", "MIAC_tau")
 GROUPING = ("plant", "trajectory", "nominal_model")
@@ -173,9 +180,12 @@ def _heatmaps(fig: Any, frame: Any, fx: str, fy: str, metric: str, kinds: dict[s
         ax.plot(xx[uns & ~bad], yy[uns & ~bad], "o", mfc="none", color="w", mec="k", ms=5, label="did not settle")
         shown: set[str] = set()
         for f, setter in ((fx, ax.axvline), (fy, ax.axhline)):
-            mark = paper_setting(f, kinds.get(f))
+            if f == "x0.psi":  # the default start is the law's calibrated psi0, as in the line plots
+                mark = calibrated_psi0(ctrl)
+                label = f"{ctrl}: calibrated ψ0 (the paper states none)"
+            else:
+                mark, label = paper_setting(f, kinds.get(f)), _setting_label(f)
             if mark is not None:
-                label = _setting_label(f)
                 setter(mark, color="k", ls=":", lw=1, label=None if label in shown else label)
                 shown.add(label)
         ax.set_title(ctrl)
@@ -209,6 +219,52 @@ def _ecdf(ax: Any, frame: Any, metric: str) -> None:
     ax.legend(fontsize=7)
 
 
+class Completeness(NamedTuple):
+    """How much of a campaign its folder holds: ``finished`` rows of ``total`` cases (None: not recorded)."""
+
+    incomplete: bool
+    finished: int
+    total: int | None
+
+    @property
+    def title(self) -> str:
+        """``INCOMPLETE: 54 of 200 cases`` (for a figure's title and the one line ``iqv-sweep plot`` prints)."""
+        of = f" of {self.total}" if self.total is not None else ""
+        return f"INCOMPLETE: {self.finished}{of} cases"
+
+
+def completeness(out_dir: str | Path, frame: Any = None, manifest: dict[str, Any] | None = None) -> Completeness:
+    """Whether the campaign in ``out_dir`` is unfinished (``INCOMPLETE`` there or ``complete: false`` in its
+    manifest), with the number of cases in its table and in the campaign."""
+    out_dir = Path(out_dir)
+    frame = read_table(out_dir) if frame is None else frame
+    manifest = read_manifest(out_dir) if manifest is None else manifest
+    total = manifest.get("n_cases")
+    total = total if isinstance(total, int) and not isinstance(total, bool) else None
+    incomplete = (out_dir / INCOMPLETE).exists() or manifest.get("complete") is False
+    return Completeness(incomplete, len(frame), total)
+
+
+def numeric_metrics(frame: Any, factors: list[str]) -> list[str]:
+    """The table's columns that :func:`campaign_figures` can map: numeric, neither a factor nor bookkeeping
+    (index, seed, worker, timings, ...); the default metrics first."""
+    skip = set(factors) | set(GROUPING) | {c for c in FIRST_COLUMNS if c not in ("wall_s", "step_s")}
+    cols = [c for c in frame.columns if c not in skip and frame[c].dtype.kind in "fiu"]
+    from ..summary import UNITS
+
+    return sorted(cols, key=lambda c: (c not in DEFAULT_METRICS, c not in UNITS,
+                                       DEFAULT_METRICS.index(c) if c in DEFAULT_METRICS else 0))
+
+
+def _check_metrics(metrics: list[str], frame: Any, factors: list[str]) -> None:
+    known = numeric_metrics(frame, factors)
+    listed = ", ".join(known[:6]) + (", ..." if len(known) > 6 else "")
+    for m in metrics:
+        if m not in known:
+            what = "is not a numeric column of the results table" if m in frame.columns else "is not in the table"
+            raise CampaignError(f"--metric {m!r} {what}; numeric metrics: {listed or '(none)'}")
+
+
 def plot_campaign(out_dir: str | Path, metrics: list[str] | None = None) -> list[Path]:
     """Draw the maps of a campaign folder into ``out_dir/plots``; return the files written."""
     import matplotlib.pyplot as plt
@@ -235,6 +291,9 @@ def campaign_figures(out_dir: str | Path, metrics: list[str] | None = None) -> l
     names = _factor_names(manifest, frame)
     kinds = {f["name"]: f["kind"] for f in manifest.get("campaign", {}).get("factors", [])}
     numeric = _numeric(frame, names)
+    if metrics:
+        _check_metrics(metrics, frame, names)
+    state = completeness(out_dir, frame, manifest)
     design = manifest.get("campaign", {}).get("design")
     randomised = design in ("random", "lhs", "sobol")
     plots = out_dir / "plots"
@@ -255,6 +314,8 @@ def campaign_figures(out_dir: str | Path, metrics: list[str] | None = None) -> l
             title = f"{manifest.get('campaign', {}).get('name', out_dir.name)}: {metric}" + (f" — {tag}" if tag else "")
             if other:
                 title += f" (worst over {', '.join(other)})"
+            if state.incomplete:
+                title = f"{state.title} — {title}"
             fig.suptitle(title, fontsize=10)
             figures.append((plots / f"{metric}{'-' + tag if tag else ''}.png".replace("/", "_"), fig))
     return figures
