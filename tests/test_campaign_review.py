@@ -135,7 +135,7 @@ def test_plot_of_an_incomplete_campaign_says_so(heading_gain, tmp_path, capsys):
     (["plot", "D", "--bogus"], "unrecognized arguments: --bogus"),
     (["plot", "D", "--metr", "RMS_e"], "unrecognized arguments: --metr"),
     (["--h", "3"], "unrecognized arguments: --h"),
-    (["--overw", "--vary", "x0.psi=0,1", "--out", "D"], "unrecognized arguments: --overw"),
+    (["--overw", "--vary", "x0.psi=0,1", "--out", "D", "--dry-run"], "unrecognized arguments: --overw"),
 ])
 def test_parser_refusals_are_one_line_and_take_no_abbreviation(capsys, argv, says):
     with pytest.raises(SystemExit) as exc:
@@ -244,3 +244,14 @@ def test_help_lists_every_factor_name(capsys):
         assert want in names, (want, names)
     for name in names:   # and every listed name is one the factor parser takes
         classify(name.replace(".X", ".m11").replace("plant.A,plant.B", "plant.m13,plant.m23"))
+
+
+def test_seed_on_a_grid_in_a_campaign_file_is_refused(tmp_path):
+    from orchestrator.campaign import CampaignError, load_campaign
+
+    path = tmp_path / "grid.toml"
+    path.write_text('[campaign]\nseed = 3\n\n[factors]\n"x0.psi" = [0, 1]\n')
+    with pytest.raises(CampaignError, match=r"\[campaign\] seed is for random designs"):
+        load_campaign(path)
+    path.write_text('[campaign]\nseed = 3\nsamples = 2\n\n[factors]\n"controller.k" = {uniform = [0.5, 1]}\n')
+    assert load_campaign(path).seed == 3

@@ -4,7 +4,7 @@
   factor marked (dotted; for ``x0.psi`` each controller's calibrated ψ0, the default start, since the
   paper states none) and, for a paper case, the paper's value of the metric (dashed);
 * two numeric factors: heatmaps per controller side by side with one shared colour scale; cells whose run
-  failed are marked ``x``, cells that did not settle (no settling time) ``o``;
+  failed are marked ``x``, cells that did not settle (no settling time) ``o``; the same settings marked;
 * a random design: the metric's empirical distribution (ECDF) per controller, failures counted in the legend.
 
 An unfinished campaign (``INCOMPLETE`` in its folder, ``complete: false`` in ``campaign.json``) says so in

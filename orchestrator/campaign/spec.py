@@ -155,6 +155,9 @@ def load_campaign(path: str | Path, max_cases: int = DEFAULT_MAX_CASES) -> Campa
                     engine=head.get("engine", "fmu"), nominal_model=head.get("nominal_model", "follows"),
                     keep_timeseries=head.get("keep_timeseries", False), source=text)
     camp.check()
+    if "seed" in head and (camp.design or ("random" if any(f.random for f in camp.factors) else "grid")) == "grid":
+        raise CampaignError(f"campaign file {path}: [campaign] seed is for random designs (random, lhs, sobol); "
+                            "a grid has no random draws")
     return camp
 
 
