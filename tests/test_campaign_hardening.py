@@ -343,7 +343,7 @@ def test_campaign_file_types_are_one_line(fmus, tmp_path, text, says):
 
 def test_a_second_sweep_into_a_folder_being_written_is_refused(fmus, tmp_path):
     out = tmp_path / "run"
-    cmd = ["--t-final", "10", "--vary", "x0.psi=-3:3:8", "--workers", "1", "--out", str(out), "-q", "--no-plots"]
+    cmd = ["--t-final", "60", "--vary", "x0.psi=-3:3:8", "--workers", "1", "--out", str(out), "-q", "--no-plots"]
     env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
     first = subprocess.Popen([sys.executable, "-m", "orchestrator.campaign.cli", *cmd], stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)

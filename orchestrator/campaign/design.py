@@ -81,13 +81,13 @@ def design_points(factors: Sequence[Factor], design: str | None = None, samples:
         raise CampaignError(f"design {design!r} needs at least one factor with a distribution "
                             "(uniform(a, b) or normal(mu, sigma))")
     if design != "grid":
-        if samples is None:
-            names = ", ".join(f.name for f in rand)
-            how, toml = (("--samples N", "samples = N") if chosen else
-                         ("--design random|lhs|sobol and --samples N", 'design = "random" and samples = N'))
-            raise CampaignError(f"a distribution ({names}) needs {how} (in a campaign file: [campaign] {toml})")
+        if samples is None and not chosen:
+            raise CampaignError(f"a distribution ({', '.join(f.name for f in rand)}) needs --design random|lhs|sobol "
+                                "and --samples N (in a campaign file: [campaign] design = \"random\" and "
+                                "samples = N)")
         if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
-            raise CampaignError(f"design {design!r} needs samples = a positive integer, not {samples!r}")
+            raise CampaignError(f"design {design!r} needs samples = a positive integer (--samples N), "
+                                f"not {samples!r}")
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise CampaignError(f"seed must be a non-negative integer, not {seed!r}")
     elif samples is not None:
