@@ -230,10 +230,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _plot(argv: list[str]) -> int:
-    from ..cli import OneLineParser
+    from ..one_line_parser import OneLineParser
 
-    ap = OneLineParser(prog="iqv-sweep plot", description="Robustness maps of a finished campaign.",
-                       allow_abbrev=False)
+    ap = OneLineParser(prog="iqv-sweep plot", description="Robustness maps of a finished campaign.")
     ap.add_argument("dir", type=Path, help="the campaign's folder (results.parquet)")
     ap.add_argument("--metric", action="append", dest="metrics",
                     help="a numeric column of the results table to map (repeatable) [RMS_e, MIAC_tau]")
