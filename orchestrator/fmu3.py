@@ -28,9 +28,9 @@ from fmpy.fmi3 import FMU3Model, FMU3Slave, fmi3Float64, fmi3ValueReference
 
 from .errors import FmuError
 from .fmu_base import INSTANCES, FmuParticipant, load_binary, register
-from .fmu_description import CS, ME
+from .fmu_description import CS
 from .fmu_me import EventUpdate, ModelExchangeParticipant, _raw_access
-from .fmu_solvers import ModelAccess, SolverOptions
+from .fmu_solvers import ModelAccess
 
 if TYPE_CHECKING:
     from .fmu_archive import ArchiveLimits
@@ -252,15 +252,8 @@ class Fmu3ModelExchange(ModelExchangeParticipant, Fmi3Participant):
         The integrator (default: CVode with rtol 1e-8; :mod:`orchestrator.fmu_solvers`).
     """
 
-    def __init__(self, path: str | Path, name: str | None = None, echo: Callable[[str], None] | None = None,
-                 description: FmuDescription | None = None, solver: SolverOptions | None = None,
-                 limits: ArchiveLimits | None = None) -> None:
-        FmuParticipant.__init__(self, path, name, echo, description, limits)
-        if self.description.fmi_version != "3.0" or ME not in self.description.interfaces:
-            self._discard_extraction()
-            raise FmuError(f"{self.path}: not an FMI 3.0 Model Exchange FMU with a binary for this platform")
-        self._setup_me(solver)
-        self._load(FMU3Model)
+    FMI_VERSION = "3.0"
+    MODEL_CLASS = FMU3Model
 
     def instantiate(self, start_time: float = 0.0, stop_time: float | None = None) -> None:
         """Instantiate (the experiment and the solver's rtol are passed on entering initialisation)."""

@@ -81,6 +81,20 @@ class ModelExchangeParticipant(FmuParticipant):
     interface = ME
     #: FMI call names used in messages, set by the subclasses
     _names = {"event": "EnterEventMode", "update": "NewDiscreteStates"}
+    #: the FMI version a subclass runs ("2.0", "3.0") and FMPy's Model Exchange class for it
+    FMI_VERSION = ""
+    MODEL_CLASS: Any = None
+
+    def __init__(self, path: str | Path, name: str | None = None, echo: Callable[[str], None] | None = None,
+                 description: FmuDescription | None = None, solver: SolverOptions | None = None,
+                 limits: ArchiveLimits | None = None) -> None:
+        FmuParticipant.__init__(self, path, name, echo, description, limits)
+        if self.description.fmi_version != self.FMI_VERSION or ME not in self.description.interfaces:
+            self._discard_extraction()
+            raise FmuError(f"{self.path}: not an FMI {self.FMI_VERSION} Model Exchange FMU with a binary for this "
+                           "platform")
+        self._setup_me(solver)
+        self._load(self.MODEL_CLASS)
 
     def _setup_me(self, solver: SolverOptions | None) -> None:
         self.solver = solver if solver is not None else SolverOptions()
@@ -307,15 +321,8 @@ class Fmu2ModelExchange(ModelExchangeParticipant, Fmi2Participant):
         The integrator (default: CVode with rtol 1e-8; :mod:`orchestrator.fmu_solvers`).
     """
 
-    def __init__(self, path: str | Path, name: str | None = None, echo: Callable[[str], None] | None = None,
-                 description: FmuDescription | None = None, solver: SolverOptions | None = None,
-                 limits: ArchiveLimits | None = None) -> None:
-        FmuParticipant.__init__(self, path, name, echo, description, limits)
-        if self.description.fmi_version != "2.0" or ME not in self.description.interfaces:
-            self._discard_extraction()
-            raise FmuError(f"{self.path}: not an FMI 2.0 Model Exchange FMU with a binary for this platform")
-        self._setup_me(solver)
-        self._load(FMU2Model)
+    FMI_VERSION = "2.0"
+    MODEL_CLASS = FMU2Model
 
     def instantiate(self, start_time: float = 0.0, stop_time: float | None = None) -> None:
         """Instantiate and set up the experiment (the solver's rtol is passed as the tolerance for CVode)."""
