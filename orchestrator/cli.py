@@ -32,12 +32,11 @@ from .animate import ANIMATION_FORMATS
 from .errors import FmuError, IqvError, ScenarioError
 from .fmu_archive import ArchiveLimits
 from .fmu_solvers import DEFAULT_RTOL, DEFAULT_SUBSTEPS, METHODS
-from .mapping import number
 from .master import ORDERINGS
 from .one_line_parser import OneLineParser
 from .plan import ROLES
 from .plots import FORMATS, PNG_DPI
-from .scenario import Scenario
+from .scenario import Scenario, parse_x0
 from .suggest import near_names
 from .summary import GLOSSARY, format_summary
 
@@ -152,23 +151,13 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _x0(text: str) -> tuple[float, ...]:
-    try:
-        vals = tuple(number(v) for v in text.split(","))
-    except (ValueError, SyntaxError, ArithmeticError, RecursionError):
-        raise ScenarioError(f"--x0 {text!r}: expected six numbers x,y,psi,u,v,r (pi allowed, e.g. pi/4)") from None
-    if len(vals) != 6 or not all(map(math.isfinite, vals)):
-        raise ScenarioError(f"--x0 {text!r}: expected six finite numbers x,y,psi,u,v,r, got {len(vals)}")
-    return vals
-
-
 def scenario_from_args(args: argparse.Namespace) -> Scenario:
     fields = dict(plant=args.plant, controller=args.controller, reference=args.reference,
                   disturbance=args.disturbance, trajectory=args.trajectory, t_final=args.t_final, h=args.h,
                   model_error=args.model_error, ordering=args.ordering, vehicle=args.vehicle,
                   mapping=args.mapping, solver=args.solver, rtol=args.rtol, atol=args.atol, substeps=args.substeps)
     if args.x0 is not None:
-        fields["x0"] = _x0(args.x0)
+        fields["x0"] = parse_x0(args.x0)
     if args.no_disturbance:
         fields["disturbance_on"] = False
     if args.scenario:

@@ -111,3 +111,14 @@ class Scenario:
         return SolverOptions(self.solver or "cvode", self.rtol, self.atol, self.substeps)
 
 
+def parse_x0(text: str) -> tuple[float, ...]:
+    """``--x0 x,y,psi,u,v,r`` (``pi`` allowed, e.g. ``pi/4``) as six finite floats; one line if not."""
+    from .mapping import number
+
+    try:
+        vals = tuple(number(v) for v in text.split(","))
+    except (ValueError, SyntaxError, ArithmeticError, RecursionError):
+        raise ScenarioError(f"--x0 {text!r}: expected six numbers x,y,psi,u,v,r (pi allowed, e.g. pi/4)") from None
+    if len(vals) != 6 or not all(map(math.isfinite, vals)):
+        raise ScenarioError(f"--x0 {text!r}: expected six finite numbers x,y,psi,u,v,r, got {len(vals)}")
+    return vals

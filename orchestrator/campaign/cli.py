@@ -87,23 +87,11 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _x0(text: str) -> tuple[float, ...]:
-    from ..mapping import number
-
-    try:
-        vals = tuple(number(v) for v in text.split(","))
-    except (ValueError, SyntaxError, ArithmeticError, RecursionError):
-        raise CampaignError(f"--x0 {text!r}: expected six numbers x,y,psi,u,v,r (pi allowed)") from None
-    if len(vals) != 6 or not all(map(math.isfinite, vals)):
-        raise CampaignError(f"--x0 {text!r}: expected six finite numbers x,y,psi,u,v,r")
-    return vals
-
-
 def campaign_from_args(args: argparse.Namespace) -> Any:
     """The campaign of the command line: a campaign file and/or scenario options, plus --vary factors."""
     import dataclasses
 
-    from ..scenario import Scenario
+    from ..scenario import Scenario, parse_x0
     from .spec import Campaign, load_campaign, with_overrides
 
     defaults = parser()
@@ -115,7 +103,7 @@ def campaign_from_args(args: argparse.Namespace) -> Any:
                                                                              "alias_lines")]
     fields: dict[str, Any] = {k: getattr(args, k) for k in names if hasattr(args, k)}
     if args.x0:
-        fields["x0"] = _x0(args.x0)
+        fields["x0"] = parse_x0(args.x0)
     if args.no_disturbance:
         fields["disturbance_on"] = False
     if args.campaign is not None:
