@@ -14,3 +14,18 @@ def fmus() -> Path:
 
     build_fmus()
     return fmu_dir()
+
+
+@pytest.fixture(scope="module")
+def client(fmus):
+    """A real Dask LocalCluster of 2 worker processes (one thread each) and its client, per test module; a
+    case whose worker dies is not re-run by the scheduler (the campaign engine retries it once itself)."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
+    c = Client(cluster, set_as_default=False)
+    yield c
+    c.close()
+    cluster.close()

@@ -30,19 +30,6 @@ METRICS = ("MIA_xe", "MIA_ye", "RMS_e", "MIAC_tau_u", "MIAC_tau_r", "MIAC_tau", 
            "settling_time", "final_position_error", "late_mean_position_error", "late_heading_offset")
 
 
-@pytest.fixture(scope="module")
-def client(fmus):
-    import dask
-    from distributed import Client, LocalCluster
-
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
-        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
-    c = Client(cluster, set_as_default=False)
-    yield c
-    c.close()
-    cluster.close()
-
-
 def _rows(frame):
     return {int(r["index"]): r for r in frame.to_dict("records")}
 

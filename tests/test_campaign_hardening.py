@@ -24,19 +24,6 @@ from orchestrator.campaign.store import load_rows
 from orchestrator.scenario import Scenario
 
 
-@pytest.fixture(scope="module")
-def client(fmus):
-    import dask
-    from distributed import Client, LocalCluster
-
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
-        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
-    c = Client(cluster, set_as_default=False)
-    yield c
-    c.close()
-    cluster.close()
-
-
 def _sweep(*args, cwd=None, timeout=120):
     return run_cli("-m", "orchestrator.campaign.cli", *args, timeout=timeout, cwd=cwd)
 
