@@ -229,6 +229,7 @@ class Progress:
     def __init__(self, enabled: bool) -> None:
         self.enabled = enabled and sys.stderr.isatty()
         self.last = 0.0
+        self.shown = False  # a progress line is open (not yet ended by a newline)
 
     def __call__(self, t: float, t_final: float) -> None:
         now = time.monotonic()
@@ -242,7 +243,7 @@ class Progress:
 
     def close(self) -> None:
         """End the progress line of a run that stopped before t_final (so what follows starts a line)."""
-        if self.enabled and getattr(self, "shown", False):
+        if self.shown:
             sys.stderr.write("\n")
             sys.stderr.flush()
             self.shown = False

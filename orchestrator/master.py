@@ -249,10 +249,9 @@ class CoSimulation:
                                 "co-simulation only); leave them out, or use an FMU with Model Exchange")
             self.views = {n: ComponentView(f.variables, (aliases or {}).get(n), n, f.path.name)
                           for n, f in self.fmus.items()}
-            self.set_parameters(parameters or {})
             self.connections = list(connections) if connections is not None else match_by_name(self.views)
             self.unconnected = check_connections(self.views, self.connections)
-            self._refuse_connected_inputs()
+            self.set_parameters(parameters or {})
         except BaseException:  # whatever went wrong, the FMUs loaded so far are closed
             self.close()
             raise
@@ -288,8 +287,7 @@ class CoSimulation:
                                     "only parameters and inputs can be set")
                 _check_value_type(f"{comp}.{var}", v.type, values[var])
         self.parameters = {k: self.views[k].to_real(v) for k, v in parameters.items()}
-        if getattr(self, "connections", None) is not None:
-            self._refuse_connected_inputs()
+        self._refuse_connected_inputs()
 
     def _refuse_connected_inputs(self) -> None:
         """A value set for an input that a connection feeds would be overwritten at the first exchange."""

@@ -220,11 +220,7 @@ def _limits(plant: ComponentView, user_plant: dict[str, float]) -> tuple[float |
 
 def plan_scenario(sc: Scenario, build_missing: bool = True) -> Plan:
     """Resolve the FMUs of ``sc``, read each description once and compute every parameter value."""
-    sc.check()
-    if sc.trajectory not in TRAJECTORIES:
-        raise ScenarioError(f"trajectory must be one of {', '.join(TRAJECTORIES)}, not {sc.trajectory!r}")
-    if sc.model_error <= -1.0:
-        raise ScenarioError(f"model error {sc.model_error!r} must be a fraction > -1 (e.g. 0.2 for +20 %)")
+    sc.check()  # types, ranges, the path and the ordering
     paths = {role: resolve_fmu(getattr(sc, role), build_missing) for role in ROLES}
     aliases = _aliases(sc)
     descriptions = {role: describe_fmu(p) for role, p in paths.items()}
