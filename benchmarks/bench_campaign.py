@@ -28,10 +28,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from orchestrator.build import build_fmus
+from orchestrator.build.targets import build_fmus
 from orchestrator.campaign import Campaign, make_factor, run_campaign
 from orchestrator.campaign.engine import CLUSTER_CONFIG
-from orchestrator.scenario import Scenario
+from orchestrator.model.scenario import Scenario
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -52,7 +52,7 @@ def overhead(n: int = 12) -> None:
 
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "orchestrator.cli", *cosim_command(c), "--out", tmp + "/r",
+            subprocess.run([sys.executable, "-m", "orchestrator.cli", "cosim", *cosim_command(c), "--out", tmp + "/r",
                             "--no-plots", "-q"], check=True, cwd=REPO)
             fresh.append(time.perf_counter() - t0)
     print(f"overhead: warm case {wall:.3f} s = stepping {step:.3f} s + {wall - step:.3f} s "
@@ -94,8 +94,8 @@ def scaling(n: int = 60) -> None:
 
 
 def paper() -> None:
-    from orchestrator.paper_cases import evidence_cases, main_cases
-    from orchestrator.paper_suite import run_suite
+    from orchestrator.suite.cases import evidence_cases, main_cases
+    from orchestrator.suite.runs import run_suite
 
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
@@ -161,6 +161,6 @@ def main() -> None:
 
 if __name__ == "__main__":
     main()
-    from orchestrator.fmu import exit_process
+    from orchestrator.interrupt import exit_process
 
     exit_process(0)

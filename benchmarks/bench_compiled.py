@@ -9,7 +9,7 @@ see the same machine load.  Per-step figures are for C-Ranger, BS-IQV, the linea
 
 * compiled floor: the whole loop (reference, disturbance, law, plant) as one compiled function that
   records nothing (:func:`time_compiled_floor`); without numba the same function runs as Python;
-* in-process loop: :func:`orchestrator.inprocess.simulate_inprocess`, all columns recorded
+* in-process loop: :func:`orchestrator.cosim.inprocess.simulate_inprocess`, all columns recorded
   (:func:`time_inprocess`);
 * plant step and law step: ``VesselDynamics.step`` and ``Law.step`` called from Python, one per
   0.05 s step (what the FMU slaves call);
@@ -64,7 +64,7 @@ def floor_loop(c_law: Any, xc: tuple[float, ...], c_plant: Any, x0: tuple[float,
 
 def time_compiled_floor(steps: int = STEPS, repeats: int = 3) -> float:
     """Microseconds per step of :func:`floor_loop` (compiled when numba is on), best of ``repeats``."""
-    from orchestrator import inprocess
+    from orchestrator.cosim import inprocess
     from plant_fmu import compiled
     from plant_fmu.kernels import saturate, vessel_step
     from plant_fmu.model import VesselDynamics
@@ -86,7 +86,7 @@ def time_compiled_floor(steps: int = STEPS, repeats: int = 3) -> float:
 
 def time_inprocess(steps: int = STEPS, repeats: int = 3) -> float:
     """Microseconds per step of ``simulate_inprocess`` (every column recorded), best of ``repeats``."""
-    from orchestrator.inprocess import simulate_inprocess
+    from orchestrator.cosim.inprocess import simulate_inprocess
 
     p, law = _paper_case()
     simulate_inprocess(p, law, "linear", steps * 0.05)
@@ -129,9 +129,9 @@ def time_law_step(name: str = "bsiqv", steps: int = STEPS) -> float:
 
 def time_fmu_master(repeats: int = 2) -> float:
     """Microseconds per step of the FMU master on the default scenario (stepping only), best of ``repeats``."""
-    from orchestrator.build import build_fmus
-    from orchestrator.plan import build_cosimulation
-    from orchestrator.scenario import Scenario
+    from orchestrator.build.targets import build_fmus
+    from orchestrator.cosim.plan import build_cosimulation
+    from orchestrator.model.scenario import Scenario
 
     build_fmus()
     best = float("inf")
@@ -148,8 +148,9 @@ def time_fmu_master(repeats: int = 2) -> float:
 def time_startup(cache_dir: str) -> dict[str, float]:
     """Seconds from a fresh process to 20 steps of the plant and the BS-IQV FMU (import + load + init + steps)."""
     code = ("import time; t0 = time.perf_counter()\n"
-            "from orchestrator.build import fmu_dir\n"
-            "from orchestrator.fmu import Fmu, exit_process\n"
+            "from orchestrator.build.targets import fmu_dir\n"
+            "from orchestrator.fmu import Fmu\n"
+            "from orchestrator.interrupt import exit_process\n"
             "fs = [Fmu(fmu_dir() / n) for n in ('cranger.fmu', 'bsiqv.fmu')]\n"
             "for f in fs: f.instantiate(0.0); f.initialise({})\n"
             "t1 = time.perf_counter()\n"
@@ -182,7 +183,7 @@ def worker(names: list[str], numba: bool) -> dict[str, float]:
             "out = {n: getattr(b, n)() for n in names}\n"
             "out['enabled'] = compiled.ENABLED\n"
             "print('@@' + json.dumps(out), flush=True)\n"
-            "from orchestrator.fmu import exit_process; exit_process(0)\n")
+            "from orchestrator.interrupt import exit_process; exit_process(0)\n")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=REPO)
     line = next((ln for ln in res.stdout.splitlines() if ln.startswith("@@")), None)
     if line is None:
@@ -205,7 +206,7 @@ def side_by_side(repeats: int = 5, fmu: bool = True) -> dict[str, dict[str, floa
 
 def startup(repeats: int = 3) -> dict[str, float]:
     """Medians of :func:`time_startup`: empty cache, filled cache, no numba (seconds to 20 steps)."""
-    from orchestrator.build import build_fmus
+    from orchestrator.build.targets import build_fmus
 
     build_fmus()
     os.environ["IQV_NUMBA"] = "1"

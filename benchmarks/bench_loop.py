@@ -17,10 +17,10 @@ from pathlib import Path
 
 from controller_fmu.bsiqv import Law
 from controller_fmu.laws import gain_preset
-from orchestrator.build import build_fmus
-from orchestrator.inprocess import simulate_inprocess
-from orchestrator.plan import build_cosimulation
-from orchestrator.scenario import Scenario
+from orchestrator.build.targets import build_fmus
+from orchestrator.cosim.inprocess import simulate_inprocess
+from orchestrator.cosim.plan import build_cosimulation
+from orchestrator.model.scenario import Scenario
 from plant_fmu.vehicles import load_vehicle
 
 
@@ -43,7 +43,7 @@ def fmu_run() -> tuple[float, float]:
 
 def cli(plots: bool) -> float:
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-m", "orchestrator.cli", "--out", str(Path(tmp) / "r"), "-q"]
+        cmd = [sys.executable, "-m", "orchestrator.cli", "cosim", "--out", str(Path(tmp) / "r"), "-q"]
         if not plots:
             cmd.append("--no-plots")
         t0 = time.perf_counter()

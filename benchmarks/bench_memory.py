@@ -15,8 +15,9 @@ import gc
 import resource
 import sys
 
-from orchestrator.build import build_fmus, fmu_dir
-from orchestrator.fmu import Fmu, exit_process
+from orchestrator.build.targets import build_fmus, fmu_dir
+from orchestrator.fmu import Fmu
+from orchestrator.interrupt import exit_process
 
 
 def rss_kb() -> int:

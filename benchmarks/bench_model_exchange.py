@@ -21,9 +21,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from assets.c_fmus import CS, ME, build_test_fmu  # noqa: E402
 
-from orchestrator.fmu import exit_process  # noqa: E402
-from orchestrator.fmu_solvers import SolverOptions  # noqa: E402
-from orchestrator.master import Connection, CoSimulation  # noqa: E402
+from orchestrator.cosim.master import Connection, CoSimulation  # noqa: E402
+from orchestrator.fmu.solvers import SolverOptions  # noqa: E402
+from orchestrator.interrupt import exit_process  # noqa: E402
 
 VARIANTS = {"co-simulation": None, "ME rk4": SolverOptions("rk4"), "ME cvode": SolverOptions("cvode")}
 

@@ -30,10 +30,11 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(REPO), str(REPO / "tests" / "probes")]
 
 from interop.chost import run as chost  # noqa: E402
-from orchestrator.build import TARGETS, build_one  # noqa: E402
-from orchestrator.fmu import Fmu, exit_process  # noqa: E402
-from orchestrator.plan import build_cosimulation  # noqa: E402
-from orchestrator.scenario import Scenario  # noqa: E402
+from orchestrator.build.targets import TARGETS, build_one  # noqa: E402
+from orchestrator.cosim.plan import build_cosimulation  # noqa: E402
+from orchestrator.fmu import Fmu  # noqa: E402
+from orchestrator.interrupt import exit_process  # noqa: E402
+from orchestrator.model.scenario import Scenario  # noqa: E402
 
 INPUTS = {"tau_u": 60.0, "tau_r": 3.0, "f_u": 15.0, "f_v": -1.5, "f_r": 1.0}
 OUTPUTS = ["x", "y", "psi", "u", "v", "r", "tau_u_applied", "tau_r_applied", "K"]

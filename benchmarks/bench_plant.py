@@ -14,7 +14,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from orchestrator.build import TARGETS, build_one
+from orchestrator.build.targets import TARGETS, build_one
 from orchestrator.fmu import Fmu
 from plant_fmu import compiled
 from plant_fmu.initial_state import PAPER_INITIAL_STATE

@@ -2,13 +2,13 @@
 
 Run: .venv/bin/python benchmarks/bench_plots.py [--repeats 5] [--baseline REV]
 
-The baseline is ``orchestrator/plots.py`` as it was at git revision REV (default: the last commit
+The baseline is ``orchestrator/results/plots.py`` as it was at git revision REV (default: the last commit
 before the NE figures; ``git`` must be on PATH), loaded from ``git show`` and called as it was
 (``plot_panels``: six panels and an overview, PNG).  The alternatives are measured interleaved in
 one process, on the data of one run made here:
 
 * ``baseline``  the old ``plot_panels`` (7 files: panels (a)-(f) at 110 dpi and overview at 90 dpi)
-* ``overview``  :func:`orchestrator.plots.write_figures`, the default (overview.png only, 150 dpi)
+* ``overview``  :func:`orchestrator.results.plots.write_figures`, the default (overview.png only, 150 dpi)
 * ``panels``    the same with ``FigureOptions(panels=True)`` (overview + 7 panels, 150 dpi)
 * ``run``       the run itself without figures (plan, FMUs, 1600 steps, metrics, files)
 
@@ -26,23 +26,23 @@ import time
 import types
 from pathlib import Path
 
-from orchestrator.build import build_fmus
-from orchestrator.fmu import exit_process
-from orchestrator.plots import FigureOptions, figure_annotation, write_figures
-from orchestrator.run import run_scenario
-from orchestrator.scenario import Scenario
+from orchestrator.build.targets import build_fmus
+from orchestrator.cosim.run import run_scenario
+from orchestrator.interrupt import exit_process
+from orchestrator.model.scenario import Scenario
+from orchestrator.results.plots import FigureOptions, figure_annotation, write_figures
 
 REPO = Path(__file__).resolve().parents[1]
-#: the last commit whose orchestrator/plots.py drew the old x-y figures
+#: the last commit whose orchestrator/results/plots.py drew the old x-y figures
 BASELINE = "cfb976b"
 
 
 def baseline_module(rev: str) -> types.ModuleType:
-    src = subprocess.run(["git", "show", f"{rev}:orchestrator/plots.py"], cwd=REPO, check=True,
+    src = subprocess.run(["git", "show", f"{rev}:orchestrator/results/plots.py"], cwd=REPO, check=True,
                          capture_output=True, text=True).stdout
     mod = types.ModuleType("orchestrator._plots_baseline")
     mod.__package__ = "orchestrator"
-    exec(compile(src, f"{rev}:orchestrator/plots.py", "exec"), mod.__dict__)
+    exec(compile(src, f"{rev}:orchestrator/results/plots.py", "exec"), mod.__dict__)
     return mod
 
 

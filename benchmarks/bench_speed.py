@@ -8,7 +8,7 @@ a fresh worker process, once with the compiled path (``IQV_NUMBA=1``) and once w
 linear path, 80 s: 1600 steps of 0.05 s, 10 RK4 substeps.
 
 * compiled floor: the whole loop as one compiled function that records nothing;
-* in-process loop: ``orchestrator.inprocess.simulate_inprocess`` (every column recorded);
+* in-process loop: ``orchestrator.cosim.inprocess.simulate_inprocess`` (every column recorded);
 * FMU master: ``CoSimulation.run`` on the default scenario, stepping only (four PythonFMU FMUs);
 * libcosim: the same four FMUs stepped by libcosim (Jacobi), from the system file we write;
 * ``iqv-cosim --no-plots``: the whole command, wall time (FMUs already built).
@@ -44,7 +44,7 @@ out["master"] = b.time_fmu_master()
 from plant_fmu import compiled
 out["enabled"] = compiled.ENABLED
 print("@@" + json.dumps(out), flush=True)
-from orchestrator.fmu import exit_process; exit_process(0)
+from orchestrator.interrupt import exit_process; exit_process(0)
 """
 
 OLD_WORKER = """
@@ -54,13 +54,13 @@ try:  # the old layout first (a newer module of the same name may be importable 
     from controller_fmu.common import gain_preset
 except ImportError:
     from controller_fmu.laws import gain_preset
-from orchestrator.inprocess import simulate_inprocess
+from orchestrator.cosim.inprocess import simulate_inprocess
 from plant_fmu.vehicles import load_vehicle
 try:
-    from orchestrator.scenario import build_cosimulation
+    from orchestrator.model.scenario import build_cosimulation
 except ImportError:
-    from orchestrator.plan import build_cosimulation
-from orchestrator.scenario import Scenario
+    from orchestrator.cosim.plan import build_cosimulation
+from orchestrator.model.scenario import Scenario
 p = load_vehicle("cranger")
 best = 1e9
 for _ in range(3):
@@ -72,7 +72,7 @@ for _ in range(3):
     m = min(m, cosim.run(80.0).wall_time)
 cosim.close()
 print("@@" + json.dumps({"inprocess": best / 1600 * 1e6, "master": m / 1600 * 1e6}), flush=True)
-from orchestrator.fmu import exit_process; exit_process(0)
+from orchestrator.interrupt import exit_process; exit_process(0)
 """
 
 
@@ -94,7 +94,7 @@ def _python(code: str, repo: Path, env: dict[str, str]) -> dict:
 
 def _cli(repo: Path, env: dict[str, str]) -> float:
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-m", "orchestrator.cli", "--out", str(Path(tmp) / "r"), "-q", "--no-plots"]
+        cmd = [sys.executable, "-m", "orchestrator.cli", "cosim", "--out", str(Path(tmp) / "r"), "-q", "--no-plots"]
         t0 = time.perf_counter()
         subprocess.run(cmd, check=True, capture_output=True, cwd=repo, env=_env(repo, env))
         return time.perf_counter() - t0
@@ -102,13 +102,13 @@ def _cli(repo: Path, env: dict[str, str]) -> float:
 
 def _libcosim() -> float:
     code = ("import json, sys, tempfile, time\n"
-            "from orchestrator.systemstructure import spec_from_scenario, write_osp\n"
-            "from orchestrator.scenario import Scenario\n"
-            "from orchestrator.libcosim_run import run_libcosim\n"
+            "from orchestrator.systems.structure import spec_from_scenario, write_osp\n"
+            "from orchestrator.model.scenario import Scenario\n"
+            "from orchestrator.systems.libcosim import run_libcosim\n"
             "d = tempfile.mkdtemp(); write_osp(spec_from_scenario(Scenario()), d)\n"
             "t0 = time.perf_counter(); run_libcosim(d + '/OspSystemStructure.xml', 1600, {'plant': ['x']})\n"
             "print('@@' + json.dumps({'libcosim': (time.perf_counter() - t0) / 1600 * 1e6}), flush=True)\n"
-            "from orchestrator.fmu import exit_process; exit_process(0)\n")
+            "from orchestrator.interrupt import exit_process; exit_process(0)\n")
     return _python(code, REPO, {"IQV_NUMBA": "0"})["libcosim"]
 
 
@@ -117,11 +117,11 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--old", type=Path, help="another checkout to measure side by side (pure Python)")
     args = ap.parse_args()
-    from orchestrator.build import build_fmus
+    from orchestrator.build.targets import build_fmus
 
     build_fmus()
     if args.old:
-        subprocess.run([sys.executable, "-c", "from orchestrator.build import build_fmus; build_fmus()"],
+        subprocess.run([sys.executable, "-c", "from orchestrator.build.targets import build_fmus; build_fmus()"],
                        check=True, cwd=args.old, env=dict(os.environ, PYTHONPATH=str(args.old)))
     rows: dict[str, list[float]] = {}
 

@@ -2,7 +2,7 @@
 
 A law is a class ``Law`` in a module ``controller_fmu/<name>.py`` whose ``<name>`` is a key of
 ``controller_fmu/data/gains.json`` (:mod:`controller_fmu.laws`).  The one FMU wrapper
-(:mod:`controller_fmu.controller_slave`), the in-process twin (:mod:`orchestrator.inprocess`) and
+(:mod:`controller_fmu.controller_slave`), the in-process twin (:mod:`orchestrator.cosim.inprocess`) and
 the build serve any class that follows :class:`ControlLaw`:
 
 inputs       :data:`INPUTS`, the same twelve for every law: the measurement (x, y, psi, u, v, r)

@@ -181,6 +181,6 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    from orchestrator.fmu import exit_process
+    from orchestrator.interrupt import exit_process
 
-    exit_process(main())  # see orchestrator.fmu.exit_process
+    exit_process(main())  # see orchestrator.interrupt.exit_process

@@ -4,7 +4,7 @@ Python's default SIGINT handler raises ``KeyboardInterrupt`` wherever the main t
 which in a co-simulation is usually inside a PythonFMU callback; PythonFMU turns any exception there
 into ``fmi2Fatal`` and the instance can then not be freed (docs/design.md, trap F6).  Inside
 :func:`deferred_signals` the two signals only record that they arrived; the master's stepping loop
-(:meth:`orchestrator.master.CoSimulation.run`) looks at :data:`PENDING` once per step and ends the run
+(:meth:`orchestrator.cosim.master.CoSimulation.run`) looks at :data:`PENDING` once per step and ends the run
 at the next communication point, with the rows computed so far kept and marked.  The entry points
 then write what they have, free every FMU and exit with 128 + the signal number (130, 143).
 """
@@ -12,7 +12,9 @@ then write what they have, free every FMU and exit with 128 + the signal number 
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
+import sys
 from collections.abc import Iterator
 from typing import Any
 
@@ -100,3 +102,21 @@ def exit_status(signum: int) -> int:
 def clear() -> None:
     """Forget the signals received (for a long-lived process that handled them)."""
     PENDING.clear()
+
+
+def exit_process(code: int) -> None:
+    """End a command-line process that has loaded FMUs: flush, then ``os._exit(code)``.
+
+    PythonFMU 0.7.0 binaries can corrupt the heap while the interpreter shuts down after their
+    libraries were loaded and unloaded (measured: 1 of 300 normal exits aborted with "corrupted
+    double-linked list"; upstream NTNU-IHB/PythonFMU#228 reports the same; docs/design.md, trap F14).
+    Every FMU is terminated and freed before this is called, and every file is closed, so skipping
+    interpreter finalisation loses nothing.  Only for ``__main__`` entry points: never call it from
+    library code.
+    """
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)

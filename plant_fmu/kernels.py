@@ -2,7 +2,7 @@
 
 These are the scalar, allocation-free forms that the plant FMU steps with (through
 :class:`plant_fmu.model.VesselDynamics`) and that the in-process twin
-(:mod:`orchestrator.inprocess`) runs in its compiled loop.  Everything that depends only on the
+(:mod:`orchestrator.cosim.inprocess`) runs in its compiled loop.  Everything that depends only on the
 parameters is computed once by :func:`vessel_constants`; the kernels take those constants as
 their first argument ``c`` (the numbers of :class:`VesselConstants`, in field order) and plain
 floats otherwise.  With numba installed they are compiled (:mod:`plant_fmu.compiled`); without

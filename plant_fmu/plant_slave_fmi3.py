@@ -1,6 +1,6 @@
 """The vessel plant as an FMI 3.0 FMU with both Model Exchange and Co-Simulation (pythonfmu3).
 
-One FMU per vehicle data file, built by ``orchestrator.build_fmi3`` into ``fmus/fmi3/<vehicle>.fmu``.
+One FMU per vehicle data file, built by ``orchestrator.build.fmi3`` into ``fmus/fmi3/<vehicle>.fmu``.
 The FMI 3.0 slave is an adapter around the FMI 2.0 plant slave
 (:class:`plant_fmu.plant_slave.VesselPlant`): it holds one ``VesselPlant`` object (a plain Python
 object here; no FMI 2.0 binary is involved) and exposes it through pythonfmu3.  So the FMI 3.0 FMU

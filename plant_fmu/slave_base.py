@@ -3,7 +3,7 @@
 What PythonFMU 0.7.0 does not do and we need (``docs/design.md``, section 8):
 
 * units: PythonFMU has no unit API, so :meth:`IqvSlave.declare` records a unit
-  per variable and the build step (``orchestrator.build``) writes them into
+  per variable and the build step (``orchestrator.build.targets``) writes them into
   ``modelDescription.xml`` together with ``UnitDefinitions`` (:data:`UNITS`);
 * errors: a Python exception in any callback becomes ``fmi2Fatal`` and freeing
   such an instance can crash the host (docs/design.md, trap F6).  So slaves never raise for

@@ -10,7 +10,7 @@ import pytest
 @pytest.fixture(scope="session")
 def fmus() -> Path:
     """The folder with all freshly built FMUs (``iqv-build``; a no-op when they are up to date)."""
-    from orchestrator.build import build_fmus, fmu_dir
+    from orchestrator.build.targets import build_fmus, fmu_dir
 
     build_fmus()
     return fmu_dir()

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from helpers import probe, run_cli
 
-from orchestrator.metrics import body_frame_errors, tracking_metrics
+from orchestrator.results.metrics import body_frame_errors, tracking_metrics
 from plant_fmu.initial_state import PAPER_INITIAL_STATE
 
 
@@ -68,7 +68,7 @@ def test_both_baselines_use_less_control_effort_than_bsiqv_on_c_ranger_linear(fm
 @pytest.mark.parametrize("controller", ["gismc", "adsmc"])
 def test_swapping_the_controller_needs_only_the_controller_option(fmus, tmp_path, controller):
     out = tmp_path / controller
-    res = run_cli("-m", "orchestrator.cli", "--controller", f"{controller}.fmu", "--out", str(out),
+    res = run_cli("-m", "orchestrator.cli", "cosim", "--controller", f"{controller}.fmu", "--out", str(out),
                   "--t-final", "10", "--no-plots")
     assert res.returncode == 0, res.stderr
     man = json.loads((out / "manifest.json").read_text())
@@ -83,7 +83,7 @@ def test_baseline_fmu_run_equals_the_in_process_run(fmus, controller):
     import importlib
 
     from controller_fmu.laws import gain_preset
-    from orchestrator.inprocess import simulate_inprocess
+    from orchestrator.cosim.inprocess import simulate_inprocess
     from plant_fmu.vehicles import load_vehicle
 
     res, d = run(controller=f"{controller}.fmu", t_final=40.0)

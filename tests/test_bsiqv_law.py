@@ -16,7 +16,7 @@ from helpers import PAPER
 from controller_fmu.bsiqv import Law
 from controller_fmu.laws import gain_preset
 from controller_fmu.reference import reference
-from orchestrator.inprocess import simulate_inprocess
+from orchestrator.cosim.inprocess import simulate_inprocess
 from plant_fmu import model
 from plant_fmu.vehicles import load_vehicle
 

@@ -7,7 +7,7 @@ from xml.etree import ElementTree
 
 from helpers import run_cli
 
-from orchestrator.build import TARGETS, build_one, expected_version, fmu_version, source_hash
+from orchestrator.build.targets import TARGETS, build_one, expected_version, fmu_version, source_hash
 
 
 def test_build_is_idempotent_and_force_rebuilds(tmp_path):
@@ -46,7 +46,7 @@ def test_the_fmu_vendors_its_packages_under_the_hashed_name(tmp_path):
 def test_the_hash_depends_on_the_sources(monkeypatch, tmp_path):
     import shutil
 
-    import orchestrator.build as b
+    import orchestrator.build.targets as b
 
     for d in ("plant_fmu", "orchestrator"):
         shutil.copytree(b.REPO_ROOT / d, tmp_path / d, ignore=shutil.ignore_patterns("__pycache__"))
@@ -60,7 +60,7 @@ def test_the_hash_depends_on_the_sources(monkeypatch, tmp_path):
 
 
 def test_cli_unknown_target_is_one_line(tmp_path):
-    res = run_cli("-m", "orchestrator.build", "titanic", "--dest", str(tmp_path))
+    res = run_cli("-m", "orchestrator.cli", "build", "titanic", "--dest", str(tmp_path))
     assert res.returncode == 2
     assert res.stderr.strip().startswith("iqv-build: error: unknown FMU target(s) titanic")
 
@@ -69,7 +69,7 @@ def test_up_to_date_by_stat_stamp_then_by_hash(monkeypatch, tmp_path):
     # the stat stamp spares the content hash; any change of a source or of the FMU falls back to the hash
     import shutil
 
-    import orchestrator.build as b
+    import orchestrator.build.targets as b
 
     src = tmp_path / "src"
     for d in ("plant_fmu", "orchestrator"):

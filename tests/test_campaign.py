@@ -24,7 +24,7 @@ from orchestrator.campaign.design import design_points
 from orchestrator.campaign.expand import expand
 from orchestrator.campaign.factors import parse_vary
 from orchestrator.campaign.store import load_rows
-from orchestrator.scenario import Scenario
+from orchestrator.model.scenario import Scenario
 
 METRICS = ("MIA_xe", "MIA_ye", "RMS_e", "MIAC_tau_u", "MIAC_tau_r", "MIAC_tau", "mean_K", "max_abs_delta_zeta1",
            "settling_time", "final_position_error", "late_mean_position_error", "late_heading_offset")
@@ -48,7 +48,7 @@ def test_cases_on_warm_workers_equal_fresh_iqv_cosim_processes_bit_for_bit(clien
     for r in [reused[0], reused[-1], min(rows.values(), key=lambda r: r["instance_runs"])]:
         case = cases[int(r["index"])]
         fresh = tmp_path / f"fresh{case.index}"
-        res = run_cli("-m", "orchestrator.cli", *cosim_command(case), "--out", str(fresh), "--no-plots", "-q")
+        res = run_cli("-m", "orchestrator.cli", "cosim", *cosim_command(case), "--out", str(fresh), "--no-plots", "-q")
         assert res.returncode == 0, res.stderr
         kept = tmp_path / "c" / "cases" / case.label
         assert (kept / "timeseries.csv").read_bytes() == (fresh / "timeseries.csv").read_bytes()
@@ -139,7 +139,7 @@ def test_coupled_centre_of_mass_factor_and_nominal_model_switch(fmus):
 
 def _one_line_error(args, tmp_path):
     out = tmp_path / "bad"
-    res = run_cli("-m", "orchestrator.campaign.cli", *args, "--out", str(out), "-q", timeout=120)
+    res = run_cli("-m", "orchestrator.cli", "sweep", *args, "--out", str(out), "-q", timeout=120)
     assert res.returncode == 1, res.stdout + res.stderr
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("iqv-sweep: error: "), res.stderr
@@ -179,7 +179,7 @@ def _descendants(pid):
 
 def test_sigint_stops_cleanly_keeps_finished_cases_and_a_rerun_completes(fmus, tmp_path):
     out = tmp_path / "s"
-    cmd = [sys.executable, "-m", "orchestrator.campaign.cli", "--t-final", "10", "--vary", "x0.psi=-3:3:24",
+    cmd = [sys.executable, "-m", "orchestrator.cli", "sweep", "--t-final", "10", "--vary", "x0.psi=-3:3:24",
            "--workers", "2", "--out", str(out), "-q", "--no-plots"]
     env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO,

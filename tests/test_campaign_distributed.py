@@ -18,7 +18,7 @@ import pytest
 from helpers import REPO
 
 from orchestrator.campaign import Campaign, make_factor, run_campaign
-from orchestrator.scenario import Scenario
+from orchestrator.model.scenario import Scenario
 
 
 def _dask(*args: str, env: dict) -> subprocess.Popen:

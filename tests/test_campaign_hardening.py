@@ -21,11 +21,11 @@ from helpers import REPO, run_cli
 
 from orchestrator.campaign import Campaign, CampaignError, make_factor, run_campaign
 from orchestrator.campaign.store import load_rows
-from orchestrator.scenario import Scenario
+from orchestrator.model.scenario import Scenario
 
 
 def _sweep(*args, cwd=None, timeout=120):
-    return run_cli("-m", "orchestrator.campaign.cli", *args, timeout=timeout, cwd=cwd)
+    return run_cli("-m", "orchestrator.cli", "sweep", *args, timeout=timeout, cwd=cwd)
 
 
 def _one_line(res, says):
@@ -151,7 +151,7 @@ def test_a_signal_leaves_no_scratch_files_and_marks_the_folder_incomplete(fmus, 
     tmp.mkdir()
     cwd.mkdir()
     out = cwd / "run"
-    cmd = [sys.executable, "-m", "orchestrator.campaign.cli", "--t-final", "10", "--vary", "x0.psi=-3:3:16",
+    cmd = [sys.executable, "-m", "orchestrator.cli", "sweep", "--t-final", "10", "--vary", "x0.psi=-3:3:16",
            "--workers", "2", "--out", str(out), "-q", "--no-plots"]
     env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg", TMPDIR=str(tmp))
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=cwd,
@@ -332,7 +332,7 @@ def test_a_second_sweep_into_a_folder_being_written_is_refused(fmus, tmp_path):
     out = tmp_path / "run"
     cmd = ["--t-final", "60", "--vary", "x0.psi=-3:3:8", "--workers", "1", "--out", str(out), "-q", "--no-plots"]
     env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
-    first = subprocess.Popen([sys.executable, "-m", "orchestrator.campaign.cli", *cmd], stdout=subprocess.PIPE,
+    first = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "sweep", *cmd], stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
     _wait_rows(out / "cases.jsonl", 1, first)
     second = _sweep(*cmd)                                   # was: both ran the same cases into one table

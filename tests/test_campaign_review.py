@@ -17,10 +17,10 @@ import pytest
 from helpers import run_cli
 
 from orchestrator.campaign import Campaign, make_factor, run_campaign
-from orchestrator.campaign.cli import main
 from orchestrator.campaign.factors import classify
-from orchestrator.paper_start import calibrated_psi0
-from orchestrator.scenario import Scenario
+from orchestrator.cli.sweep import main
+from orchestrator.model.scenario import Scenario
+from orchestrator.paper.start import calibrated_psi0
 
 PSI = "-pi:pi:3"
 GAINS = [0.8, 1.2]
@@ -28,7 +28,7 @@ N_CASES = 3 * len(GAINS)
 
 
 def _sweep(*args, timeout=120):
-    return run_cli("-m", "orchestrator.campaign.cli", *args, timeout=timeout)
+    return run_cli("-m", "orchestrator.cli", "sweep", *args, timeout=timeout)
 
 
 def _one_line(err: str, prefix: str = "iqv-sweep: error: ") -> str:

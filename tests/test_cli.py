@@ -11,7 +11,7 @@ from helpers import run_cli
 
 
 def cli(*args, cwd=None):
-    return run_cli("-m", "orchestrator.cli", *args, cwd=cwd)
+    return run_cli("-m", "orchestrator.cli", "cosim", *args, cwd=cwd)
 
 
 def one_error_line(res) -> str:
@@ -209,7 +209,7 @@ def test_list_params_of_a_role_shows_what_the_run_sets(fmus):
 
 def test_version_help_and_explain():
     from orchestrator import __version__
-    from orchestrator.summary import GLOSSARY
+    from orchestrator.results.summary import GLOSSARY
     from plant_fmu.vehicles import vehicle_names
 
     assert cli("--version").stdout.strip() == f"iqv-cosim {__version__}"
@@ -312,7 +312,7 @@ def test_usage_errors_are_one_line_and_a_negative_x0_is_a_value(fmus, tmp_path):
 
 
 def test_default_output_folders_of_one_second_do_not_collide(tmp_path, monkeypatch):
-    from orchestrator.cli import default_out
+    from orchestrator.cli.cosim import default_out
 
     monkeypatch.chdir(tmp_path)
     first = default_out("a-b-linear")

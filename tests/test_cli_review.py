@@ -8,7 +8,7 @@ from helpers import run_cli
 
 
 def cli(*args, cwd=None):
-    return run_cli("-m", "orchestrator.cli", *args, cwd=cwd)
+    return run_cli("-m", "orchestrator.cli", "cosim", *args, cwd=cwd)
 
 
 def one_line(res, status=1) -> str:
@@ -25,13 +25,13 @@ def test_no_option_is_abbreviated(tmp_path):
 
 
 def test_iqv_paper_refusals_are_one_line_and_create_nothing(tmp_path):
-    line = one_line(run_cli("-m", "orchestrator.paper", "--bogus"), status=2)      # was: the usage block + a line
+    line = one_line(run_cli("-m", "orchestrator.cli", "paper", "--bogus"), status=2)  # was: the usage block + a line
     assert line == "iqv-paper: error: unrecognized arguments: --bogus (see iqv-paper --help)"
     for args, words in ((["--workers", "0"], "--workers 0: a positive number"),
                         (["--report-only"], "results.json does not exist"),
                         (["--report-only", "--studies", str(tmp_path / "none")], "does not exist")):
         out = tmp_path / "pp"
-        assert words in one_line(run_cli("-m", "orchestrator.paper", "--out", str(out), *args))
+        assert words in one_line(run_cli("-m", "orchestrator.cli", "paper", "--out", str(out), *args))
         assert not out.exists()                                                   # was: an empty folder
 
 
@@ -85,7 +85,7 @@ def test_the_summary_line_names_the_fmi3_plant_and_solver_refusals_name_the_opti
 
 
 def test_a_plant_without_identity_warns_that_the_controller_keeps_its_fmu_defaults():
-    from orchestrator.summary import _vehicle_warnings
+    from orchestrator.results.summary import _vehicle_warnings
 
     info = {"identities": {"plant": None}, "vehicle": None, "law": "bsiqv",
             "gain_preset": "controller FMU defaults (--vehicle not known: a third-party FMU states no identity)"}

@@ -10,7 +10,7 @@ from helpers import run_cli
 
 def _run(tmp_path, name, *args):
     out = tmp_path / name
-    res = run_cli("-m", "orchestrator.cli", "--t-final", "20", "--out", str(out), "--no-plots", "-q", *args)
+    res = run_cli("-m", "orchestrator.cli", "cosim", "--t-final", "20", "--out", str(out), "--no-plots", "-q", *args)
     assert res.returncode == 0, res.stderr
     data = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
     return data, json.loads((out / "manifest.json").read_text())
@@ -35,14 +35,14 @@ def test_solver_options_that_do_not_fit_are_one_line(fmus, tmp_path):
                         (["--substeps", "5"], "substeps applies to the rk4 and euler solvers only"),
                         (["--max-members", "5"], "members"),
                         (["--max-extracted-mb", "-1"], "--max-extracted-mb must be a positive number")):
-        res = run_cli("-m", "orchestrator.cli", "--out", str(tmp_path / "x"), "--no-plots", *args)
+        res = run_cli("-m", "orchestrator.cli", "cosim", "--out", str(tmp_path / "x"), "--no-plots", *args)
         lines = res.stderr.strip().splitlines()
         assert res.returncode == 1 and len(lines) == 1 and words in lines[0], (args, res.stderr)
         assert not (tmp_path / "x").exists()
 
 
 def test_the_scenario_packed_as_an_ssp_archive_runs_as_written(fmus, tmp_path):
-    res = run_cli("-m", "orchestrator.cli", "--write-system", str(tmp_path / "loop.ssp"), "--t-final", "20",
+    res = run_cli("-m", "orchestrator.cli", "cosim", "--write-system", str(tmp_path / "loop.ssp"), "--t-final", "20",
                   "--set", "controller.k=1.0")
     assert res.returncode == 0, res.stderr
     direct, _ = _run(tmp_path, "direct", "--set", "controller.k=1.0")
@@ -59,7 +59,7 @@ def test_the_native_plant_under_cvode_at_rtol_1e_10_stays_within_1e_6_m_of_the_c
     for name, args in (("cs", ["--plant", "cranger.fmu"]),
                        ("me", ["--plant", "cranger_me.fmu", "--solver", "cvode", "--rtol", "1e-10"])):
         path = tmp_path / name
-        res = run_cli("-m", "orchestrator.cli", "--out", str(path), "--no-plots", "-q", *args)
+        res = run_cli("-m", "orchestrator.cli", "cosim", "--out", str(path), "--no-plots", "-q", *args)
         assert res.returncode == 0, res.stderr
         out[name] = np.genfromtxt(path / "timeseries.csv", delimiter=",", names=True)
     dev = max(float(np.max(np.abs(out["me"][c] - out["cs"][c]))) for c in ("plantx", "planty"))

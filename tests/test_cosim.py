@@ -9,8 +9,8 @@ from helpers import PAPER, probe
 from controller_fmu import reference as ref_mod
 from controller_fmu.bsiqv import Law as BsIqv
 from controller_fmu.laws import gain_preset
-from orchestrator.inprocess import simulate_inprocess
-from orchestrator.metrics import tracking_metrics
+from orchestrator.cosim.inprocess import simulate_inprocess
+from orchestrator.results.metrics import tracking_metrics
 from plant_fmu.disturbance import paper_disturbance
 from plant_fmu.initial_state import PAPER_INITIAL_STATE
 from plant_fmu.vehicles import load_vehicle

@@ -8,7 +8,7 @@ rad/s (r), 2.4e-6 N, stated 1e-7 relative.  ecos accumulates its time (t_1600 = 
 and the reference trajectory sees that; we take it to be the source of the difference (not
 isolated further).  The ``ecos`` program writes its CSV with 7 significant digits, so the
 comparison there is to 1e-5 relative.  ecos applies an SSD's parameter values only as one named
-parameter set (see orchestrator/ecos_run.py).
+parameter set (see orchestrator/systems/ecos.py).
 """
 
 from __future__ import annotations
@@ -49,10 +49,11 @@ def test_ecos_runs_our_loop_from_the_written_system_equal_to_our_jacobi_master(f
 def test_the_written_system_packs_as_an_ssp_archive_that_reads_back_the_same(fmus, tmp_path):
     from test_interop import run_cli
 
-    from orchestrator.ssp import pack_ssp, read_ssp, unpack_ssp
-    from orchestrator.systemstructure import read_system
+    from orchestrator.systems.ssp import pack_ssp, read_ssp, unpack_ssp
+    from orchestrator.systems.structure import read_system
 
-    res = run_cli("-m", "orchestrator.cli", "--write-system", str(tmp_path / "sys"), "--set", "controller.k=1.1")
+    res = run_cli("-m", "orchestrator.cli", "cosim", "--write-system", str(tmp_path / "sys"),
+                  "--set", "controller.k=1.1")
     assert res.returncode == 0, res.stderr
     for form in ("SystemStructure.ssd", "OspSystemStructure.xml"):
         ssp = pack_ssp(tmp_path / "sys" / form, tmp_path / f"{form}.ssp")
@@ -81,9 +82,9 @@ def test_the_written_system_packs_as_an_ssp_archive_that_reads_back_the_same(fmu
 def native_system(fmus, tmp_path_factory) -> Path:
     """Native plant + thruster, written as SSD with one parameter-set name (ecos applies it whole)."""
     from interop.thruster.build import build_thruster_fmu
-    from orchestrator.ecos_run import unify_parameter_sets
-    from orchestrator.master import Connection
-    from orchestrator.systemstructure import SystemSpec, write_ssd
+    from orchestrator.cosim.master import Connection
+    from orchestrator.systems.ecos import unify_parameter_sets
+    from orchestrator.systems.structure import SystemSpec, write_ssd
 
     d = tmp_path_factory.mktemp("native_system")
     thruster = build_thruster_fmu(d / "fmus")
@@ -102,7 +103,7 @@ def test_ecos_runs_native_fmus_like_our_master(native_system):
 
 
 def test_the_ecos_program_runs_native_fmus_without_python(native_system, tmp_path):
-    from orchestrator.ecos_run import ecos_executable, run_ecos_cli
+    from orchestrator.systems.ecos import ecos_executable, run_ecos_cli
 
     exe = ecos_executable(tmp_path / "bin")
     ldd = subprocess.run(["ldd", str(exe)], capture_output=True, text=True)
@@ -118,8 +119,8 @@ def test_the_ecos_program_runs_native_fmus_without_python(native_system, tmp_pat
 
 
 def test_ecos_refuses_what_it_cannot_run_with_one_line(tmp_path):
-    from orchestrator.ecos_run import run_ecos, run_ecos_cli
     from orchestrator.errors import FmuError
+    from orchestrator.systems.ecos import run_ecos, run_ecos_cli
 
     (tmp_path / "osp").mkdir()
     (tmp_path / "osp" / "OspSystemStructure.xml").write_text("<OspSystemStructure/>")

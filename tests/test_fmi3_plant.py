@@ -18,8 +18,8 @@ from fmpy.validation import validate_fmu
 from helpers import probe, run_cli
 from scipy.integrate import solve_ivp
 
-from orchestrator.build_fmi3 import FMI3_TARGETS, build_one_fmi3, expected_version, source_hash
-from orchestrator.build_fmi3_worker import finish_description
+from orchestrator.build.fmi3 import FMI3_TARGETS, build_one_fmi3, expected_version, source_hash
+from orchestrator.build.fmi3_worker import finish_description
 from plant_fmu import model
 from plant_fmu.initial_state import PAPER_INITIAL_STATE
 from plant_fmu.plant_slave_fmi3 import DERIVATIVE_NAMES
@@ -261,7 +261,7 @@ def test_build_is_idempotent_and_the_hash_follows_the_sources(tmp_path, monkeypa
 
     import shutil
 
-    import orchestrator.build_fmi3 as b3
+    import orchestrator.build.fmi3 as b3
 
     shutil.copytree(b3.REPO_ROOT / "plant_fmu", tmp_path / "src" / "plant_fmu",
                     ignore=shutil.ignore_patterns("__pycache__"))
@@ -275,11 +275,11 @@ def test_build_is_idempotent_and_the_hash_follows_the_sources(tmp_path, monkeypa
 
 
 def test_iqv_build_lists_and_builds_the_fmi3_targets(tmp_path):
-    res = run_cli("-m", "orchestrator.build", "--help")
+    res = run_cli("-m", "orchestrator.cli", "build", "--help")
     assert res.returncode == 0
     for v in vehicle_names():
         assert f"fmi3/{v}" in " ".join(res.stdout.split())
-    res = run_cli("-m", "orchestrator.build", "fmi3/ropos_c2", "--dest", str(tmp_path))
+    res = run_cli("-m", "orchestrator.cli", "build", "fmi3/ropos_c2", "--dest", str(tmp_path))
     assert res.returncode == 0, res.stderr
     assert (tmp_path / "fmi3" / "ropos_c2.fmu").is_file()
     assert sorted(p.name for p in tmp_path.rglob("*.fmu")) == ["ropos_c2.fmu"]

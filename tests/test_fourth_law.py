@@ -105,12 +105,13 @@ def test_a_fourth_law_builds_and_runs_in_the_closed_loop_from_its_module_and_gai
     # the copy, not the installed packages, is what runs
     where = run_in(root, "-c", "import controller_fmu.laws as m; print(m.__file__, m.law_names())")
     assert where.stdout.startswith(str(root)) and "constant_thrust" in where.stdout, where.stderr
-    built = run_in(root, "-m", "orchestrator.build", "constant_thrust")
+    built = run_in(root, "-m", "orchestrator.cli", "build", "constant_thrust")
     assert built.returncode == 0, built.stderr
     assert (root / "fmus" / "constant_thrust.fmu").is_file()
     out = root / "run"
     sets = [a for k, v in DECOUPLE.items() for a in ("--set", f"plant.{k}={v}")]
-    res = run_in(root, "-m", "orchestrator.cli", "--plant", "cranger.fmu", "--controller", "constant_thrust.fmu",
+    res = run_in(root, "-m", "orchestrator.cli", "cosim", "--plant", "cranger.fmu",
+                 "--controller", "constant_thrust.fmu",
                  "--trajectory", "complex", "--no-disturbance", "--t-final", "60", *sets, "--out", str(out),
                  "--no-plots", "-q")
     assert res.returncode == 0, res.stderr
@@ -143,7 +144,7 @@ def test_the_in_process_twin_runs_a_law_without_a_kernel(copy_with_a_fourth_law)
     root = copy_with_a_fourth_law
     code = ("import json, numpy as np\n"
             "from controller_fmu.laws import law_class, gain_preset\n"
-            "from orchestrator.inprocess import simulate_inprocess\n"
+            "from orchestrator.cosim.inprocess import simulate_inprocess\n"
             "from plant_fmu.vehicles import load_vehicle\n"
             f"p = load_vehicle('cranger').replace(**{DECOUPLE!r})\n"
             "law = law_class('constant_thrust')(p, gain_preset('constant_thrust', 'cranger', 'linear'))\n"

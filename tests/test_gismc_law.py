@@ -16,7 +16,7 @@ import pytest
 from controller_fmu import gismc
 from controller_fmu.laws import gain_preset
 from controller_fmu.reference import reference
-from orchestrator.inprocess import simulate_inprocess
+from orchestrator.cosim.inprocess import simulate_inprocess
 from plant_fmu.disturbance import paper_disturbance
 from plant_fmu.model import VesselDynamics
 from plant_fmu.vehicles import load_vehicle

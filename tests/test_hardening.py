@@ -29,7 +29,7 @@ def _env(tmp: Path) -> dict[str, str]:
 
 
 def _cli(*args: str) -> list[str]:
-    return [sys.executable, "-m", "orchestrator.cli", *args]
+    return [sys.executable, "-m", "orchestrator.cli", "cosim", *args]
 
 
 @pytest.mark.parametrize("sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
@@ -175,11 +175,11 @@ def test_an_osp_connection_listing_the_input_first_runs_as_libcosim_reads_it(fmu
 
 @pytest.mark.parametrize("sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_signal_while_a_tool_starts_is_one_line_not_a_traceback(tmp_path, sig, status):
-    # the console scripts defer the signals before importing the tool (orchestrator/entry.py): a module
+    # the console scripts defer the signals before importing the tool (orchestrator/cli/__init__.py): a module
     # that takes a while to import stands in for numpy + FMPy + the package, and tells us when it is busy
     (tmp_path / "slowtool.py").write_text("import sys, time\nprint('importing', flush=True)\ntime.sleep(3)\n"
                                           "def main():\n    print('ran', flush=True)\n    return 0\n")
-    code = "from orchestrator.entry import _launch; _launch('slowtool', 'slowtool')"
+    code = "from orchestrator.cli import _launch; _launch('slowtool', 'slowtool')"
     proc = subprocess.Popen([sys.executable, "-c", code], env=dict(_env(tmp_path), PYTHONPATH=f"{tmp_path}:{REPO}"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stdout.readline().strip() == "importing"
@@ -219,7 +219,7 @@ def test_a_signal_outside_the_stepping_stops_at_once(fmus, tmp_path):
     # a build (all FMUs, several seconds): no FMU is loaded, so the signal stops it at once. (iqv-cosim's own
     # waiting points outside FMU code are gone: a FIFO scenario is refused unread, its build of 4 FMUs takes 0.5 s.)
     dest = tmp_path / "fmus"
-    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.build", "--force", "--dest", str(dest)],
+    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "build", "--force", "--dest", str(dest)],
                             env=_env(tmp_path), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
     time.sleep(1.5)
     proc.send_signal(signal.SIGINT)
@@ -229,7 +229,7 @@ def test_a_signal_outside_the_stepping_stops_at_once(fmus, tmp_path):
     import psutil
 
     workers = [p for p in psutil.process_iter(["cmdline"])     # this build's worker: its files are in our TMPDIR
-               if "orchestrator.build_worker" in " ".join(p.info["cmdline"] or [])
+               if "orchestrator.build.pythonfmu_worker" in " ".join(p.info["cmdline"] or [])
                and str(tmp_path) in " ".join(p.info["cmdline"] or [])]
     assert workers == []
 
@@ -237,9 +237,9 @@ def test_a_signal_outside_the_stepping_stops_at_once(fmus, tmp_path):
 SIGNAL_WHILE_INSTANTIATING = """
 import json, os, signal
 from orchestrator import interrupt
-from orchestrator.fmu2 import Fmu
-from orchestrator.plan import plan_scenario
-from orchestrator.scenario import Scenario
+from orchestrator.fmu.fmi2 import Fmu
+from orchestrator.cosim.plan import plan_scenario
+from orchestrator.model.scenario import Scenario
 
 real = Fmu.instantiate
 def instantiate(self, *a, **k):          # a Ctrl-C arrives while the controller FMU instantiates

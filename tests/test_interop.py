@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from helpers import REPO, assert_valid_with_units, probe, run_cli
 
-from orchestrator.mapping import number, parse_mapping
+from orchestrator.model.mapping import number, parse_mapping
 
 OURS = ["bsiqv", "gismc", "adsmc", "reference", "disturbance"]
 
@@ -46,10 +46,10 @@ def test_libcosim_runs_our_loop_from_the_osp_file_equal_to_our_jacobi_master(fmu
 
 def test_system_structure_round_trip_write_read_run_same_result(fmus, tmp_path):
     sysdir = tmp_path / "sys"
-    res = run_cli("-m", "orchestrator.cli", "--write-system", str(sysdir), "--trajectory", "complex",
+    res = run_cli("-m", "orchestrator.cli", "cosim", "--write-system", str(sysdir), "--trajectory", "complex",
                   "--set", "controller.k=1.0")
     assert res.returncode == 0, res.stderr
-    from orchestrator.systemstructure import read_system
+    from orchestrator.systems.structure import read_system
 
     osp, ssd = read_system(sysdir / "OspSystemStructure.xml"), read_system(sysdir / "SystemStructure.ssd")
     assert osp.components == ssd.components and osp.parameters == ssd.parameters
@@ -57,12 +57,12 @@ def test_system_structure_round_trip_write_read_run_same_result(fmus, tmp_path):
     assert osp.h == ssd.h == 0.05 and ssd.t_final == 120.0
     assert ssd.parameters["controller"]["k"] == 1.0 and ssd.parameters["reference"]["trajectory"] == 1.0
     direct = tmp_path / "direct"
-    res = run_cli("-m", "orchestrator.cli", "--trajectory", "complex", "--set", "controller.k=1.0",
+    res = run_cli("-m", "orchestrator.cli", "cosim", "--trajectory", "complex", "--set", "controller.k=1.0",
                   "--t-final", "30", "--out", str(direct), "--no-plots", "-q")
     assert res.returncode == 0, res.stderr
     for form in ("OspSystemStructure.xml", "SystemStructure.ssd"):
         out = tmp_path / form
-        res = run_cli("-m", "orchestrator.cli", "--system", str(sysdir / form), "--t-final", "30",
+        res = run_cli("-m", "orchestrator.cli", "cosim", "--system", str(sysdir / form), "--t-final", "30",
                       "--out", str(out), "--no-plots", "-q")
         assert res.returncode == 0, res.stderr
         a, b = read_csv(direct / "timeseries.csv"), read_csv(out / "timeseries.csv")
@@ -80,7 +80,7 @@ def test_a_native_osp_style_plant_driven_by_our_controller_through_a_mapping_fil
     outs = {}
     for label, plant in (("native", ["--plant", str(native), "--map", str(mapping)]), ("ours", [])):
         out = tmp_path / f"run_{label}"
-        res = run_cli("-m", "orchestrator.cli", *plant, "--out", str(out), "--no-plots", "-q")
+        res = run_cli("-m", "orchestrator.cli", "cosim", *plant, "--out", str(out), "--no-plots", "-q")
         assert res.returncode == 0, res.stderr
         outs[label] = read_csv(out / "timeseries.csv")
     a, b = outs["native"], outs["ours"]
@@ -133,7 +133,7 @@ def test_unusable_third_party_fmus_fail_with_one_line_that_says_which(fmus, tmp_
             return None
         return data
     bad = _doctored(fmus / "cranger.fmu", tmp_path / f"{kind}.fmu", edit)
-    res = run_cli("-m", "orchestrator.cli", "--plant", str(bad), "--out", str(tmp_path / "r"))
+    res = run_cli("-m", "orchestrator.cli", "cosim", "--plant", str(bad), "--out", str(tmp_path / "r"))
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert res.returncode == 1 and len(lines) == 1, res.stderr
     assert words in lines[0], lines[0]
@@ -142,10 +142,10 @@ def test_unusable_third_party_fmus_fail_with_one_line_that_says_which(fmus, tmp_
 def test_aliases_on_the_command_line_carry_a_unit_conversion(fmus, tmp_path):
     # an identity alias on our own plant leaves the wiring as it was; an alias to a missing name is refused
     out = tmp_path / "alias"
-    res = run_cli("-m", "orchestrator.cli", "--alias", "plant.x = x 1 0", "--t-final", "2", "--out", str(out),
+    res = run_cli("-m", "orchestrator.cli", "cosim", "--alias", "plant.x = x 1 0", "--t-final", "2", "--out", str(out),
                   "--no-plots", "-q")
     assert res.returncode == 0, res.stderr
     man = json.loads((out / "manifest.json").read_text())
     assert "plant.x -> controller.x" in man["connections"]
-    res = run_cli("-m", "orchestrator.cli", "--alias", "plant.psi = nope", "--out", str(tmp_path / "b"))
+    res = run_cli("-m", "orchestrator.cli", "cosim", "--alias", "plant.psi = nope", "--out", str(tmp_path / "b"))
     assert res.returncode == 1 and "mapping plant.psi = nope: cranger.fmu has no variable 'nope'" in res.stderr

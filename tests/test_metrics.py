@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from orchestrator.metrics import body_frame_errors, held_mean, settling_time, time_mean, tracking_metrics
+from orchestrator.results.metrics import body_frame_errors, held_mean, settling_time, time_mean, tracking_metrics
 
 T = 80.0
 

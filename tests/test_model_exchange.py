@@ -16,7 +16,7 @@ from assets.c_fmus import CS, ME, build_test_fmu
 from helpers import probe
 
 from orchestrator.errors import ScenarioError
-from orchestrator.fmu_solvers import SolverOptions
+from orchestrator.fmu.solvers import SolverOptions
 
 G, E, H0, V_MIN = 9.81, 0.7, 1.0, 1.0
 T_LAG, T_ON = 0.5, 0.33

@@ -74,7 +74,7 @@ def native_fmus(tmp_path_factory) -> dict[str, Path]:
 def plant_fmu(tmp_path_factory) -> Path:
     """Our PythonFMU plant, built from this tree into a private folder (as ``iqv-build`` builds fmus/cranger.fmu),
     so that a concurrent rebuild of fmus/ cannot swap the file under the test."""
-    from orchestrator.build import TARGETS, build_one
+    from orchestrator.build.targets import TARGETS, build_one
 
     path, _, _ = build_one(TARGETS["cranger"], tmp_path_factory.mktemp("plant"), force=True)
     return path

@@ -94,7 +94,7 @@ def test_native_plant_validates_and_has_the_pythonfmu_plants_interface(fmus, veh
 
 
 def test_iqv_build_help_lists_the_native_targets_and_what_their_hosts_need():
-    res = run_cli("-m", "orchestrator.build", "--help")
+    res = run_cli("-m", "orchestrator.cli", "build", "--help")
     assert res.returncode == 0
     for name in ("cranger_me.fmu", "ropos_c1_me.fmu", "ropos_c2_sym_me.fmu", "cranger.fmu"):
         assert name in res.stdout, name
@@ -102,8 +102,8 @@ def test_iqv_build_help_lists_the_native_targets_and_what_their_hosts_need():
 
 
 def test_native_build_is_idempotent_and_clean(tmp_path):
-    from orchestrator.build import TARGETS, build_one, expected_version, fmu_version
-    from orchestrator.native_build import build_native_plant
+    from orchestrator.build.native import build_native_plant
+    from orchestrator.build.targets import TARGETS, build_one, expected_version, fmu_version
 
     path, built, _ = build_one(TARGETS["ropos_c1_me"], tmp_path)
     assert built and fmu_version(path) == expected_version(TARGETS["ropos_c1_me"])
@@ -118,14 +118,14 @@ def test_native_build_is_idempotent_and_clean(tmp_path):
 ])
 def test_without_a_c_compiler_the_build_fails_with_one_line(tmp_path, env, words):
     full = dict(os.environ, PYTHONPATH=str(REPO), **env)
-    res = subprocess.run([sys.executable, "-m", "orchestrator.build", "cranger_me", "--dest", str(tmp_path)],
+    res = subprocess.run([sys.executable, "-m", "orchestrator.cli", "build", "cranger_me", "--dest", str(tmp_path)],
                          capture_output=True, text=True, env=full, cwd=REPO, timeout=120)
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert res.returncode == 2 and len(lines) == 1, res.stderr
     assert lines[0].startswith("iqv-build: error: ") and words in lines[0]
     # iqv-cosim asked for a native plant that must be built: the same single line, exit 1
     full["IQV_FMU_DIR"] = str(tmp_path)
-    res = subprocess.run([sys.executable, "-m", "orchestrator.cli", "--plant", "cranger_me.fmu", "--out",
+    res = subprocess.run([sys.executable, "-m", "orchestrator.cli", "cosim", "--plant", "cranger_me.fmu", "--out",
                           str(tmp_path / "run")], capture_output=True, text=True, env=full, cwd=REPO, timeout=120)
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert res.returncode == 1 and len(lines) == 1 and words in lines[0], res.stderr
@@ -202,7 +202,8 @@ def test_closed_loop_on_the_native_cs_plant_equals_the_pythonfmu_plant(fmus, tmp
 
     outs = {}
     for label, plant in (("native", "cranger_me.fmu"), ("python", "cranger.fmu")):
-        res = run_cli("-m", "orchestrator.cli", "--plant", plant, "--out", str(tmp_path / label), "--no-plots", "-q")
+        res = run_cli("-m", "orchestrator.cli", "cosim", "--plant", plant, "--out", str(tmp_path / label), "--no-plots",
+                      "-q")
         assert res.returncode == 0, res.stderr
         outs[label] = read_csv(tmp_path / label / "timeseries.csv")
     a, b = outs["native"], outs["python"]

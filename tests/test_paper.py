@@ -9,10 +9,10 @@ import re
 import pytest
 from helpers import PAPER, REPO
 
-from orchestrator.paper_cases import CONTROLLERS, INDICES, PSI0_PI_4, Case
-from orchestrator.paper_start import calibrated_psi0
-from orchestrator.paper_suite import run_suite
-from orchestrator.report import table5_single_runs, write_report
+from orchestrator.paper.start import calibrated_psi0
+from orchestrator.suite.cases import CONTROLLERS, INDICES, PSI0_PI_4, Case
+from orchestrator.suite.report import table5_single_runs, write_report
+from orchestrator.suite.runs import run_suite
 
 AW = ("controller.anti_windup=1",)
 
@@ -79,7 +79,7 @@ def test_table5_pattern_on_c_ranger(suite):
     payload, _ = suite
     t5 = table5_single_runs(payload["results"], vehicles=("cranger",))
     paper = PAPER["table5_verdicts"]
-    # the verdicts of the C-Ranger runs at the calibrated headings (criteria: orchestrator/report_table5.py)
+    # the verdicts of the C-Ranger runs at the calibrated headings (criteria: orchestrator/suite/report/table5.py)
     assert t5["Error_ye"]["gismc"] == paper["Error_ye"]["gismc"] == ["-", "-"]
     assert t5["Error_ye"]["bsiqv"] == ["+", "+"] and t5["P.Error"]["bsiqv"] == ["+", "+"]
     assert t5["P.Error"]["gismc"] == ["-", "-"]

@@ -15,10 +15,10 @@ import pytest
 from helpers import REPO, run_cli
 
 from orchestrator.campaign import read_table
-from orchestrator.paper_calibration import CASES_PER_LAW, FLAT_MARGIN, calibrate, case_distance
-from orchestrator.paper_cases import INDICES, TRAJECTORIES, VEHICLES
-from orchestrator.paper_data import paper_row
-from orchestrator.paper_start import (
+from orchestrator.cosim.plan import plan_scenario
+from orchestrator.model.scenario import Scenario
+from orchestrator.paper.data import paper_row
+from orchestrator.paper.start import (
     SOURCE_DEFAULT,
     SOURCE_GIVEN,
     calibrated_psi0,
@@ -26,12 +26,12 @@ from orchestrator.paper_start import (
     paper_start,
     resolve_x0,
 )
-from orchestrator.paper_studies import load_studies
-from orchestrator.plan import plan_scenario
-from orchestrator.report import write_report
-from orchestrator.report_table5 import Obs, agreement, cebv, perror, table5
-from orchestrator.report_verdicts import FIT_FACTOR
-from orchestrator.scenario import Scenario
+from orchestrator.suite.calibration import CASES_PER_LAW, FLAT_MARGIN, calibrate, case_distance
+from orchestrator.suite.cases import INDICES, TRAJECTORIES, VEHICLES
+from orchestrator.suite.report import write_report
+from orchestrator.suite.report.table5 import Obs, agreement, cebv, perror, table5
+from orchestrator.suite.report.verdicts import FIT_FACTOR
+from orchestrator.suite.studies import load_studies
 from plant_fmu.initial_state import PAPER_INITIAL_STATE
 
 DOCS = REPO / "docs"
@@ -115,7 +115,7 @@ def test_a_controller_without_a_calibration_starts_at_the_former_default():
 
 def test_iqv_cosim_records_the_start_it_used(fmus, tmp_path):
     out = tmp_path / "run"
-    res = run_cli("-m", "orchestrator.cli", "--controller", "adsmc.fmu", "--t-final", "1", "--x0",
+    res = run_cli("-m", "orchestrator.cli", "cosim", "--controller", "adsmc.fmu", "--t-final", "1", "--x0",
                   "0.7,0.7,pi/2,0,0,0", "--out", str(out), "--no-plots", "-q")
     assert res.returncode == 0, res.stderr
     derived = json.loads((out / "manifest.json").read_text())["derived"]
@@ -170,7 +170,7 @@ def test_bsiqv_cells_fit_or_carry_a_measured_reason_and_every_case_tracks(commit
 
 def test_table5_from_the_evidence_and_its_agreement_count(committed):
     payload, studies, text = committed
-    from orchestrator.paper_data import paper_results
+    from orchestrator.paper.data import paper_results
 
     t5 = table5(payload["results"], studies.com_shift, studies.model_error)
     same, total = agreement(t5, paper_results()["table5_verdicts"])

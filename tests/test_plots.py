@@ -11,10 +11,10 @@ import math
 import numpy as np
 import pytest
 
-from orchestrator import plots
-from orchestrator.animate import check_format, write_animation, writer_available
 from orchestrator.errors import ScenarioError
-from orchestrator.plots import PANELS, Annotation, FigureOptions, hull_outline, overview_figure, panel_figure
+from orchestrator.results import plots
+from orchestrator.results.animate import check_format, write_animation, writer_available
+from orchestrator.results.plots import PANELS, Annotation, FigureOptions, hull_outline, overview_figure, panel_figure
 
 H = 0.05
 LIMITS = dict(tau_u_max=120.0, tau_r_max=32.0, settling_band=0.1)
@@ -187,7 +187,7 @@ def test_write_figures_formats_resolution_and_panels(tmp_path):
 def test_a_real_closed_loop_draws_every_panel():
     from controller_fmu.bsiqv import Law
     from controller_fmu.laws import gain_preset
-    from orchestrator.inprocess import simulate_inprocess
+    from orchestrator.cosim.inprocess import simulate_inprocess
     from plant_fmu.vehicles import load_vehicle
 
     p = load_vehicle("cranger")

@@ -139,7 +139,7 @@ def test_readme_python_blocks_run(fmus, tmp_path, block):
 
 
 def test_the_readme_glossary_covers_the_summary_and_the_warnings():
-    from orchestrator import summary
+    from orchestrator.results import summary
 
     text = README.read_text(encoding="utf-8")
     for term in ("x_e, y_e", "MIA", "MIAC", "RMS ‖e‖", "K, K1..K3", "Δζ", "settling time", "ψ_d"):

@@ -2,7 +2,7 @@
 
 Warnings are checked twice: on signals with a known answer (square waves, constant headings), and on
 real runs of ``iqv-cosim`` whose ``timeseries.csv`` is re-read here and measured again by a plain
-loop written independently of :mod:`orchestrator.summary`.
+loop written independently of :mod:`orchestrator.results.summary`.
 """
 
 from __future__ import annotations
@@ -16,14 +16,14 @@ import numpy as np
 import pytest
 from helpers import run_cli
 
-from orchestrator import summary
-from orchestrator.build import fmu_dir
-from orchestrator.heading import HeadingSeries, heading_figures, heading_series, path_tangent, wrap
-from orchestrator.paper_case import paper_differences, paper_scenario
-from orchestrator.paper_data import paper_row
-from orchestrator.paper_start import calibrated_psi0
-from orchestrator.scenario import Scenario
-from orchestrator.summary import (
+from orchestrator.build.targets import fmu_dir
+from orchestrator.model.scenario import Scenario
+from orchestrator.paper.case import paper_differences, paper_scenario
+from orchestrator.paper.data import paper_row
+from orchestrator.paper.start import calibrated_psi0
+from orchestrator.results import summary
+from orchestrator.results.heading import HeadingSeries, heading_figures, heading_series, path_tangent, wrap
+from orchestrator.results.summary import (
     CHATTER_DEADBAND,
     CHATTER_MIN_TIME,
     CHATTER_RATE,
@@ -192,7 +192,7 @@ def test_summary_prints_not_settled_and_units_on_every_row():
 
 def _run(tmp_path, *args):
     out = tmp_path / "run"
-    res = run_cli("-m", "orchestrator.cli", "--out", str(out), "--no-plots", *args)
+    res = run_cli("-m", "orchestrator.cli", "cosim", "--out", str(out), "--no-plots", *args)
     assert res.returncode == 0, res.stderr
     metrics = json.loads((out / "metrics.json").read_text())
     with open(out / "timeseries.csv") as fh:

@@ -32,7 +32,7 @@ def one_line(res) -> str:
 def test_bad_scenario_files_are_one_line_naming_the_file(tmp_path, content, words):
     path = tmp_path / "sc.json"
     path.write_bytes(content.encode("latin-1") if "not UTF-8" == words else content.encode())
-    line = one_line(run_cli("-m", "orchestrator.cli", "--scenario", str(path), "--out", str(tmp_path / "o")))
+    line = one_line(run_cli("-m", "orchestrator.cli", "cosim", "--scenario", str(path), "--out", str(tmp_path / "o")))
     assert words in line and str(path) in line, line
     assert not (tmp_path / "o").exists()
 
@@ -46,11 +46,12 @@ def test_devices_fifos_and_huge_files_are_refused_without_reading_them(tmp_path)
     for path, words in ((fifo, "not a regular file"), ("/dev/zero", "not a regular file"),
                         (big, "larger than the 4 MiB"), (tmp_path, "is a folder"),
                         (tmp_path / "missing.json", "No such file")):
-        line = one_line(run_cli("-m", "orchestrator.cli", "--scenario", str(path), "--out", str(tmp_path / "o"),
+        line = one_line(run_cli("-m", "orchestrator.cli", "cosim", "--scenario", str(path),
+                                "--out", str(tmp_path / "o"),
                                 timeout=60))
         assert words in line, (path, line)
     for flag in ("--map", "--system"):
-        line = one_line(run_cli("-m", "orchestrator.cli", flag, "/dev/zero", "--out", str(tmp_path / "o"),
+        line = one_line(run_cli("-m", "orchestrator.cli", "cosim", flag, "/dev/zero", "--out", str(tmp_path / "o"),
                                 timeout=60))
         assert "not a regular file" in line, (flag, line)
 
@@ -73,7 +74,7 @@ def test_campaign_files_are_read_the_same_way(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_bytes(b'x = "\xff"\n')
     for path, words in ((fifo, "not a regular file"), (deep, "nested too deeply"), (bad, "not UTF-8")):
-        res = run_cli("-m", "orchestrator.campaign.cli", str(path), "--dry-run", "--out", str(tmp_path / "o"),
+        res = run_cli("-m", "orchestrator.cli", "sweep", str(path), "--dry-run", "--out", str(tmp_path / "o"),
                       timeout=60)
         lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
         assert res.returncode == 1 and len(lines) == 1 and words in lines[0] and str(path) in lines[0], res.stderr

@@ -7,7 +7,7 @@ Usage::
     .venv/bin/python docs/design/alternatives.py --list
 
 Each experiment prints one markdown table; docs/design.md quotes them.  Every run is
-:func:`orchestrator.inprocess.simulate_inprocess` (the same pure functions the FMUs wrap; the
+:func:`orchestrator.cosim.inprocess.simulate_inprocess` (the same pure functions the FMUs wrap; the
 FMU co-simulation equals it to 1e-9, tests/test_cosim.py) with the paper's defaults unless the
 experiment changes one of them: gains of ``controller_fmu/data/gains.json``, the disturbance of
 §5.4, W = 0.2, nominal model = plant, s23 = +1, start (0.7, 0.7, pi/4) at rest, h = 0.05 s with
@@ -28,12 +28,12 @@ from typing import Any
 
 import numpy as np
 
-import orchestrator.inprocess as inprocess
+import orchestrator.cosim.inprocess as inprocess
 from controller_fmu.common import wrap_angle
 from controller_fmu.laws import GAINS_FILE, gain_preset, law_class
 from controller_fmu.reference import FINAL_TIME, reference
-from orchestrator.metrics import tracking_metrics
-from orchestrator.paper_data import paper_row
+from orchestrator.paper.data import paper_row
+from orchestrator.results.metrics import tracking_metrics
 from plant_fmu.disturbance import paper_disturbance
 from plant_fmu.initial_state import PAPER_INITIAL_STATE
 from plant_fmu.model import iqv_coefficients, saturate
@@ -61,7 +61,7 @@ class Outcome:
 
 
 def distance(m: Mapping[str, float], paper: Mapping[str, float] | None) -> float:
-    """Mean |log(ours/paper)| over the six indices (orchestrator.report's definition)."""
+    """Mean |log(ours/paper)| over the six indices (orchestrator.suite.report's definition)."""
     if paper is None:
         return math.nan
     vals = [abs(math.log(m[k] / paper[k])) for k in INDICES if m.get(k) and paper.get(k) and m[k] > 0]

@@ -8,7 +8,7 @@ switching is a state event.  It sits between a controller and the plant:
 
 (``interop.thruster.loop`` wires that for our master).  The variables are defined once, in
 :data:`VARIABLES` below; the generated ``thruster_config.h`` gives ``thruster.c`` their value
-references, names and start values.  Compiled like the native plant (``orchestrator.native_build``:
+references, names and start values.  Compiled like the native plant (``orchestrator.build.native``:
 the system C compiler, FMPy's FMI 2.0 headers, ``plant_fmu/native/fmi2_support.h``).
 """
 
@@ -23,8 +23,7 @@ import uuid
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from orchestrator.errors import FmuError
-from orchestrator.native_build import (
+from orchestrator.build.native import (
     NATIVE_DIR,
     SUPPORT_HEADER,
     c_symbol,
@@ -37,6 +36,7 @@ from orchestrator.native_build import (
     unit_definitions,
     write_fmu,
 )
+from orchestrator.errors import FmuError
 
 HERE = Path(__file__).resolve().parent
 SOURCE = HERE / "thruster.c"

@@ -1,6 +1,6 @@
 """Our closed loop with the thruster FMU between controller and plant (Co-Simulation, our master).
 
-:func:`thruster_cosimulation` takes a :class:`~orchestrator.scenario.Scenario` and inserts the
+:func:`thruster_cosimulation` takes a :class:`~orchestrator.model.scenario.Scenario` and inserts the
 thruster: the scenario's own connections, with ``controller.tau_u -> plant.tau_u`` (and ``tau_r``)
 replaced by ``controller.tau_u -> thruster.tau_u_cmd`` and ``thruster.tau_u -> plant.tau_u``.
 Matching by name cannot do this (both the controller and the thruster have outputs ``tau_u``), so
@@ -15,10 +15,11 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from orchestrator.fmu_solvers import SolverOptions
-from orchestrator.master import Connection, CoSimulation
-from orchestrator.plan import ROLES, build_cosimulation
-from orchestrator.scenario import Scenario
+from orchestrator.cosim.master import Connection, CoSimulation
+from orchestrator.cosim.plan import build_cosimulation
+from orchestrator.model.roles import ROLES
+from orchestrator.fmu.solvers import SolverOptions
+from orchestrator.model.scenario import Scenario
 
 CHANNELS = ("tau_u", "tau_r")
 

@@ -3,7 +3,7 @@
 Example::
 
     from orchestrator.campaign import Campaign, make_factor, run_campaign
-    from orchestrator.scenario import Scenario
+    from orchestrator.model.scenario import Scenario
 
     camp = Campaign(base=Scenario(plant="cranger.fmu", controller="bsiqv.fmu", t_final=40.0),
                     factors=[make_factor("x0.psi", "-pi:pi:9"), make_factor("plant.m13", [0, 12, 24])])
@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import interrupt
-from ..outputs import lock_folder, unlock_folder
+from ..cosim.outputs import lock_folder, unlock_folder
 from .cases import CampaignCase
 from .engine import EngineSettings, open_client, run_cases
 from .expand import expand
@@ -59,7 +59,7 @@ def _compiled(frame: Any) -> str | None:
 def _manifest(camp: Campaign | None, cases: Sequence[CampaignCase], settings: EngineSettings, started: str,
               wall: float, run: Any, frame: Any, extra: dict[str, Any] | None) -> dict[str, Any]:
     """The manifest; ``run`` None: the one written when the campaign starts (``complete`` false)."""
-    from ..outputs import versions
+    from ..cosim.outputs import versions
 
     vers = versions()
     from importlib.metadata import PackageNotFoundError, version

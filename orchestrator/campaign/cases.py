@@ -1,4 +1,4 @@
-"""From design points to cases: each case is a complete :class:`~orchestrator.scenario.Scenario`.
+"""From design points to cases: each case is a complete :class:`~orchestrator.model.scenario.Scenario`.
 
 A case is exactly what ``iqv-cosim --scenario case.json`` accepts (its ``scenario`` dict), so any case
 of a campaign can be re-run on its own.  Factor values become scenario fields and ``--set`` entries
@@ -9,7 +9,7 @@ here, on the client, with the plant FMU's start values read once per plant:
   every plant parameter A that a factor changes (without it the plan copies the changed plant value);
 * ``error.A`` -> ``controller.A = plant's A x (1 + model_error) x (1 + value)`` (plant's A as the case sets it);
 * a base without ``x0`` -> the paper's start of the case's controller (its calibrated psi0,
-  :mod:`orchestrator.paper_start`), written into the case as numbers.
+  :mod:`orchestrator.paper.start`), written into the case as numbers.
 
 Values enter the ``--set`` strings as ``repr(float)``, which reads back to the same double.  Each case is
 keyed by a hash of its scenario, the engine and the build identities of its FMUs (:func:`case_key`).
@@ -27,7 +27,7 @@ from typing import Any
 
 from plant_fmu.vehicles import DRAG_NAMES, INERTIA_NAMES
 
-from ..scenario import Scenario
+from ..model.scenario import Scenario
 from .design import DesignPoint
 from .factors import STATE_COMPONENTS, Factor
 
@@ -61,8 +61,8 @@ def explicit_x0(sc: Scenario) -> Any:
 
     A case always carries its x0 as numbers, so that its key changes with the calibration of psi0.
     """
-    from ..paper_start import resolve_x0
-    from ..plan import controller_law
+    from ..cosim.plan import controller_law
+    from ..paper.start import resolve_x0
 
     return resolve_x0(sc.x0, None if sc.x0 is not None else controller_law(sc.controller))
 

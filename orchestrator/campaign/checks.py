@@ -7,7 +7,7 @@
   factors' level counts times the random designs' ``samples``; it is computed from the factors and
   checked against ``max_cases`` before any case is made;
 * :func:`check_workers` -- a LocalCluster takes 1 to :data:`WORKERS_PER_CORE` x cores worker processes;
-* :func:`check_values` -- a case's scenario values (:meth:`~orchestrator.scenario.Scenario.check`: types,
+* :func:`check_values` -- a case's scenario values (:meth:`~orchestrator.model.scenario.Scenario.check`: types,
   h > 0, t_final > 0, model_error > -1, the ordering and the path by name), for every case;
 * :func:`check_set_values` -- every ``comp.var=value`` a case sets fits the variable's type (an
   Integer parameter takes an integral value, a Boolean 0 or 1) and its declared min/max.
@@ -21,7 +21,7 @@ from collections.abc import Iterable, Sequence
 from typing import Any
 
 from ..errors import IqvError
-from ..scenario import Scenario
+from ..model.scenario import Scenario
 from .factors import DEFAULT_MAX_CASES, CampaignError, Factor
 
 #: a LocalCluster may have at most this many worker processes per core (more only on a cluster of your own)
@@ -31,7 +31,7 @@ SOLVER_FIELDS = (("solver", "--solver"), ("rtol", "--rtol"), ("atol", "--atol"),
 
 
 def _same_fmu(name: str, default: str) -> bool:
-    from ..plan import resolve_fmu
+    from ..cosim.plan import resolve_fmu
 
     try:
         return resolve_fmu(name, build_missing=False) == resolve_fmu(default, build_missing=False)
@@ -109,7 +109,7 @@ def check_values(sc: Scenario, where: str) -> None:
 
 def check_set_values(items: Iterable[str], views: Any) -> None:
     """Every ``comp.var=value`` fits its variable (``views``: a plan's component views); one line if not."""
-    from ..plan import parse_sets
+    from ..cosim.plan import parse_sets
 
     for item in items:
         for comp, values in parse_sets([item], views).items():

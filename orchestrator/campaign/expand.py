@@ -2,7 +2,7 @@
 
 Every distinct FMU is resolved (ours built if missing) and described once; every distinct
 combination of FMUs, path and settings is planned once with its first case
-(:func:`orchestrator.plan.plan_scenario`), so a bad factor name, an unknown FMU or a variable the
+(:func:`orchestrator.cosim.plan.plan_scenario`), so a bad factor name, an unknown FMU or a variable the
 component does not have is one line here, not a thousand failed cases.
 """
 
@@ -13,9 +13,10 @@ from collections.abc import Iterable, Mapping
 from functools import lru_cache
 from typing import Any
 
+from ..cosim.plan import plan_scenario, resolve_fmu
 from ..errors import IqvError, ModelValueError
-from ..plan import ROLES, plan_scenario, resolve_fmu
-from ..scenario import Scenario
+from ..model.roles import ROLES
+from ..model.scenario import Scenario
 from .cases import CampaignCase, apply_factors, build_identity, flatten, make_case
 from .checks import check_case_count, check_inprocess, check_set_values, check_values
 from .design import design_points

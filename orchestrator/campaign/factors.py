@@ -1,6 +1,6 @@
 """Factors of a campaign: what varies from case to case, and the values it takes.
 
-A factor's *name* says what it changes in the base :class:`~orchestrator.scenario.Scenario`:
+A factor's *name* says what it changes in the base :class:`~orchestrator.model.scenario.Scenario`:
 
 ``plant.X``, ``controller.X``, ``reference.X``, ``disturbance.X``
     any parameter (or input start value) of that component, set to the value (``--set comp.X=v``);
@@ -41,9 +41,9 @@ from typing import Any
 import numpy as np
 
 from ..errors import ScenarioError
-from ..mapping import number
+from ..model.mapping import number
+from ..model.roles import ROLES
 
-ROLES = ("plant", "controller", "reference", "disturbance")
 STATE_COMPONENTS = ("x", "y", "psi", "u", "v", "r")
 NUMERIC_SCENARIO = ("model_error", "h", "t_final")
 CATEGORICAL = ("plant", "controller", "trajectory", "ordering", "nominal_model")

@@ -22,7 +22,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-from ..outputs import LOCK_NAME
+from ..cosim.outputs import LOCK_NAME
 from .factors import CampaignError
 from .spec import Campaign
 from .store import CSV_FILE, MANIFEST_FILE, ROWS_FILE, TABLE_FILE, prepare, read_manifest

@@ -1,8 +1,8 @@
 """The in-process engine: our own vehicles and laws without FMI, many cases per Dask task.
 
-A case is planned exactly as for the FMUs (:func:`orchestrator.plan.plan_scenario`: the same parameter
+A case is planned exactly as for the FMUs (:func:`orchestrator.cosim.plan.plan_scenario`: the same parameter
 values, nominal model, gains and user sets), then its values are handed to the pure functions the FMUs
-wrap (:func:`orchestrator.inprocess.simulate_inprocess`): the plant's parameters and initial state, the
+wrap (:func:`orchestrator.cosim.inprocess.simulate_inprocess`): the plant's parameters and initial state, the
 law with its nominal model, gains, ``W``, ``s23`` and options, the disturbance's on/off and scale.  Only
 our own FMUs qualify (the plan must know the vehicle and the law) and the reference must be the paper's
 (``t_start``, ``x_off``, ``y_off`` at their defaults).
@@ -20,9 +20,10 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from ..cosim.plan import Plan, plan_scenario
 from ..errors import IqvError, ScenarioError
-from ..metrics import late_window_statistics, tracking_metrics
-from ..plan import STATE0_NAMES, Plan, plan_scenario
+from ..model.roles import STATE0_NAMES
+from ..results.metrics import late_window_statistics, tracking_metrics
 from .cases import CampaignCase
 from .worker import base_row
 
@@ -30,7 +31,7 @@ REFERENCE_DEFAULTS = ("t_start", "x_off", "y_off")
 
 
 class InprocessInputs(NamedTuple):
-    """Everything :func:`orchestrator.inprocess.simulate_inprocess` needs for one case."""
+    """Everything :func:`orchestrator.cosim.inprocess.simulate_inprocess` needs for one case."""
 
     plant: Any                 #: plant_fmu.vehicles.VehicleParams (the true vehicle)
     law: Any                   #: a controller_fmu law object (its nominal model inside)
@@ -92,7 +93,7 @@ def simulate_batch(batch: Sequence[InprocessInputs]) -> list[dict[str, np.ndarra
     The one entry point of the in-process engine's stepping: a compiled whole-loop implementation can
     replace it as long as it returns the same columns.
     """
-    from ..inprocess import simulate_inprocess
+    from ..cosim.inprocess import simulate_inprocess
 
     return [simulate_inprocess(b.plant, b.law, b.trajectory, b.t_final, b.h, b.x0, b.n_substeps,
                                b.disturbance_scale, b.s23, b.ordering) for b in batch]

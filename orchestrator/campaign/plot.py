@@ -14,7 +14,7 @@ refused (one line naming them).
 Other categorical factors (plant, trajectory, nominal_model, ...) split the maps into one figure each.
 With more than two numeric factors the first two are mapped and the worst case over the others is shown.
 Every axis and colour bar names its quantity and unit (:func:`axis_label`: metrics from
-:data:`orchestrator.summary.UNITS`, component parameters from their FMU's ``unit`` attribute, relative
+:data:`orchestrator.results.summary.UNITS`, component parameters from their FMU's ``unit`` attribute, relative
 errors and scale factors as ``[-]``); every plot with more than one series has a legend.
 """
 
@@ -25,7 +25,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..paper_start import calibrated_psi0
+from ..paper.start import calibrated_psi0
 from .factors import CampaignError
 from .folder import INCOMPLETE
 from .store import FIRST_COLUMNS, read_manifest, read_table
@@ -46,9 +46,9 @@ DEFAULT_FMUS = {"reference": "reference.fmu", "disturbance": "disturbance.fmu"}
 
 def _fmu_unit(frame: Any, role: str, var: str) -> str | None:
     """The unit the component's FMU states for ``var`` (None if it states none or cannot be read)."""
+    from ..cosim.plan import resolve_fmu
     from ..errors import IqvError
     from ..fmu import describe_fmu
-    from ..plan import resolve_fmu
 
     name = DEFAULT_FMUS.get(role)
     if role in frame.columns and frame[role].nunique() >= 1:
@@ -65,7 +65,7 @@ def _fmu_unit(frame: Any, role: str, var: str) -> str | None:
 
 def axis_label(name: str, frame: Any, kind: str | None = None) -> str:
     """``quantity [unit]`` of a factor or metric column, for an axis or a colour bar."""
-    from ..summary import UNITS
+    from ..results.summary import UNITS
 
     if name in UNITS or name in EXTRA_UNITS:
         return f"{name} [{UNITS.get(name) or EXTRA_UNITS[name]}]"
@@ -121,7 +121,7 @@ def _groups(frame: Any, names: list[str]) -> list[tuple[str, Any]]:
 
 
 def _paper_metric(sub: Any, ctrl: str, metric: str) -> float | None:
-    from ..paper_data import paper_row
+    from ..paper.data import paper_row
 
     if sub["plant"].nunique() != 1 or sub["trajectory"].nunique() != 1:
         return None
@@ -250,7 +250,7 @@ def numeric_metrics(frame: Any, factors: list[str]) -> list[str]:
     (index, seed, worker, timings, ...); the default metrics first."""
     skip = set(factors) | set(GROUPING) | {c for c in FIRST_COLUMNS if c not in ("wall_s", "step_s")}
     cols = [c for c in frame.columns if c not in skip and frame[c].dtype.kind in "fiu"]
-    from ..summary import UNITS
+    from ..results.summary import UNITS
 
     return sorted(cols, key=lambda c: (c not in DEFAULT_METRICS, c not in UNITS,
                                        DEFAULT_METRICS.index(c) if c in DEFAULT_METRICS else 0))

@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ScenarioError
-from ..scenario import Scenario
+from ..model.scenario import Scenario
 from ..user_files import read_user_text
 from .design import DESIGNS
 from .factors import DEFAULT_MAX_CASES, NOMINAL_MODELS, CampaignError, Factor, make_factor
@@ -102,7 +102,7 @@ def _base(table: Any, where: str) -> Scenario:
                             f"{', '.join(sorted(fields))})")
     data = dict(table)
     if isinstance(data.get("x0"), list):
-        from ..mapping import number
+        from ..model.mapping import number
 
         try:
             data["x0"] = tuple(number(v) if isinstance(v, str) else v for v in data["x0"])

@@ -1,16 +1,16 @@
 """The worker side: run cases on warm FMU instances and return one table row per case.
 
-Each worker process keeps the :class:`~orchestrator.master.CoSimulation` of every distinct set of FMUs it
+Each worker process keeps the :class:`~orchestrator.cosim.master.CoSimulation` of every distinct set of FMUs it
 has met (at most :data:`MAX_WARM`, least recently used closed first) and runs each case on it: the next
 run resets every instance (``fmi2Reset``), sets the case's parameters and initial state and
-re-initialises (:func:`orchestrator.run.run_plan`).  No instance is made per case, so a long-lived
+re-initialises (:func:`orchestrator.cosim.run.run_plan`).  No instance is made per case, so a long-lived
 worker's memory stays bounded (PythonFMU adds a ``sys.path`` entry per instantiation).  A case that
 fails drops its CoSimulation (closed, or left alone after ``fmi2Fatal``) and the next case of that set
 loads a fresh one.
 
 Shutdown: :class:`WarmWorkers` (a Dask worker plugin) frees every instance when the worker closes, and
 a worker process that has loaded FMUs ends with ``os._exit`` at interpreter exit (PythonFMU binaries can
-corrupt the heap during finalisation; see :func:`orchestrator.fmu.exit_process`).
+corrupt the heap during finalisation; see :func:`orchestrator.interrupt.exit_process`).
 """
 
 from __future__ import annotations
@@ -25,10 +25,11 @@ from typing import Any
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
+from ..cosim.master import CoSimulation
+from ..cosim.plan import Plan, plan_scenario
 from ..errors import IqvError
-from ..master import CoSimulation
-from ..metrics import late_window_statistics
-from ..plan import ROLES, Plan, plan_scenario
+from ..model.roles import ROLES
+from ..results.metrics import late_window_statistics
 from .cases import CampaignCase
 
 #: CoSimulations kept per worker process (distinct FMU sets)
@@ -49,7 +50,7 @@ def worker_name() -> str:
 
 def _quiet_exit() -> None:
     close_warm()
-    from ..fmu import exit_process
+    from ..interrupt import exit_process
 
     exit_process(0)
 
@@ -156,7 +157,7 @@ def keep_outputs(case: CampaignCase, outcome: Any, out_root: str | None) -> None
     """Write the case's run folder (as iqv-cosim does) under ``out_root/cases/<label>``."""
     if case.keep == "none" or out_root is None:
         return
-    from ..outputs import RunFolder, write_outputs
+    from ..cosim.outputs import RunFolder, write_outputs
 
     folder = RunFolder(Path(out_root) / "cases" / case.label, overwrite=True).claim()
     outcome.out_dir = folder.path
@@ -169,7 +170,7 @@ def keep_outputs(case: CampaignCase, outcome: Any, out_root: str | None) -> None
 
 def run_fmu_case(case: CampaignCase, out_root: str | None = None) -> dict[str, Any]:
     """Run one case through the FMUs on this worker's warm instances; never raises for a failed case."""
-    from ..run import run_plan
+    from ..cosim.run import run_plan
 
     t0 = time.perf_counter()
     row = base_row(case)

@@ -22,7 +22,7 @@ def paper_cases(out: str) -> dict:
     """The paper's 18 cases in-process, the Jacobi ordering and the option variants; every column to ``out``."""
     from controller_fmu.laws import gain_preset, law_class
     from controller_fmu.reference import FINAL_TIME
-    from orchestrator.inprocess import simulate_inprocess
+    from orchestrator.cosim.inprocess import simulate_inprocess
     from plant_fmu import compiled
     from plant_fmu.vehicles import load_vehicle
 
@@ -84,9 +84,9 @@ def fmu_start(plant: str, controller: str, steps: int) -> dict:
 
 def scenario(t_final: float, controller: str = "bsiqv.fmu") -> dict:
     """A short closed loop through the FMU master; every column."""
-    from orchestrator.plan import build_cosimulation
-    from orchestrator.run import plant_view
-    from orchestrator.scenario import Scenario
+    from orchestrator.cosim.plan import build_cosimulation
+    from orchestrator.cosim.run import plant_view
+    from orchestrator.model.scenario import Scenario
 
     sc = Scenario(controller=controller, t_final=t_final)
     cosim, _ = build_cosimulation(sc)
@@ -99,11 +99,11 @@ def scenario(t_final: float, controller: str = "bsiqv.fmu") -> dict:
 
 
 if __name__ == "__main__":
-    from orchestrator.fmu import exit_process
+    from orchestrator.interrupt import exit_process
 
     name, kwargs = json.loads(sys.stdin.read())
     importlib.invalidate_caches()
     result = globals()[name](**kwargs)
     print("@@RESULT@@" + json.dumps(result))
     sys.stdout.flush()
-    exit_process(0)  # see orchestrator.fmu.exit_process
+    exit_process(0)  # see orchestrator.interrupt.exit_process

@@ -9,12 +9,12 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.ecos_run import run_ecos, unify_parameter_sets
-from orchestrator.master import CoSimulation
-from orchestrator.plan import build_cosimulation
-from orchestrator.scenario import Scenario
-from orchestrator.ssp import pack_ssp
-from orchestrator.systemstructure import read_system, spec_from_scenario, write_osp, write_ssd
+from orchestrator.cosim.master import CoSimulation
+from orchestrator.cosim.plan import build_cosimulation
+from orchestrator.model.scenario import Scenario
+from orchestrator.systems.ecos import run_ecos, unify_parameter_sets
+from orchestrator.systems.ssp import pack_ssp
+from orchestrator.systems.structure import read_system, spec_from_scenario, write_osp, write_ssd
 
 COLS = {"plant": ["x", "y", "psi", "u", "r", "tau_u_applied", "tau_r_applied"],
         "controller": ["tau_u", "tau_r", "S1", "S2"]}
@@ -72,7 +72,7 @@ def native_system_vs_master(ssd: str, t_final: float) -> dict:
 
 
 if __name__ == "__main__":
-    from orchestrator.fmu import exit_process
+    from orchestrator.interrupt import exit_process
 
     name, kwargs = json.loads(sys.stdin.read())
     print("@@RESULT@@" + json.dumps(globals()[name](**kwargs)))

@@ -256,9 +256,9 @@ def many_loads(fmi3: list[str], fmi2: list[str], rounds: int) -> dict:
 
 
 if __name__ == "__main__":
-    from orchestrator.fmu import exit_process
+    from orchestrator.interrupt import exit_process
 
     name, kwargs = json.loads(sys.stdin.read())
     result = globals()[name](**kwargs)
     print("@@RESULT@@" + json.dumps(result, allow_nan=True))
-    exit_process(0)  # see orchestrator.fmu.exit_process
+    exit_process(0)  # see orchestrator.interrupt.exit_process

@@ -12,8 +12,8 @@ import tempfile
 import traceback
 from pathlib import Path
 
+from orchestrator.cosim.master import CoSimulation
 from orchestrator.errors import IqvError
-from orchestrator.master import CoSimulation
 
 
 def load(components: dict, tmp: str, env: dict | None = None) -> dict:
@@ -43,8 +43,8 @@ def load(components: dict, tmp: str, env: dict | None = None) -> dict:
 
 
 if __name__ == "__main__":
-    from orchestrator.fmu import exit_process
+    from orchestrator.interrupt import exit_process
 
     name, kwargs = json.loads(sys.stdin.read())
     print("@@RESULT@@" + json.dumps(globals()[name](**kwargs)))
-    exit_process(0)  # see orchestrator.fmu.exit_process
+    exit_process(0)  # see orchestrator.interrupt.exit_process

@@ -7,10 +7,10 @@ import sys
 
 import numpy as np
 
-from orchestrator.libcosim_run import run_libcosim
-from orchestrator.plan import build_cosimulation
-from orchestrator.scenario import Scenario
-from orchestrator.systemstructure import spec_from_scenario, write_osp, write_ssd
+from orchestrator.cosim.plan import build_cosimulation
+from orchestrator.model.scenario import Scenario
+from orchestrator.systems.libcosim import run_libcosim
+from orchestrator.systems.structure import spec_from_scenario, write_osp, write_ssd
 from plant_fmu.initial_state import PAPER_INITIAL_STATE
 
 COLS = {"plant": ["x", "y", "psi", "u", "r", "tau_u_applied", "tau_r_applied"],
@@ -37,8 +37,8 @@ def libcosim_vs_master(folder: str, t_final: float = 80.0) -> dict:
 
 
 if __name__ == "__main__":
-    from orchestrator.fmu import exit_process
+    from orchestrator.interrupt import exit_process
 
     name, kwargs = json.loads(sys.stdin.read())
     print("@@RESULT@@" + json.dumps(globals()[name](**kwargs)))
-    exit_process(0)  # see orchestrator.fmu.exit_process
+    exit_process(0)  # see orchestrator.interrupt.exit_process

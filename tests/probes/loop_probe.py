@@ -10,12 +10,12 @@ import sys
 
 import numpy as np
 
+from orchestrator.cosim.master import Connection, CoSimulation
+from orchestrator.cosim.plan import build_cosimulation
+from orchestrator.cosim.run import plant_view
 from orchestrator.errors import IqvError
 from orchestrator.fmu import Fmu, FmuError
-from orchestrator.master import Connection, CoSimulation
-from orchestrator.plan import build_cosimulation
-from orchestrator.run import plant_view
-from orchestrator.scenario import Scenario
+from orchestrator.model.scenario import Scenario
 
 
 def scenario_run(scenario: dict, columns: list[str] | None = None, stride: int = 1) -> dict:
@@ -149,9 +149,9 @@ def source_run(fmu: str, params: dict, n: int, h: float = 0.05) -> dict:
 
 
 if __name__ == "__main__":
-    from orchestrator.fmu import exit_process
+    from orchestrator.interrupt import exit_process
 
     name, kwargs = json.loads(sys.stdin.read())
     result = globals()[name](**kwargs)
     print("@@RESULT@@" + json.dumps(result))
-    exit_process(0)  # see orchestrator.fmu.exit_process
+    exit_process(0)  # see orchestrator.interrupt.exit_process

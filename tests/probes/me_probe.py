@@ -9,10 +9,10 @@ import json
 import math
 import sys
 
+from orchestrator.cosim.master import Connection, CoSimulation
 from orchestrator.errors import IqvError
 from orchestrator.fmu import open_fmu
-from orchestrator.fmu_solvers import SolverOptions
-from orchestrator.master import Connection, CoSimulation
+from orchestrator.fmu.solvers import SolverOptions
 from plant_fmu.initial_state import PAPER_INITIAL_STATE
 
 
@@ -44,8 +44,9 @@ def loop(components: dict, t_final: float, h: float, parameters: dict | None = N
 
 def scenario_plants(plants: list[str], solvers: list[dict | None], t_final: float) -> dict:
     """The paper's default scenario with each plant (and solver for a Model Exchange one): plant states."""
-    from orchestrator.plan import ROLES, plan_scenario
-    from orchestrator.scenario import Scenario
+    from orchestrator.cosim.plan import plan_scenario
+    from orchestrator.model.roles import ROLES
+    from orchestrator.model.scenario import Scenario
 
     out = {}
     for i, (plant, solver) in enumerate(zip(plants, solvers, strict=True)):
@@ -149,9 +150,9 @@ def mixed_values(fmu: str, values: dict) -> dict:
 
 
 if __name__ == "__main__":
-    from orchestrator.fmu import exit_process
+    from orchestrator.interrupt import exit_process
 
     name, kwargs = json.loads(sys.stdin.read())
     result = globals()[name](**kwargs)
     print("@@RESULT@@" + json.dumps(result, default=lambda o: None if isinstance(o, float) and math.isnan(o) else o))
-    exit_process(0)  # see orchestrator.fmu.exit_process
+    exit_process(0)  # see orchestrator.interrupt.exit_process

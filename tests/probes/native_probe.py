@@ -201,7 +201,7 @@ def state_round_trip(fmu: str, n: int = 100) -> dict:
 
 
 if __name__ == "__main__":
-    from orchestrator.fmu import exit_process
+    from orchestrator.interrupt import exit_process
 
     name, kwargs = json.loads(sys.stdin.read())
     result = globals()[name](**kwargs)

@@ -138,9 +138,9 @@ def libcosim(fmu: str, inputs_const: dict, n_steps: int, h: float = 0.05) -> dic
 
 
 if __name__ == "__main__":
-    from orchestrator.fmu import exit_process
+    from orchestrator.interrupt import exit_process
 
     name, kwargs = json.loads(sys.stdin.read())
     result = globals()[name](**kwargs)
     print("@@RESULT@@" + json.dumps(result, allow_nan=True))
-    exit_process(0)  # see orchestrator.fmu.exit_process
+    exit_process(0)  # see orchestrator.interrupt.exit_process

@@ -54,8 +54,8 @@ def loop_with_thruster(thruster: str, lags: list, t_final: float = 80.0, plant: 
     limit) the largest deviation of x, y, psi from the loop without it; and one run with the thruster's
     default parameters (lag, rate limit, dead-band)."""
     from interop.thruster.loop import thruster_cosimulation
-    from orchestrator.plan import build_cosimulation
-    from orchestrator.scenario import Scenario
+    from orchestrator.cosim.plan import build_cosimulation
+    from orchestrator.model.scenario import Scenario
 
     sc = Scenario(plant=plant, t_final=t_final)
     base_sim, _ = build_cosimulation(sc)
@@ -99,8 +99,8 @@ def me_loop_vs_cs_loop(thruster: str, t_final: float = 40.0, rtol: float = 1e-10
     """The loop with the thruster's default parameters, the thruster once as co-simulation (its closed-form
     step) and once as Model Exchange under our master's CVode: the largest differences and the switches."""
     from interop.thruster.loop import thruster_cosimulation
-    from orchestrator.fmu_solvers import SolverOptions
-    from orchestrator.scenario import Scenario
+    from orchestrator.fmu.solvers import SolverOptions
+    from orchestrator.model.scenario import Scenario
 
     sc = Scenario(t_final=t_final, x0=PAPER_INITIAL_STATE)  # the stated tolerances were measured from pi/4
     runs = {}
@@ -123,7 +123,7 @@ def me_loop_vs_cs_loop(thruster: str, t_final: float = 40.0, rtol: float = 1e-10
 
 
 if __name__ == "__main__":
-    from orchestrator.fmu import exit_process
+    from orchestrator.interrupt import exit_process
 
     name, kwargs = json.loads(sys.stdin.read())
     print("@@RESULT@@" + json.dumps(globals()[name](**kwargs)))

@@ -1,0 +1,272 @@
+"""The FMUs we build (:data:`TARGETS`) and building them into ``fmus/`` (``iqv-build``: :mod:`orchestrator.cli.build`).
+
+Each FMU is self-contained and safe to load beside any other FMU in one process:
+
+* the packages it needs (``plant_fmu``, and ``controller_fmu`` for controllers)
+  are vendored into its ``resources/`` under a private name
+  ``iqvlib_<hash>``, where ``<hash>`` is a digest of their sources, the data
+  files and the PythonFMU version; a host that has iqv-cosim installed does
+  not leak its own copy into the FMU, and an FMU rebuilt from changed sources
+  gets new module names (``docs/design.md``, trap F1);
+* the FMU's script module is ``iqv_<target>_<hash>`` and its class is unique
+  per target (PythonFMU finds it with the regex ``class X(Fmi2Slave):``, so
+  the script imports our base class under the name ``Fmi2Slave``);
+* ``pythonfmu build`` runs in a subprocess (``orchestrator.build.pythonfmu_worker``),
+  which also writes units, ``UnitDefinitions`` and the build hash (as the
+  model ``version``) into ``modelDescription.xml``.
+
+Building is idempotent: an FMU whose recorded hash equals the current one is
+left alone.  Built FMUs are build outputs (git-ignored).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import fnmatch
+import hashlib
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterable
+from pathlib import Path
+
+from controller_fmu.laws import law_names, law_summary, law_title
+from plant_fmu.vehicles import load_vehicle, vehicle_names
+
+from ..fmu.identity import fmu_version
+from ..version import package_version
+from .native import build_native_plant, native_input_files
+from .native import model_identifier as native_model_identifier
+from .native import source_hash as native_source_hash
+from .paths import BUILD_DIR, REPO_ROOT, fmu_dir
+
+#: the kinds of FMU we build (written into each FMU's identity)
+KINDS = ("plant", "controller", "reference", "disturbance")
+
+
+@dataclasses.dataclass(frozen=True)
+class Target:
+    """One FMU to build: ``<name>.fmu`` with class ``class_name`` deriving from ``base``.
+
+    ``kind`` and ``subject`` (the vehicle data file or the law) are the FMU's identity, written
+    into its model description at build time and read back at run time (:mod:`orchestrator.fmu.identity`).
+    """
+
+    name: str
+    class_name: str
+    base: str                       # "package.module:Class" inside the vendored library
+    attrs: tuple[tuple[str, str], ...]  # class attributes of the generated subclass (repr'd)
+    packages: tuple[str, ...]
+    doc: str
+    kind: str
+    subject: str
+    #: "pythonfmu" (a PythonFMU slave class) or "native" (C, built by orchestrator.build.native)
+    builder: str = "pythonfmu"
+
+
+def _camel(name: str) -> str:
+    return "".join(part[:1].upper() + part[1:].lower() for part in re.split(r"[^0-9A-Za-z]+", name) if part)
+
+
+def _targets() -> dict[str, Target]:
+    """Every FMU we build, derived from the data: one plant per vehicle data file, one controller per
+    law of ``controller_fmu/data/gains.json``, the two sources, and one native (C, Model Exchange +
+    Co-Simulation) plant ``<vehicle>_me`` per vehicle data file, last (they need a C compiler)."""
+    both = ("plant_fmu", "controller_fmu")
+    out = [Target(v, f"{_camel(v)}Plant", "plant_fmu.plant_slave:VesselPlant", (("VEHICLE", v),), ("plant_fmu",),
+                  f"vessel plant: {load_vehicle(v).title}", "plant", v) for v in vehicle_names()]
+    out += [Target(law, f"{_camel(law_title(law))}Controller", "controller_fmu.controller_slave:ControllerSlave",
+                   (("LAW", law),), both, law_summary(law), "controller", law) for law in law_names()]
+    out += [Target("reference", "PaperReference", "controller_fmu.reference_slave:ReferenceSource", (), both,
+                   "desired trajectories of Herman 2025, eqs. 56-57", "reference", "paper"),
+            Target("disturbance", "PaperDisturbance", "plant_fmu.disturbance_slave:DisturbanceSource", (),
+                   ("plant_fmu",), "time-varying disturbance of Herman 2025, Sec. 5.4", "disturbance", "paper")]
+    out += [Target(f"{v}_me", native_model_identifier(v), "plant_fmu/native/plant.c", (), ("plant_fmu",),
+                   f"native vessel plant (FMI 2.0 Model Exchange + Co-Simulation, C): {load_vehicle(v).title}",
+                   "plant", v, "native") for v in vehicle_names()]
+    return {t.name: t for t in out}
+
+
+#: name -> build target, for every FMU of the package
+TARGETS: dict[str, Target] = _targets()
+
+
+#: files of the vendored packages that the PythonFMU (FMI 2.0) FMUs leave out: other builds' sources
+NOT_VENDORED = ("__pycache__", "*.pyc", "native", "plant_slave_fmi3.py")
+
+
+def _package_files(pkg: str) -> list[Path]:
+    root = REPO_ROOT / pkg
+    return sorted(f for f in root.rglob("*")
+                  if f.is_file() and f.suffix in (".py", ".json")
+                  and not any(fnmatch.fnmatch(part, pat) for part in f.relative_to(root).parts for pat in NOT_VENDORED))
+
+
+def _input_files(target: Target) -> list[Path]:
+    """Every file whose content goes into the FMU (besides the target's own description)."""
+    if target.builder == "native":
+        return native_input_files()
+    files = [Path(__file__), BUILD_DIR / "pythonfmu_worker.py"]
+    for pkg in target.packages:
+        files += _package_files(pkg)
+    return files
+
+
+def source_hash(target: Target) -> str:
+    """Digest of everything that goes into the FMU (sources, data, template, PythonFMU version or C compiler)."""
+    import pythonfmu
+
+    if target.builder == "native":
+        return native_source_hash(target)
+    h = hashlib.sha256()
+    h.update(f"{package_version()}|{pythonfmu.__version__}|{target!r}".encode())
+    for f in _input_files(target):
+        if f.parent.name != "orchestrator":
+            h.update(str(f.relative_to(REPO_ROOT)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:10]
+
+
+#: per build folder: target -> the stat fingerprint of its inputs and of the FMU when last found up to date
+STAMPS_FILE = ".iqv-build-stamps.json"
+
+
+def _fingerprint(target: Target, fmu: Path) -> str:
+    """(path, size, mtime) of every input file and of the built FMU: changes whenever a rebuild may be due.
+
+    Checking it costs one ``stat`` per file; only when it changed are the sources read and hashed.
+    """
+    h = hashlib.sha256(f"{package_version()}|{target!r}".encode())
+    for f in (*_input_files(target), fmu):
+        st = f.stat()
+        h.update(f"{f}|{st.st_size}|{st.st_mtime_ns}\n".encode())
+    return h.hexdigest()
+
+
+def _stamps(dest_dir: Path) -> dict[str, str]:
+    try:
+        data = json.loads((dest_dir / STAMPS_FILE).read_text())
+        return data if isinstance(data, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def _save_stamp(dest_dir: Path, name: str, fingerprint: str) -> None:
+    stamps = _stamps(dest_dir)
+    stamps[name] = fingerprint
+    tmp = dest_dir / f"{STAMPS_FILE}.{os.getpid()}.tmp"
+    try:
+        tmp.write_text(json.dumps(stamps, indent=1, sort_keys=True))
+        os.replace(tmp, dest_dir / STAMPS_FILE)  # atomic: concurrent builders lose an update, never the file
+    except OSError:
+        tmp.unlink(missing_ok=True)
+
+
+def is_up_to_date(target: Target, dest: Path) -> bool:
+    """Whether ``dest`` is the build of the current sources: by the stamp (stat only) or else by the hash."""
+    if not dest.is_file():
+        return False
+    fingerprint = _fingerprint(target, dest)
+    if _stamps(dest.parent).get(target.name) == fingerprint:
+        return True
+    if fmu_version(dest) != expected_version(target):
+        return False
+    _save_stamp(dest.parent, target.name, fingerprint)
+    return True
+
+
+def expected_version(target: Target) -> str:
+    return f"{package_version()}+{source_hash(target)}"
+
+
+def _script(target: Target, lib: str) -> str:
+    module, cls = target.base.split(":")
+    attrs = "".join(f"    {k} = {v!r}\n" for k, v in target.attrs)
+    return (
+        f'"""iqv-cosim FMU {target.name}: {target.doc}.\n\n'
+        f"Generated by orchestrator.build.targets; edit the sources in the iqv-cosim repository instead.\n"
+        f'"""\n\n'
+        f"# PythonFMU locates the class with the regex 'class X(Fmi2Slave):', so our base class is\n"
+        f"# imported under that name.\n"
+        f"from {lib}.{module} import {cls} as Fmi2Slave\n\n"
+        f"# PythonFMU 0.7.0 drops one reference to this module's globals per instantiation (it freed\n"
+        f"# them on the first load in our tests); IqvSlave.__init__ adds one back, this is the spare.\n"
+        f"_KEEP_GLOBALS_ALIVE = [globals()]\n\n\n"
+        f"class {target.class_name}(Fmi2Slave):\n"
+        f'    """{target.doc}"""\n\n'
+        f"    RESOURCE_LIB = {lib!r}\n"
+        f"{attrs}\n\n"
+        f"# PythonFMU 0.7.0 re-executes this module at every instantiation, and every class object it\n"
+        f"# made stays alive (about 11 kB per instance in a long-lived process): keep the first class.\n"
+        f"{target.class_name} = globals().setdefault('_FIRST_CLASS', {target.class_name})\n"
+    )
+
+
+def build_one(target: Target, dest_dir: Path, force: bool = False) -> tuple[Path, bool, float]:
+    """Build ``target`` into ``dest_dir``; returns (path, built?, seconds)."""
+    dest = dest_dir / f"{target.name}.fmu"
+    if not force and is_up_to_date(target, dest):
+        return dest, False, 0.0
+    version = expected_version(target)
+    digest = version.split("+")[1]
+    t0 = time.perf_counter()
+    if target.builder == "native":
+        build_native_plant(target.subject, dest_dir, target.name, digest, target.kind)
+        _save_stamp(dest_dir, target.name, _fingerprint(target, dest))
+        return dest, True, time.perf_counter() - t0
+    lib = f"iqvlib_{digest}"
+    with tempfile.TemporaryDirectory(prefix="iqv_build_") as tmp:
+        stage = Path(tmp) / "stage"
+        bundle = stage / lib
+        bundle.mkdir(parents=True)
+        (bundle / "__init__.py").write_text(f'"""Private copy of iqv-cosim {version} for one FMU."""\n')
+        for pkg in target.packages:
+            shutil.copytree(REPO_ROOT / pkg, bundle / pkg,
+                            ignore=shutil.ignore_patterns(*NOT_VENDORED))
+        script = stage / f"iqv_{target.name}_{digest}.py"
+        script.write_text(_script(target, lib))
+        out = Path(tmp) / f"{target.name}.fmu"
+        identity = {"kind": target.kind, "name": target.subject, "build": digest, "version": package_version()}
+        cmd = [sys.executable, "-m", "orchestrator.build.pythonfmu_worker", str(script), str(out), str(bundle), version,
+               json.dumps(identity)]
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO_ROOT), str(stage)]))
+        res = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=tmp)
+        if res.returncode != 0:
+            msg = (res.stderr.strip().splitlines() or ["(no output)"])[-1]
+            raise RuntimeError(f"building {target.name}.fmu failed: {msg}\n{res.stderr}")
+        dest_dir.mkdir(parents=True, exist_ok=True)
+        partial = dest.with_suffix(".fmu.part")
+        shutil.copyfile(out, partial)
+        os.replace(partial, dest)
+    _save_stamp(dest_dir, target.name, _fingerprint(target, dest))
+    return dest, True, time.perf_counter() - t0
+
+
+def build_fmus(names: Iterable[str] | None = None, dest_dir: Path | None = None,
+               force: bool = False, verbose: bool = False) -> list[Path]:
+    """Build the named FMUs (default: all) and return their paths."""
+    from .fmi3 import FMI3_TARGETS, build_one_fmi3  # FMI 3.0 plants: fmi3/<vehicle> -> fmus/fmi3/
+
+    dest_dir = Path(dest_dir) if dest_dir else fmu_dir()
+    known = {**TARGETS, **FMI3_TARGETS}
+    names = list(names) if names else list(known)
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise KeyError(f"unknown FMU target(s) {', '.join(unknown)}; known: {', '.join(known)}")
+    paths = []
+    for n in names:
+        path, built, secs = (build_one_fmi3 if n in FMI3_TARGETS else build_one)(known[n], dest_dir, force)
+        if verbose:
+            print(f"{path}: " + (f"built in {secs:.2f} s" if built else "up to date"))
+        paths.append(path)
+    return paths
+
+
+def ensure_fmu(name: str, dest_dir: Path | None = None) -> Path:
+    """Path of ``<name>.fmu``, building it first if it is missing or stale."""
+    return build_fmus([name], dest_dir)[0]

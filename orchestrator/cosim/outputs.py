@@ -1,0 +1,258 @@
+"""The run folder: what a run leaves on disk, written so that it can be trusted.
+
+Output folder contents:
+
+``timeseries.csv``  every recorded variable (``component.variable``) at every t_k
+``metrics.json``    the indices of :mod:`orchestrator.results.metrics`, ``complete`` and ``error``, and
+                    :mod:`orchestrator.results.summary`'s warnings, heading figures and paper comparison
+``manifest.json``   package versions, the exact command, FMUs (with build hashes),
+                    parameters, step size, ordering, start and end time of the run
+``overview.png``    every figure panel on one page (:mod:`orchestrator.results.plots`; ``--format`` svg/pdf,
+                    ``fig_*`` single panels with ``--panels``, ``animation.gif`` with ``--animate``)
+``INCOMPLETE``      only when the run stopped early: the reason (the files above then
+                    hold the rows up to the failure)
+
+An existing, non-empty output folder is never overwritten unless asked.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import platform
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .. import interrupt
+from ..errors import OutputError, ScenarioError
+
+if TYPE_CHECKING:
+    from ..results.plots import FigureOptions
+    from .outcome import RunOutcome
+
+
+def compiled_path() -> dict[str, Any]:
+    """Whether this process ran the model math compiled (numba, ``IQV_NUMBA=1``) and why not if not."""
+    from plant_fmu import compiled
+
+    return {"enabled": compiled.ENABLED, "reason": compiled.REASON or None}
+
+
+def versions() -> dict[str, str]:
+    """Versions of Python, iqv-cosim and of the packages this process has imported (``not used`` otherwise).
+
+    Read from the modules themselves: importing :mod:`importlib.metadata` and asking it for seven
+    packages cost a tenth of a short run.  The PythonFMU that built each FMU is in its model
+    description (``generationTool``, recorded per FMU in the manifest).
+    """
+    from ..version import package_version
+
+    out = {"python": platform.python_version(), "iqv-cosim": package_version()}
+    for pkg in ("fmpy", "numpy", "scipy", "matplotlib", "libcosimpy", "numba", "dask", "distributed"):
+        module = sys.modules.get(pkg)
+        out[pkg] = str(getattr(module, "__version__", "?")) if module is not None else "not used"
+    return out
+
+
+def _lock_exclusive(fd: int) -> None:
+    """An exclusive, non-blocking lock on an open file that the OS drops when the process dies (OSError if held)."""
+    try:
+        import fcntl
+    except ImportError:  # Windows
+        import msvcrt
+
+        msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
+        return
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+
+#: the files a run writes (an --overwrite run removes these first, so that nothing stale stays beside new results)
+OUTPUT_PATTERNS = ("timeseries.csv", "metrics.json", "manifest.json", "INCOMPLETE", "fig_*.*", "overview.*",
+                   "animation.*")
+LOCK_NAME = ".iqv-run.lock"
+
+
+def lock_folder(folder: Path) -> int:
+    """Lock ``folder`` for one run or campaign (``folder/.iqv-run.lock``, created if missing); the descriptor.
+
+    Non-blocking: a folder another process holds is one :class:`ScenarioError` line.  The lock is retried
+    when the holder before us removed the file between our open and our lock.
+    """
+    lock = Path(folder) / LOCK_NAME
+    while True:
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise ScenarioError(f"cannot create output folder {lock.parent}: {exc.strerror or exc}") from None
+        try:
+            _lock_exclusive(fd)
+        except OSError:
+            os.close(fd)
+            raise ScenarioError(f"output folder {lock.parent} is being written by another run; "
+                                "choose another --out") from None
+        try:
+            if os.stat(lock).st_ino == os.fstat(fd).st_ino:
+                return fd          # the file we locked is still the folder's lock file
+        except FileNotFoundError:
+            pass
+        os.close(fd)               # we locked a file its holder had just removed: take the new one
+
+
+def unlock_folder(folder: Path, fd: int) -> None:
+    """Remove the lock file and drop the lock of :func:`lock_folder` (nothing of ours stays in the folder)."""
+    with contextlib.suppress(OSError):  # Windows cannot remove an open file: it stays, empty
+        (Path(folder) / LOCK_NAME).unlink()
+    os.close(fd)
+
+
+class RunFolder:
+    """An output folder claimed by one run.
+
+    * claiming is atomic: the folder is locked (``flock`` on a lock file, released by the kernel if
+      the process dies), then checked to be empty; a second run on the same folder fails with one
+      line before it starts;
+    * ``INCOMPLETE`` is written first and removed only when the run completed and every file was
+      written, so a killed run or a full disk leaves a marked folder, never a folder that looks done;
+    * each file is written to a temporary name and renamed when complete; a write that fails raises
+      :class:`~orchestrator.errors.OutputError` naming the file and the reason.
+    """
+
+    def __init__(self, path: Path, overwrite: bool = False) -> None:
+        self.path = Path(path)
+        self.overwrite = overwrite
+        self.created = False
+        self._lock: int | None = None
+
+    def claim(self) -> RunFolder:
+        """Create (if needed), lock and check the folder; mark it INCOMPLETE (run in progress)."""
+        out = self.path
+        if out.exists() and not out.is_dir():
+            raise ScenarioError(f"output folder {out} is a file; choose another --out")
+        self.created = not out.exists()
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ScenarioError(f"cannot create output folder {out}: {exc.strerror or exc}") from None
+        self._lock = lock_folder(out)
+        others = [p for p in out.iterdir() if p.name != LOCK_NAME]
+        if others and not self.overwrite:
+            self.release()
+            raise ScenarioError(f"output folder {out} exists and is not empty; "
+                                "choose another --out or pass --overwrite")
+        for pattern in OUTPUT_PATTERNS:
+            for old in out.glob(pattern):
+                old.unlink(missing_ok=True)
+        self.write_text("INCOMPLETE", "run in progress (or killed before it could say why)\n")
+        return self
+
+    def _write(self, name: str, write: Any) -> Path:
+        final = self.path / name
+        tmp = self.path / f".{name}.{os.getpid()}.part"
+        try:
+            with open(tmp, "w", encoding="utf-8", newline="") as fh:
+                write(fh)
+            os.replace(tmp, final)
+        except OSError as exc:
+            tmp.unlink(missing_ok=True)
+            raise OutputError(f"cannot write {final}: {exc.strerror or exc}") from None
+        except BaseException:  # Ctrl-C while writing: no half file under a temporary name either
+            tmp.unlink(missing_ok=True)
+            raise
+        return final
+
+    def write_text(self, name: str, text: str) -> Path:
+        """Write ``name`` atomically (temporary name, then rename)."""
+        return self._write(name, lambda fh: fh.write(text))
+
+    def write_rows(self, name: str, header: list[str], rows: np.ndarray) -> Path:
+        """A CSV of float rows, every value as its shortest exact decimal (``repr``)."""
+        def write(fh: Any) -> None:
+            fh.write(",".join(header) + "\n")
+            for row in rows.tolist():
+                fh.write(",".join(map(repr, row)) + "\n")
+        return self._write(name, write)
+
+    def finish(self, complete: bool, reason: str | None) -> None:
+        """Mark the folder: remove INCOMPLETE when everything is there, else write the reason."""
+        if complete:
+            (self.path / "INCOMPLETE").unlink(missing_ok=True)
+        else:
+            self.write_text("INCOMPLETE", f"{reason}\n")
+        self.release()
+
+    def abandon(self) -> None:
+        """The run failed before it started: leave the folder as it was (remove it if this run created it)."""
+        (self.path / "INCOMPLETE").unlink(missing_ok=True)
+        self.release()
+        if self.created:
+            with contextlib.suppress(OSError):
+                self.path.rmdir()
+
+    def release(self) -> None:
+        """Remove the lock file and drop the lock (nothing of ours is left in the folder)."""
+        if self._lock is not None:
+            unlock_folder(self.path, self._lock)
+            self._lock = None
+
+
+def write_outputs(o: RunOutcome, folder: RunFolder, plots: bool | FigureOptions, command: list[str] | None) -> None:
+    """Write a run's files into its claimed folder; INCOMPLETE stays unless the run and every write completed."""
+    try:
+        _write_outputs(o, folder, plots, command)
+    except interrupt.Interrupted as exc:
+        folder.finish(False, f"{exc} while the results were written: some files may be missing")
+        raise
+
+
+def _write_outputs(o: RunOutcome, folder: RunFolder, plots: bool | FigureOptions, command: list[str] | None) -> None:
+    r = o.result
+    folder.write_rows("timeseries.csv", ["time", *r.columns], np.column_stack([r.time, r.values]))
+    folder.write_text("metrics.json", json.dumps(jsonable(o.metrics), indent=1) + "\n")
+    manifest = {
+        "command": command if command is not None else sys.argv,
+        "scenario": jsonable(o.info.get("scenario")),
+        "fmus": {k: {"path": v, **o.info.get("builds", {}).get(k, {}), **o.info.get("participants", {}).get(k, {})}
+                 for k, v in o.info["paths"].items()},
+        "connections": [str(c) for c in r.connections],
+        "unconnected_inputs": r.unconnected,
+        "settings": jsonable(r.settings),
+        "derived": jsonable({k: v for k, v in o.info.items() if k not in ("paths", "scenario", "participants")}),
+        "versions": versions(),
+        "compiled_path": compiled_path(),
+        "complete": r.complete,
+        "error": r.error,
+    }
+    folder.write_text("manifest.json", json.dumps(manifest, indent=1) + "\n")
+    if plots and len(r.time) >= 2 and all(k in o.data for k in ("x", "x_d", "tau_u_applied", "u")):
+        from ..results.plots import FigureOptions, figure_annotation, write_figures
+
+        try:
+            options = plots if isinstance(plots, FigureOptions) else FigureOptions()
+            note = figure_annotation(o)
+            write_figures(o.data, folder.path, note, options)
+            if options.animation and all(k in o.data for k in ("x", "y", "psi", "x_d", "y_d")):
+                from ..results.animate import write_animation
+
+                write_animation(o.data, folder.path / f"animation.{options.animation}", note)
+        except OSError as exc:
+            raise OutputError(f"cannot write the figures into {folder.path}: {exc.strerror or exc}") from None
+    folder.finish(r.complete, None if r.complete else f"run stopped at t = {o.metrics['t_end']:.10g} s: {r.error}")
+
+
+def jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        return None if not math.isfinite(float(obj)) else float(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj

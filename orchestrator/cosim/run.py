@@ -1,0 +1,153 @@
+"""Run a scenario end to end (the library behind ``iqv-cosim``); the run folder is :mod:`orchestrator.cosim.outputs`.
+
+A system file is run by :func:`orchestrator.systems.run.run_system`, on :func:`run_cosimulation`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..model.scenario import Scenario
+from ..results.metrics import tracking_metrics
+from ..results.summary import assess
+from .master import CoSimulation, SimulationResult
+from .outcome import RunOutcome
+from .outputs import RunFolder, write_outputs
+from .plan import Plan, plan_scenario
+
+if TYPE_CHECKING:
+    from ..results.plots import FigureOptions
+
+
+def roles(cosim: CoSimulation) -> dict[str, str]:
+    """Which component plays which part, recognised by our variable names (aliases applied)."""
+    out: dict[str, str] = {}
+    for name in cosim.fmus:
+        outs, ins = set(cosim.our_names(name, "output")), set(cosim.our_names(name, "input"))
+        if {"x", "y", "psi"} <= outs and {"tau_u", "tau_r"} <= ins:
+            out.setdefault("plant", name)
+        elif {"tau_u", "tau_r"} <= outs:
+            out.setdefault("controller", name)
+        elif {"x_d", "y_d"} <= outs:
+            out.setdefault("reference", name)
+        elif {"f_u", "f_v", "f_r"} <= outs:
+            out.setdefault("disturbance", name)
+    return out
+
+
+def plant_view(result: SimulationResult, parts: dict[str, str] | None = None) -> dict[str, np.ndarray]:
+    """Plain-named columns for metrics and plots: plant outputs, reference, controller monitors."""
+    parts = parts or {r: r for r in ("controller", "disturbance", "reference", "plant")}
+    data: dict[str, np.ndarray] = {"time": result.time}
+    for role in ("controller", "disturbance", "reference", "plant"):  # plant names win
+        if role in parts:
+            for k, v in result.component(parts[role]).items():
+                data[k] = v
+    return data
+
+
+def run_scenario(sc: Scenario, out_dir: Path | None = None, plots: bool | FigureOptions = True, overwrite: bool = False,
+                 progress: Callable[[float, float], None] | None = None,
+                 echo: Callable[[str], None] | None = None, command: list[str] | None = None) -> RunOutcome:
+    """Build, run and (if ``out_dir``) write one scenario; see the module docstring."""
+    folder = RunFolder(out_dir, overwrite).claim() if out_dir is not None else None
+    try:
+        plan = plan_scenario(sc)
+        cosim = plan.cosimulation(echo)
+    except BaseException:
+        if folder is not None:
+            folder.abandon()
+        raise
+    info = plan.info()
+    info["scenario"] = dataclasses.asdict(sc)
+    info["title"] = f"{fmu_label(plan, 'plant')} / {fmu_label(plan, 'controller')} / {sc.trajectory}"
+    return run_cosimulation(cosim, info, 0.0, sc.final_time, sc.h, sc.ordering, folder, plots, progress, command)
+
+
+def fmu_label(plan: Plan, role: str) -> str:
+    """``cranger``, or ``cranger (FMI 3.0)`` for an FMI 3.0 build of it (its file has the same name)."""
+    d = plan.descriptions[role]
+    return Path(plan.paths[role]).stem + ("" if d.fmi_version.startswith("2") else f" (FMI {d.fmi_version})")
+
+
+def run_cosimulation(cosim: CoSimulation, info: dict[str, Any], t0: float, t_final: float, h: float, ordering: str,
+         folder: RunFolder | None, plots: bool | FigureOptions, progress: Callable[[float, float], None] | None,
+         command: list[str] | None) -> RunOutcome:
+    try:
+        outcome = simulate(cosim, info, t0, t_final, h, ordering, progress)
+    except BaseException:
+        if folder is not None:
+            folder.abandon()
+        raise
+    finally:
+        cosim.close()
+    if folder is not None:
+        outcome.out_dir = folder.path
+        try:
+            write_outputs(outcome, folder, plots, command)
+        finally:
+            folder.release()
+    return outcome
+
+
+def simulate(cosim: CoSimulation, info: dict[str, Any], t0: float, t_final: float, h: float,
+             ordering: str = "gauss-seidel", progress: Callable[[float, float], None] | None = None) -> RunOutcome:
+    """Run ``cosim`` once (it stays open: a warm worker runs it again) and compute the metrics.
+
+    ``info`` is what the plan derived (:meth:`orchestrator.cosim.plan.Plan.info`); it needs ``limits``.
+    """
+    started = datetime.datetime.now(datetime.timezone.utc)
+    parts = roles(cosim)
+    result = cosim.run(t_final, h, t0=t0, ordering=ordering, progress=progress)
+    data = plant_view(result, parts)
+    info = dict(info, roles=parts, participants={
+        n: {"fmi_version": f.description.fmi_version, "interface": f.interface, "integration": f.integration}
+        for n, f in cosim.fmus.items()})
+    limits = info["limits"]["tau_u_max"], info["limits"]["tau_r_max"]
+    metrics: dict[str, Any] = {"complete": result.complete, "error": result.error,
+                               "t_end": float(result.time[-1]) if len(result.time) else None}
+    if len(result.time) >= 2 and all(k in data for k in ("x", "y", "psi", "x_d", "y_d", "tau_u_applied",
+                                                          "tau_r_applied")):
+        metrics.update(tracking_metrics(data, *limits))
+    metrics.update(assess(data, metrics, info).as_metrics(metrics))  # warnings, heading, paper comparison
+    info.update(started=started.isoformat(timespec="seconds"),
+                finished=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+                wall_time_s=result.wall_time)
+    return RunOutcome(result, data, metrics, info, None)
+
+
+def run_plan(plan: Plan, cosim: CoSimulation | None = None, echo: Callable[[str], None] | None = None,
+             progress: Callable[[float, float], None] | None = None) -> RunOutcome:
+    """Run a plan without writing anything; with ``cosim`` (a warm instance of the same FMUs) reuse it.
+
+    A reused :class:`CoSimulation` gets the plan's parameters and is reset by its next run
+    (``fmi2Reset``); it is left open for the next case.  Without ``cosim`` one is made and closed.
+    """
+    sc = plan.scenario
+    info = plan.info()
+    info["scenario"] = dataclasses.asdict(sc)
+    if cosim is not None:
+        cosim.set_parameters(plan.parameters)
+        return simulate(cosim, info, 0.0, sc.final_time, sc.h, sc.ordering, progress)
+    with plan.cosimulation(echo) as own:
+        return simulate(own, info, 0.0, sc.final_time, sc.h, sc.ordering, progress)
+
+
+def thrust_limits(cosim: CoSimulation, parts: dict[str, str]) -> dict[str, float | None]:
+    """The plant's thrust limits as the run sets them (else the FMU's start values; None if unknown)."""
+    if "plant" not in parts:
+        return {"tau_u_max": None, "tau_r_max": None}
+    view = cosim.views[parts["plant"]]
+    values = view.starts(("tau_u_max", "tau_r_max"))
+    for name in ("tau_u_max", "tau_r_max"):
+        real = view.real(name)
+        if real in cosim.parameters.get(parts["plant"], {}):
+            factor, offset = view.transform(real)
+            values[name] = factor * cosim.parameters[parts["plant"]][real] + offset
+    return {n: values.get(n) for n in ("tau_u_max", "tau_r_max")}

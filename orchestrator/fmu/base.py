@@ -1,0 +1,292 @@
+"""What every participant of our master shares, whatever its FMI version and interface.
+
+:class:`FmuParticipant` holds the description, the variables by name, the FMU's log and the
+fatal-status bookkeeping; it extracts the FMU safely (:mod:`orchestrator.fmu.archive`) and loads its
+shared library with :func:`load_binary`, which turns every way a binary can be broken into one
+:class:`~orchestrator.errors.FmuError` line, unloads a library that turned out unusable, and leaves the
+working directory as it was (FMPy changes into ``binaries/<platform>`` to load a library and does not
+change back when the load fails).
+
+The subclasses (:class:`orchestrator.fmu.Fmu` for FMI 2.0 co-simulation,
+:class:`orchestrator.fmu.model_exchange.Fmu2ModelExchange`, :class:`orchestrator.fmu.fmi3.Fmu3CoSimulation` and
+:class:`orchestrator.fmu.fmi3.Fmu3ModelExchange`) add the FMI calls; to the master they all look alike.
+"""
+
+from __future__ import annotations
+
+import os
+import platform as _platform
+import shutil
+import struct
+import weakref
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from ..errors import FmuError
+from ..suggest import near_names
+
+if TYPE_CHECKING:
+    from .archive import ArchiveLimits
+    from .description import FmuDescription
+
+STATUS_LABELS = ("ok", "warning", "discard", "error", "fatal", "pending")
+
+#: ELF e_machine of the platforms FMPy loads binaries for (binaries/linux64, binaries/x86_64-linux, ...)
+_ELF_MACHINES = {"x86_64": 62, "amd64": 62, "aarch64": 183, "arm64": 183}
+
+
+def _guarded(cls: type) -> type:
+    """``cls`` (an FMPy FMU class) that unloads its library when a required FMI function is missing.
+
+    FMPy loads the library, then looks up every function and raises ``AttributeError`` at the first
+    missing one, leaving the library loaded with no handle left to unload it.  FMPy derives the FMI
+    prefix of the functions from the class name, so the subclass keeps the ``FMU2``/``FMU3`` start.
+    """
+
+    def _loadFunctions(self: Any) -> None:  # noqa: N802  (FMPy's name)
+        try:
+            cls._loadFunctions(self)
+        except BaseException:
+            self.freeLibrary()
+            raise
+
+    return type(cls.__name__ + "Guarded", (cls,), {"_loadFunctions": _loadFunctions})
+
+
+_GUARDED: dict[type, type] = {}
+
+#: every open participant by its unique instance name (FMI 2 log messages are routed by that name)
+INSTANCES: weakref.WeakValueDictionary[str, FmuParticipant] = weakref.WeakValueDictionary()
+
+
+def register(participant: FmuParticipant) -> str:
+    """Register ``participant`` under a process-unique name (``name``, ``name#2``, ...); returns that name."""
+    name, n = participant.name, 1
+    while name in INSTANCES:
+        n += 1
+        name = f"{participant.name}#{n}"
+    INSTANCES[name] = participant
+    return name
+
+
+def check_elf(fmu: Path, library: Path, rel: str) -> None:
+    """Refuse ``library`` unless it is a whole ELF shared object for this machine (read before anything loads it).
+
+    Beyond the header (64-bit, this machine, ET_DYN), every table and every loadable segment must lie
+    inside the file: ``dlopen`` maps a truncated library without complaint and the process then dies
+    of SIGBUS when the loader touches a page past the end of the file, with no message at all.
+    """
+    try:
+        size = library.stat().st_size
+        with open(library, "rb") as f:
+            head = f.read(64)
+            ph = _program_headers(f, head, size) if len(head) == 64 and head[:4] == b"\x7fELF" and head[4] == 2 else []
+    except OSError as exc:
+        raise FmuError(f"{fmu}: cannot read {rel}: {exc.strerror}") from None
+    machine = _ELF_MACHINES.get(_platform.machine().lower())
+    if len(head) < 20 or head[:4] != b"\x7fELF":
+        raise FmuError(f"{fmu}: {rel} is not an ELF shared library (corrupt or not built for Linux)")
+    if head[4] != 2 or (machine is not None and int.from_bytes(head[18:20], "little") != machine):
+        raise FmuError(f"{fmu}: {rel} is an ELF file for another machine than this {_platform.machine()}")
+    if int.from_bytes(head[16:18], "little") != 3:  # ET_DYN
+        raise FmuError(f"{fmu}: {rel} is not an ELF shared library (ELF type {int.from_bytes(head[16:18], 'little')})")
+    shoff, shentsize, shnum = int.from_bytes(head[40:48], "little"), *struct.unpack_from("<HH", head, 58)
+    if len(head) < 64 or ph is None or shoff + shentsize * shnum > size:
+        raise FmuError(f"{fmu}: {rel} is truncated or corrupt ({size} bytes; its ELF tables reach past the end)")
+    for offset, filesz in ph:
+        if offset + filesz > size:
+            raise FmuError(f"{fmu}: {rel} is truncated ({size} bytes; a loadable segment ends at byte "
+                           f"{offset + filesz})")
+
+
+def _program_headers(f: Any, head: bytes, size: int) -> list[tuple[int, int]] | None:
+    """(offset, file size) of every PT_LOAD segment of a 64-bit little-endian ELF file; None if the table is outside."""
+    phoff = int.from_bytes(head[32:40], "little")
+    phentsize, phnum = struct.unpack_from("<HH", head, 54)
+    if phentsize < 56 or phoff + phentsize * phnum > size:
+        return None
+    f.seek(phoff)
+    table = f.read(phentsize * phnum)
+    out = []
+    for i in range(phnum):
+        p_type, _flags, p_offset, _vaddr, _paddr, p_filesz = struct.unpack_from("<IIQQQQ", table, i * phentsize)
+        if p_type == 1:  # PT_LOAD
+            out.append((p_offset, p_filesz))
+    return out
+
+
+def load_binary(cls: type, fmu: Path, unzipdir: Path, platform_dir: str, identifier: str, guid: str,
+                instance_name: str, interface: str) -> Any:
+    """An instance of the FMPy class ``cls`` on ``binaries/<platform_dir>/<identifier>.so`` of ``unzipdir``.
+
+    Every failure is one :class:`FmuError` line; the working directory is restored whatever happens;
+    a library that loads but lacks an FMI function is unloaded again.
+    """
+    rel = f"binaries/{platform_dir}/{identifier}.so"
+    library = unzipdir / "binaries" / platform_dir / f"{identifier}.so"
+    if library.resolve().parent != (unzipdir / "binaries" / platform_dir).resolve():  # guard; identifiers are checked
+        raise FmuError(f"{fmu}: {rel} is outside the FMU's binaries folder, refused")
+    if not library.is_file():
+        raise FmuError(f"{fmu}: no binary {rel} in the FMU")
+    check_elf(fmu, library, rel)
+    guarded = _GUARDED.setdefault(cls, _guarded(cls))
+    cwd = os.getcwd()
+    try:
+        return guarded(guid=guid, unzipDirectory=str(unzipdir), modelIdentifier=identifier,
+                       instanceName=instance_name, libraryPath=str(library))
+    except AttributeError as exc:
+        missing = str(exc).rsplit("undefined symbol:", 1)[-1].strip() if "undefined symbol" in str(exc) else str(exc)
+        raise FmuError(f"{fmu}: {rel} does not export {missing}, which {interface} needs") from None
+    except Exception as exc:  # noqa: BLE001  (FMPy and ctypes raise plain Exception / OSError)
+        text = str(exc).splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise FmuError(f"{fmu}: cannot load {rel}: {text.replace(str(library), rel)}") from None
+    finally:
+        if os.getcwd() != cwd:
+            os.chdir(cwd)
+
+
+class FmuParticipant:
+    """The common part of every participant: description, variables, log, errors, extraction, close.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.fmu`` file.
+    name : str, optional
+        Instance name (default: the file stem); used in every message.
+    echo : callable, optional
+        Called with each log line of the FMU (default: collected only).
+    description : FmuDescription, optional
+        The FMU's description if already read (:func:`orchestrator.fmu.describe_fmu`); read here otherwise.
+    limits : ArchiveLimits, optional
+        Size limits for reading and extracting the file (default: from the environment).
+    """
+
+    #: the FMI status that makes an instance unusable (fmi2Fatal = fmi3Fatal = 4)
+    FATAL = 4
+    #: "CoSimulation" or "ModelExchange", set by the subclasses
+    interface = ""
+    #: the solver settings of a Model Exchange participant (None for co-simulation)
+    integration: dict[str, Any] | None = None
+
+    def __init__(self, path: str | Path, name: str | None = None, echo: Callable[[str], None] | None = None,
+                 description: FmuDescription | None = None, limits: ArchiveLimits | None = None) -> None:
+        from .archive import FmuArchive
+        from .description import describe_fmu
+
+        self.path = Path(path)
+        self.name = name or self.path.stem
+        self.description = description if description is not None else describe_fmu(self.path, limits)
+        self.md = self.description.md
+        self.variables = self.description.variables
+        self.log: list[tuple[int, str]] = []
+        self.echo = echo
+        self.fatal = False
+        self.instantiated = False
+        self.initialised = False
+        self.slave: Any = None
+        self._unzipdir = FmuArchive(self.path, limits).extract(platform_dir=self.description.platform_dir)
+
+    def _discard_extraction(self) -> None:
+        shutil.rmtree(self._unzipdir, ignore_errors=True)
+
+    # -- logging and errors ----------------------------------------------------
+    def on_log(self, status: int, text: str) -> None:
+        """Receive one log message of this instance."""
+        self.log.append((status, text))
+        if self.echo is not None:
+            self.echo(f"[{self.name}] {STATUS_LABELS[status] if 0 <= status < 6 else status}: {text}")
+
+    def last_error(self) -> str:
+        """The last message the FMU logged with status error or fatal ('' if none)."""
+        for status, text in reversed(self.log):
+            if status >= 3:
+                return " ".join(text.split())
+        return ""
+
+    def _fail(self, what: str, exc: BaseException) -> FmuError:
+        return self._status_error(what, getattr(exc, "status", None))
+
+    def _status_error(self, what: str, status: int | None) -> FmuError:
+        if status == self.FATAL:
+            self.fatal = True
+        label = STATUS_LABELS[status] if isinstance(status, int) and 0 <= status < 6 else "failed"
+        reason = self.last_error()
+        return FmuError(f"{self.name} ({self.path.name}): {what} returned {label}"
+                        + (f": {reason}" if reason else ""))
+
+    def _refuse_if_fatal(self, what: str) -> None:
+        if self.fatal:
+            raise FmuError(f"{self.name} ({self.path.name}): {what} refused: the FMU reported a fatal error earlier")
+
+    # -- variables -------------------------------------------------------------
+    def variable(self, name: str) -> Any:
+        """The model variable ``name``; unknown names fail with the closest matches."""
+        try:
+            return self.variables[name]
+        except KeyError:
+            near = near_names(name, self.variables)
+            hint = f"; did you mean {', '.join(near)}?" if near else ""
+            raise FmuError(f"{self.name} ({self.path.name}): no variable named '{name}'{hint}") from None
+
+    def names(self, causality: str | None = None) -> list[str]:
+        """Variable names, optionally of one causality ('input', 'output', 'parameter', ...)."""
+        return [n for n, v in self.variables.items() if causality is None or v.causality == causality]
+
+    def start_values(self, causality: str | None = "parameter") -> dict[str, float]:
+        """Start values from the model description (Real and Integer variables)."""
+        out: dict[str, float] = {}
+        for n in self.names(causality):
+            v = self.variables[n]
+            if v.start is not None and v.type in ("Real", "Integer"):
+                out[n] = float(v.start) if v.type == "Real" else int(v.start)
+        return out
+
+    def initialise(self, values: dict[str, float] | None = None) -> None:
+        """Enter initialisation, set ``values`` by name, exit initialisation."""
+        self.enter_initialization()
+        if values:
+            self.set(values)
+        self.exit_initialization()
+
+    def _real_vr(self, name: str) -> int:
+        if not self.instantiated:  # the fast paths bind the component pointer: never a NULL one
+            raise FmuError(f"{self.name}: not instantiated yet")
+        v = self.variable(name)
+        if v.type != "Real":
+            raise FmuError(f"{self.name}: {name} is {v.type}, not Real")
+        return v.valueReference
+
+    # -- life cycle (the FMI calls are the subclasses') ---------------------------
+    def enter_initialization(self) -> None:
+        raise NotImplementedError
+
+    def exit_initialization(self) -> None:
+        raise NotImplementedError
+
+    def set(self, values: dict[str, float]) -> None:
+        raise NotImplementedError
+
+    def _terminate_and_free(self) -> None:
+        """Terminate (if initialised) and free the instance, and unload the library."""
+        raise NotImplementedError
+
+    def close(self) -> None:
+        """Terminate and free the instance and unload the library; after a fatal error only the folder goes."""
+        if self.slave is not None and not self.fatal:
+            if self.instantiated:
+                self._terminate_and_free()
+            else:
+                self.slave.freeLibrary()
+        self.slave = None
+        self.instantiated = False
+        if INSTANCES.get(self.name) is self:
+            INSTANCES.pop(self.name, None)
+        self._discard_extraction()
+
+    def __enter__(self) -> FmuParticipant:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()

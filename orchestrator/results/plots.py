@@ -1,0 +1,384 @@
+"""The figures of one run, in the conventions of Fossen's MSS / PythonVehicleSimulator.
+
+Our earth frame is North-East (:mod:`orchestrator.results.heading`): ``x`` is North, ``y`` East and
+``psi`` the heading from North.  The path plot therefore has East to the right and North up,
+equal axes, and draws the hull as a small outline (bow pointed, stern square) every few seconds so
+that the heading and stern-first travel can be seen.  Angles are drawn in degrees and rates in
+deg/s; the data stay SI.
+
+Panels (``PANELS``; the letters are the paper's panels (a)-(f) of Figures 2-16):
+
+* ``path`` (a): desired and actual path, start and end, hull outlines;
+* ``heading``: psi and the path tangent psi_d (unwrapped), and the offset psi - psi_d;
+* ``errors`` (b): body-frame errors x_e, y_e and ||e|| with the settling band;
+* ``velocities`` (c): u, v [m/s] on one axis, r [deg/s] on another;
+* ``inputs`` (d): commanded and applied tau_u [N] and tau_r [N m], each on its own axis, with the
+  saturation limits drawn and named;
+* ``energy`` (e): K, K1..K3 [J];  ``quasi`` (f): Delta zeta1, Delta zeta2 [m/s].
+
+:func:`write_figures` writes ``overview.<fmt>`` (every panel on one page, with the run's title,
+what differs from the paper's case and the warnings) and, on request, each panel on its own.
+The figure functions return :class:`matplotlib.figure.Figure` objects (no pyplot state), so
+tests can read the axes back.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from .heading import heading_series
+from .metrics import body_frame_errors
+
+FORMATS = ("png", "svg", "pdf")
+#: resolution of PNG figures [dots per inch]
+PNG_DPI = 150
+#: about this many hull outlines along the path (the spacing is rounded to a "nice" number of seconds)
+HULL_OUTLINES = 12
+HULL_SPACINGS = (1.0, 2.0, 5.0, 10.0, 15.0, 20.0, 30.0, 60.0, 120.0, 300.0, 600.0, 1800.0, 3600.0)
+#: hull length drawn, as a share of the larger extent of the path plot (not the vehicle's size)
+HULL_SHARE = 0.06
+#: hull outline in body axes per unit length: x_b forward (bow at +0.5), y_b to starboard
+HULL_SHAPE = np.array([(0.5, 0.0), (0.1, 0.17), (-0.5, 0.17), (-0.5, -0.17), (0.1, -0.17)])
+STYLE = {"font.size": 9, "axes.titlesize": 10, "axes.labelsize": 9, "legend.fontsize": 7.5,
+         "xtick.labelsize": 8, "ytick.labelsize": 8, "lines.linewidth": 1.1, "axes.grid": True,
+         "grid.alpha": 0.3, "legend.framealpha": 0.8, "svg.fonttype": "none"}
+DEG = 180.0 / math.pi
+
+
+@dataclasses.dataclass(frozen=True)
+class FigureOptions:
+    """How figures are written: file format, resolution, and whether each panel gets its own file."""
+
+    fmt: str = "png"
+    panels: bool = False
+    dpi: int = PNG_DPI
+    animation: str | None = None     # also write animation.<gif|mp4> (orchestrator.results.animate)
+
+    def __post_init__(self) -> None:
+        if self.fmt not in FORMATS:
+            raise ValueError(f"figure format {self.fmt!r}: use one of {', '.join(FORMATS)}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Annotation:
+    """What a figure says besides the data."""
+
+    title: str = ""
+    caption: str = ""                      # e.g. what differs from the paper's case
+    warnings: tuple[str, ...] = ()
+    tau_u_max: float | None = None         # [N]
+    tau_r_max: float | None = None         # [N m]
+    settling_band: float | None = None     # [m]
+
+
+class Panel(NamedTuple):
+    """One panel: its file stem, title, number of stacked axes and drawing function."""
+
+    stem: str
+    title: str
+    n_axes: int
+    draw: Callable[..., None]
+    needs: tuple[str, ...]
+
+
+def _style():
+    import matplotlib
+
+    return matplotlib.rc_context(STYLE)
+
+
+def _legend(ax, loc: str = "best", ncol: int = 1) -> None:
+    ax.legend(loc=loc, ncol=ncol)
+
+
+# -- the path ---------------------------------------------------------------------------------------
+
+def hull_outline(x: np.ndarray, y: np.ndarray, psi: np.ndarray, length: float) -> np.ndarray:
+    """Hull outlines at poses (x = N, y = E, psi from North): array (k, 5, 2) of (E, N) vertices.
+
+    A body point (x_b, y_b) lies at N = x + x_b cos(psi) - y_b sin(psi),
+    E = y + x_b sin(psi) + y_b cos(psi) (eq. 3); vertex 0 is the bow.
+    """
+    x, y, psi = (np.atleast_1d(np.asarray(a, dtype=float)) for a in (x, y, psi))
+    xb, yb = HULL_SHAPE[:, 0] * length, HULL_SHAPE[:, 1] * length
+    c, s = np.cos(psi)[:, None], np.sin(psi)[:, None]
+    north = x[:, None] + xb * c - yb * s
+    east = y[:, None] + xb * s + yb * c
+    return np.stack([east, north], axis=-1)
+
+
+def hull_spacing(duration: float) -> float:
+    """The smallest of ``HULL_SPACINGS`` that gives at most ``HULL_OUTLINES`` outlines [s]."""
+    for dt in HULL_SPACINGS:
+        if duration / dt <= HULL_OUTLINES:
+            return dt
+    return duration / HULL_OUTLINES
+
+
+def draw_path(ax, data: Mapping[str, np.ndarray], note: Annotation) -> None:
+    """(a) desired and actual path, East right and North up, with hull outlines, start and end."""
+    from matplotlib.collections import PolyCollection
+
+    t = np.asarray(data["time"], dtype=float)
+    x, y = np.asarray(data["x"], dtype=float), np.asarray(data["y"], dtype=float)
+    ax.plot(data["y_d"], data["x_d"], "k--", lw=1.0, label="desired")
+    ax.plot(y, x, color="C0", label="actual")
+    extent = max(np.ptp(np.concatenate([y, data["y_d"]])), np.ptp(np.concatenate([x, data["x_d"]])), 1e-3)
+    dt = hull_spacing(t[-1] - t[0])
+    idx = np.unique(np.searchsorted(t, np.arange(t[0], t[-1] + 1e-9, dt)))
+    idx = idx[idx < len(t)]
+    hulls = hull_outline(x[idx], y[idx], np.asarray(data["psi"])[idx], HULL_SHARE * extent)
+    ax.add_collection(PolyCollection(hulls, facecolors="C0", edgecolors="k", alpha=0.5, lw=0.6, zorder=3,
+                                     label=f"hull every {dt:g} s (bow pointed; not to scale)"))
+    ax.plot(y[0], x[0], "o", color="C2", ms=6, label="start", zorder=5)
+    ax.plot(y[-1], x[-1], "s", color="C3", ms=6, label="end", zorder=5)
+    ax.autoscale_view()
+    ax.set_xlabel("E [m]")
+    ax.set_ylabel("N [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    _legend(ax)
+
+
+# -- time series ------------------------------------------------------------------------------------
+
+def draw_heading(ax_psi, ax_off, data: Mapping[str, np.ndarray], note: Annotation) -> None:
+    """psi and psi_d unwrapped [deg]; the offset psi - psi_d in (-180, 180] [deg]."""
+    t = data["time"]
+    s = heading_series(data)
+    ax_psi.plot(t, s.psi * DEG, color="C0", label=r"$\psi$ (heading)")
+    ax_psi.plot(t, s.psi_d * DEG, "k--", lw=1.0, label=r"$\psi_d$ (path tangent)")
+    ax_psi.set_ylabel("heading [deg]")
+    _legend(ax_psi)
+    offset = s.offset * DEG
+    jumps = np.nonzero(np.abs(np.diff(offset)) > 180.0)[0] + 1   # break the line where it wraps at +-180 deg
+    ax_off.plot(np.insert(np.asarray(t, dtype=float), jumps, np.nan), np.insert(offset, jumps, np.nan), color="C3",
+                label=r"$\psi-\psi_d$ (wrapped to $\pm 180°$)")
+    for sign in (1, -1):
+        ax_off.axhline(sign * 90.0, color="0.4", ls=":", lw=1.0,
+                       label=r"$\pm 90°$: beyond it the vessel goes stern first" if sign > 0 else None)
+    ax_off.set_ylim(-190.0, 190.0)
+    ax_off.set_yticks([-180, -90, 0, 90, 180])
+    ax_off.set_ylabel("offset [deg]")
+    ax_off.set_xlabel("t [s]")
+    _legend(ax_off)
+
+
+def draw_errors(ax, data: Mapping[str, np.ndarray], note: Annotation) -> None:
+    """(b) body-frame errors x_e, y_e and the distance ||e|| [m], with the settling band."""
+    t = data["time"]
+    x_e, y_e = body_frame_errors(data["x"], data["y"], data["psi"], data["x_d"], data["y_d"])
+    ax.plot(t, x_e, label="$x_e$")
+    ax.plot(t, y_e, label="$y_e$")
+    ax.plot(t, np.hypot(x_e, y_e), color="0.3", lw=0.9, label=r"$\|e\|$")
+    if note.settling_band is not None:
+        ax.axhline(note.settling_band, color="C2", ls=":", lw=1.0, label=f"settling band {note.settling_band:g} m")
+    ax.set_ylabel("position error [m]")
+    ax.set_xlabel("t [s]")
+    _legend(ax, ncol=2)
+
+
+def draw_velocities(ax_uv, ax_r, data: Mapping[str, np.ndarray], note: Annotation) -> None:
+    """(c) u, v [m/s] and r [deg/s] on separate axes."""
+    t = data["time"]
+    ax_uv.plot(t, data["u"], label="$u$ (surge)")
+    ax_uv.plot(t, data["v"], label="$v$ (sway)")
+    ax_uv.set_ylabel("velocity [m/s]")
+    _legend(ax_uv)
+    ax_r.plot(t, np.asarray(data["r"]) * DEG, color="C2", label="$r$ (yaw rate)")
+    ax_r.set_ylabel("yaw rate [deg/s]")
+    ax_r.set_xlabel("t [s]")
+    _legend(ax_r)
+
+
+def _input(ax, t: np.ndarray, commanded: np.ndarray | None, applied: np.ndarray, limit: float | None,
+           symbol: str, unit: str, color: str) -> None:
+    # row k of a command is computed at t_k and held over [t_k, t_(k+1)] (the last row repeats it);
+    # row k of the applied force is what acted over [t_(k-1), t_k]
+    ax.step(t[1:], applied[1:], where="pre", color=color, lw=1.4, label="applied")
+    if commanded is not None:
+        ax.step(t[:-1], commanded[:-1], where="post", color="k", lw=0.7, alpha=0.75, label="commanded")
+    if limit is not None:
+        ax.axhline(limit, color="C3", ls="--", lw=0.9, label=f"limit ±{limit:g} {unit}")
+        ax.axhline(-limit, color="C3", ls="--", lw=0.9)
+        lo, hi = ax.get_ylim()
+        ax.set_ylim(min(lo, -1.1 * limit), max(hi, 1.1 * limit))
+    ax.set_ylabel(f"{symbol} [{unit}]")
+    _legend(ax, ncol=3)
+
+
+def draw_inputs(ax_u, ax_r, data: Mapping[str, np.ndarray], note: Annotation) -> None:
+    """(d) commanded and applied tau_u [N] and tau_r [N m], each with its saturation limits."""
+    t = data["time"]
+    _input(ax_u, t, data.get("tau_u"), np.asarray(data["tau_u_applied"]), note.tau_u_max, r"$\tau_u$", "N", "C0")
+    _input(ax_r, t, data.get("tau_r"), np.asarray(data["tau_r_applied"]), note.tau_r_max, r"$\tau_r$", "N·m", "C1")
+    ax_r.set_xlabel("t [s]")
+
+
+def draw_energy(ax, data: Mapping[str, np.ndarray], note: Annotation) -> None:
+    """(e) kinetic energy K and its quasi-velocity parts K1..K3 [J]."""
+    t = data["time"]
+    for k in ("K", "K1", "K2", "K3"):
+        if k in data:
+            ax.plot(t, data[k], lw=1.3 if k == "K" else 1.0, label=f"${k[0]}_{k[1:]}$" if len(k) > 1 else "$K$")
+    ax.set_ylabel("kinetic energy [J]")
+    ax.set_xlabel("t [s]")
+    _legend(ax, ncol=4)
+
+
+def draw_quasi(ax, data: Mapping[str, np.ndarray], note: Annotation) -> None:
+    """(f) quasi-velocity errors Delta zeta1 = zeta1 - u, Delta zeta2 = zeta2 - v [m/s]."""
+    t = data["time"]
+    ax.plot(t, data["delta_zeta1"], label=r"$\Delta\zeta_1$")
+    if "delta_zeta2" in data:
+        ax.plot(t, data["delta_zeta2"], label=r"$\Delta\zeta_2$")
+    ax.set_ylabel("quasi-velocity error [m/s]")
+    ax.set_xlabel("t [s]")
+    _legend(ax, ncol=2)
+
+
+PANELS: dict[str, Panel] = {
+    "path": Panel("fig_a_path", "(a) path", 1, draw_path, ("x", "y", "psi", "x_d", "y_d")),
+    "heading": Panel("fig_heading", "heading against the path", 2, draw_heading, ("psi", "xd_dot", "yd_dot")),
+    "errors": Panel("fig_b_position_errors", "(b) position errors", 1, draw_errors, ("x", "y", "psi", "x_d", "y_d")),
+    "velocities": Panel("fig_c_velocities", "(c) velocities", 2, draw_velocities, ("u", "v", "r")),
+    "inputs": Panel("fig_d_force_torque", "(d) force and torque", 2, draw_inputs, ("tau_u_applied", "tau_r_applied")),
+    "energy": Panel("fig_e_kinetic_energy", "(e) kinetic energy", 1, draw_energy, ("K",)),
+    "quasi": Panel("fig_f_quasi_velocity_errors", "(f) quasi-velocity errors", 1, draw_quasi, ("delta_zeta1",)),
+}
+
+
+def available_panels(data: Mapping[str, Any]) -> list[str]:
+    """The panels whose columns ``data`` has."""
+    return [k for k, p in PANELS.items() if all(n in data for n in p.needs)]
+
+
+# -- figures ----------------------------------------------------------------------------------------
+
+def _thin(axes: Sequence[Any]) -> None:
+    """Fewer ticks, and no x tick labels above the lowest of stacked axes (ticks are costly to draw)."""
+    from matplotlib.ticker import AutoLocator, MaxNLocator
+
+    for ax in axes:
+        if ax.get_aspect() == "auto":
+            for axis, n in ((ax.yaxis, 5), (ax.xaxis, 8)):
+                if type(axis.get_major_locator()) is AutoLocator:
+                    axis.set_major_locator(MaxNLocator(nbins=n, steps=(1, 2, 2.5, 5, 10)))
+    for ax in axes[:-1]:
+        ax.tick_params(labelbottom=False)
+
+def _header(fig, note: Annotation, top: float) -> None:
+    if note.title:
+        fig.text(0.5, top, note.title, ha="center", va="top", fontsize=12, weight="bold")
+    if note.caption:
+        fig.text(0.5, top - 0.032 * (11 / fig.get_figheight()), note.caption, ha="center", va="top", fontsize=9,
+                 color="0.25")
+
+
+def overview_figure(data: Mapping[str, np.ndarray], note: Annotation | None = None):
+    """Every available panel on one page (path on the left), with title, caption and warnings."""
+    from matplotlib.figure import Figure
+
+    note = note or Annotation()
+    with _style():
+        fig = Figure(figsize=(16.0, 10.5))
+        n_warn = min(len(note.warnings), 6)
+        bottom = 0.056 + 0.019 * n_warn
+        gs = fig.add_gridspec(4, 3, left=0.045, right=0.99, top=0.895, bottom=bottom, hspace=0.42, wspace=0.2,
+                              width_ratios=(1.15, 1.0, 1.0))
+        slots = {"path": [gs[0:3, 0]], "errors": [gs[3, 0]], "heading": [gs[0, 1], gs[1, 1]],
+                 "inputs": [gs[2, 1], gs[3, 1]], "velocities": [gs[0, 2], gs[1, 2]], "energy": [gs[2, 2]],
+                 "quasi": [gs[3, 2]]}
+        have = available_panels(data)
+        for key, cells in slots.items():
+            axes = [fig.add_subplot(c) for c in cells]
+            if key not in have:
+                for ax in axes:
+                    ax.set_axis_off()
+                continue
+            if len(axes) == 2:
+                axes[0].sharex(axes[1])
+            PANELS[key].draw(*axes, data, note)
+            axes[0].set_title(PANELS[key].title)
+            _thin(axes)
+        _header(fig, note, 0.985)
+        for i, w in enumerate(note.warnings[:n_warn]):
+            fig.text(0.01, 0.006 + 0.019 * (n_warn - 1 - i), f"warning: {w}", color="C3", fontsize=9, va="bottom")
+        if len(note.warnings) > n_warn:
+            fig.text(0.99, 0.005, f"... and {len(note.warnings) - n_warn} more warnings in metrics.json",
+                     color="C3", fontsize=8, ha="right", va="bottom")
+    return fig
+
+
+def panel_figure(key: str, data: Mapping[str, np.ndarray], note: Annotation | None = None):
+    """One panel of :data:`PANELS` as its own figure, titled with the run and the caption."""
+    from matplotlib.figure import Figure
+
+    note = note or Annotation()
+    p = PANELS[key]
+    with _style():
+        tall = key == "path"
+        fig = Figure(figsize=(7.0, 7.0 if tall else 3.4 + 1.9 * p.n_axes))
+        head = 0.7 if (note.title or note.caption) else 0.3
+        top = 1.0 - head / fig.get_figheight()
+        gs = fig.add_gridspec(p.n_axes, 1, left=0.12, right=0.97, top=top - 0.04,
+                              bottom=0.5 / fig.get_figheight() + 0.03, hspace=0.25)
+        axes = [fig.add_subplot(gs[i, 0]) for i in range(p.n_axes)]
+        if p.n_axes == 2:
+            axes[0].sharex(axes[1])
+        p.draw(*axes, data, note)
+        axes[0].set_title(p.title)
+        _thin(axes)
+        _header(fig, note, 0.99)
+    return fig
+
+
+def write_figures(data: Mapping[str, np.ndarray], out_dir: str | Path, note: Annotation | None = None,
+                  options: FigureOptions | None = None) -> list[Path]:
+    """Write ``overview.<fmt>`` and, with ``options.panels``, ``<panel stem>.<fmt>`` for each panel; returns
+    the files written (the animation, ``options.animation``, is
+    :func:`orchestrator.results.animate.write_animation`'s)."""
+    note, options = note or Annotation(), options or FigureOptions()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = []
+    figures: Sequence[tuple[str, Callable[[], Any]]] = [("overview", lambda: overview_figure(data, note))]
+    if options.panels:
+        figures = [*figures, *((PANELS[k].stem, (lambda k=k: panel_figure(k, data, note)))
+                               for k in available_panels(data))]
+    for stem, make in figures:
+        path = out / f"{stem}.{options.fmt}"
+        fig = make()
+        kwargs: dict[str, Any] = {"format": options.fmt}
+        if options.fmt == "png":
+            kwargs["dpi"] = options.dpi
+        fig.savefig(path, **kwargs)
+        files.append(path)
+    return files
+
+
+def figure_annotation(outcome: Any) -> Annotation:
+    """The :class:`Annotation` of a run (a :class:`~orchestrator.cosim.run.RunOutcome`): title with the run's
+    settings, a caption saying what differs from the paper's case, the warnings and the limits."""
+    info, metrics, settings = outcome.info, outcome.metrics, outcome.result.settings
+    title = info.get("title", "")
+    if settings:
+        title += f": {settings.get('t_final', 0) - settings.get('t0', 0):g} s, h = {settings.get('h'):g} s, " \
+                 f"{settings.get('ordering')}"
+    if not outcome.complete:
+        title += f" (INCOMPLETE, stopped at t = {metrics.get('t_end') or 0:.10g} s)"
+    paper = metrics.get("paper") or {}
+    if paper.get("is_paper_case"):
+        caption = "the paper's case unchanged"
+    elif paper.get("differences"):
+        caption = "differs from the paper's case: " + "; ".join(paper["differences"])
+    else:
+        caption = ""
+    limits = info.get("limits", {})
+    return Annotation(title, caption, tuple(w["message"] for w in metrics.get("warnings", [])),
+                      limits.get("tau_u_max"), limits.get("tau_r_max"), metrics.get("settling_band"))

@@ -1,0 +1,69 @@
+"""Run a system-structure file (``OspSystemStructure.xml``, ``SystemStructure.ssd``, ``.ssp``) through our master."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from ..cosim.master import CoSimulation
+from ..cosim.outcome import RunOutcome
+from ..cosim.outputs import RunFolder
+from ..cosim.run import roles, run_cosimulation, thrust_limits
+from ..fmu.solvers import SolverOptions
+from .structure import read_system
+
+if TYPE_CHECKING:
+    from ..results.plots import FigureOptions
+
+#: how long a system file without a stop time runs (OspSystemStructure.xml has none) [s]
+SYSTEM_DURATION = 80.0
+
+
+def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | None = None,
+               h: float | None = None, ordering: str = "gauss-seidel", plots: bool | FigureOptions = True,
+               overwrite: bool = False, progress: Callable[[float, float], None] | None = None,
+               command: list[str] | None = None, solver: SolverOptions | None = None) -> RunOutcome:
+    """Run an ``OspSystemStructure.xml`` or ``SystemStructure.ssd`` as written (connections, values, step).
+
+    ``solver`` integrates the Model Exchange FMUs among the components (:mod:`orchestrator.fmu.solvers`).
+
+    The Gauss-Seidel order puts the controller(s) first, then the plant, then the
+    rest, as for a scenario; components are recognised by their variable names.  An ``.ssp`` archive
+    is unpacked into a temporary folder for the run (size and path checks: :func:`orchestrator.systems.ssp.unpack_ssp`).
+    """
+    if Path(path).suffix == ".ssp":
+        import shutil
+        import tempfile
+
+        from .ssp import unpack_ssp
+
+        tmp = tempfile.mkdtemp(prefix="iqv_ssp_")
+        try:
+            return run_system(unpack_ssp(path, tmp), out_dir, t_final, h, ordering, plots, overwrite, progress,
+                              command, solver)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+    spec = read_system(path)
+    folder = RunFolder(out_dir, overwrite).claim() if out_dir is not None else None
+    try:
+        cosim = CoSimulation(spec.components, spec.connections, spec.parameters, solver=solver)
+    except BaseException:
+        if folder is not None:
+            folder.abandon()
+        raise
+    parts = roles(cosim)
+    first = [parts[r] for r in ("controller", "plant") if r in parts]
+    cosim.order = first + [n for n in spec.components if n not in first]
+    cosim.record_after = cosim.order.index(parts["plant"]) if "plant" in parts else 0
+    t_end = t_final if t_final is not None else (spec.t_final if spec.t_final is not None
+                                                 else spec.t0 + SYSTEM_DURATION)
+    info = {"paths": {n: str(p) for n, p in spec.components.items()}, "parameters": spec.parameters,
+            "system_file": str(path), "roles": parts, "title": f"{Path(path).name}",
+            "builds": {n: {"version": f.md.version, "generation_tool": f.md.generationTool}
+                       for n, f in cosim.fmus.items()}, "limits": thrust_limits(cosim, parts)}
+    return run_cosimulation(cosim, info, spec.t0, t_end, h if h is not None else spec.h, ordering, folder, plots,
+                progress, command)
+
+
