@@ -89,7 +89,7 @@ A14 Controller states start at 0 (reset()).  Option ``anti_windup`` (default 0 =
     tau_u is saturated, int(zeta3e) and w2c_hat over a step whose tau_r is saturated (conditional
     integration).  As printed, the integrals and w_hat wind up during the saturated start, which on
     C-Ranger's complex path ends in a persistent spin at ~1.1 rad/s (measured; see
-    tests/test_bsiqv_law.py::test_integral_windup_on_cranger_complex_and_the_anti_windup_option).
+    tests/laws/test_bsiqv_law.py::test_integral_windup_on_cranger_complex_and_the_anti_windup_option).
 A15 No angle error is used, so no wrapping is needed.
 A18 The paper's Simulink evaluated the law continuously (ode14x); here it is a sampled,
     zero-order-hold controller (the common interface), i.e. evaluated once per communication step.

@@ -8,7 +8,7 @@ numba when numba can be imported, and returns it unchanged otherwise, so that
 * the FMUs need nothing beyond numpy (a host without numba runs the pure-Python code);
 * the compiled and the pure-Python path are the same source and give the same numbers: numba is
   used without ``fastmath`` (no reassociation, no fused multiply-add) and calls the same C math
-  library, so the results are bit-identical (held by ``tests/test_compiled.py`` over the paper's
+  library, so the results are bit-identical (held by ``tests/plant/test_compiled_kernels.py`` over the paper's
   cases).
 
 The compiled path is opt-in per process: ``IQV_NUMBA=1`` in the environment before these modules

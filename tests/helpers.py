@@ -7,11 +7,14 @@ import os
 import subprocess
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 PROBES = Path(__file__).resolve().parent / "probes"
-PAPER = json.loads((REPO / "orchestrator" / "data" / "paper_results.json").read_text())
+PAPER = json.loads((REPO / "orchestrator" / "paper" / "data" / "paper_results.json").read_text())
 
 
 def probe(script: str, *args: Any, timeout: float = 600) -> Any:
@@ -60,3 +63,27 @@ def run_cli(*args: str, timeout: float = 600, cwd: Path | None = None) -> subpro
     env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
     return subprocess.run([sys.executable, *args], capture_output=True, text=True, timeout=timeout,
                           env=env, cwd=cwd or REPO)
+
+
+def read_csv(path: Path) -> dict[str, np.ndarray]:
+    """A ``timeseries.csv`` as columns of floats."""
+    import csv
+
+    import numpy as np
+
+    with open(path) as fh:
+        rows = list(csv.reader(fh))
+    data = np.array(rows[1:], dtype=float)
+    return {h: data[:, i] for i, h in enumerate(rows[0])}
+
+
+def crosscheck(task: str, **kwargs) -> dict:
+    """``interop.crosscheck.<task>`` in a fresh interpreter (the FMU runs there, not in pytest)."""
+    env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
+    res = subprocess.run([sys.executable, "-m", "interop.crosscheck"], input=json.dumps({"task": task, **kwargs}),
+                         capture_output=True, text=True, timeout=300, env=env, cwd=REPO)
+    for line in res.stdout.splitlines():
+        if line.startswith("@@RESULT@@"):
+            assert res.returncode == 0, res.stderr[-3000:]
+            return json.loads(line[len("@@RESULT@@"):])
+    raise AssertionError(f"crosscheck {task}: no result (rc {res.returncode}):\n{res.stderr[-3000:]}")

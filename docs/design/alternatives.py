@@ -8,7 +8,7 @@ Usage::
 
 Each experiment prints one markdown table; docs/design.md quotes them.  Every run is
 :func:`orchestrator.cosim.inprocess.simulate_inprocess` (the same pure functions the FMUs wrap; the
-FMU co-simulation equals it to 1e-9, tests/test_cosim.py) with the paper's defaults unless the
+FMU co-simulation equals it to 1e-9, tests/cosim/test_cosim.py) with the paper's defaults unless the
 experiment changes one of them: gains of ``controller_fmu/data/gains.json``, the disturbance of
 §5.4, W = 0.2, nominal model = plant, s23 = +1, start (0.7, 0.7, pi/4) at rest, h = 0.05 s with
 10 RK4 substeps, Gauss-Seidel ordering.  "dist" is the report's distance from the paper: the mean

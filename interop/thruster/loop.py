@@ -17,8 +17,8 @@ from typing import Any
 
 from orchestrator.cosim.master import Connection, CoSimulation
 from orchestrator.cosim.plan import build_cosimulation
-from orchestrator.model.roles import ROLES
 from orchestrator.fmu.solvers import SolverOptions
+from orchestrator.model.roles import ROLES
 from orchestrator.model.scenario import Scenario
 
 CHANNELS = ("tau_u", "tau_r")

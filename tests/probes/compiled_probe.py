@@ -1,4 +1,4 @@
-"""The compiled path in a fresh interpreter (numba on, or off with IQV_NUMBA=0), for tests/test_compiled.py.
+"""The compiled path in a fresh interpreter (numba on, or off with IQV_NUMBA=0): tests/plant/test_compiled_kernels.py.
 
 Usage: echo '[<experiment>, {...kwargs}]' | python compiled_probe.py; prints @@RESULT@@<json>.
 """

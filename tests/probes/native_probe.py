@@ -1,6 +1,6 @@
 """The native plant FMU (<vehicle>_me.fmu) through FMPy's Model Exchange API, in its own interpreter.
 
-Run by tests/test_native_plant.py with tests/helpers.py::probe: JSON arguments on stdin, one
+Run by tests/plant/test_native_plant.py with tests/helpers.py::probe: JSON arguments on stdin, one
 ``@@RESULT@@<json>`` line on stdout.
 """
 

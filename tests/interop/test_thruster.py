@@ -89,7 +89,7 @@ def test_co_simulation_gives_the_switches_in_closed_form(thruster, case):
 
 
 def test_bad_thruster_parameters_give_one_error_naming_the_parameter(thruster):
-    from test_native_plant import crosscheck
+    from helpers import crosscheck
 
     for params, words in (({"T_u": 0.0}, "parameter T_u = 0 must be > 0"),
                           ({"deadband_r": -1.0}, "parameter deadband_r = -1 must be >= 0")):

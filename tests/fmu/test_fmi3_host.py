@@ -1,6 +1,6 @@
 """FMI 3.0 FMUs in our master, and loops that mix FMI 2.0 and FMI 3.0 participants, against exact answers.
 
-The native FMUs are built by the ``c_fmus`` fixture of tests/test_model_exchange.py (gcc, FMPy's FMI
+The native FMUs are built by the ``c_fmus`` fixture of tests/fmu/test_model_exchange.py (gcc, FMPy's FMI
 headers); everything FMI runs in a subprocess (tests/helpers.py::probe).
 """
 

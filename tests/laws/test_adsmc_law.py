@@ -212,7 +212,7 @@ def test_heading_error_wrap_zero_speed_and_purity():
     assert out[3][2] == 0.0 and out[3][4] == 0.0
     d = simulate_inprocess(CR, law, t_final=20.0, reference_fn=lambda t: still)
     assert all(np.all(np.isfinite(d[c])) for c in ("x", "y", "tau_u", "tau_r", "S1", "S2"))
-    # (h = 0 and purity: tests/test_law_contract.py)
+    # (h = 0 and purity: tests/laws/test_law_contract.py)
 
 
 def test_anti_windup_keeps_the_integrated_control_and_gains_bounded_with_tiny_thrust_limits():

@@ -73,7 +73,7 @@ def snapshot(obj):
 
 
 def check_declarations(L):
-    """The declarations every law owes the FMU wrapper (also used for the law of tests/test_fourth_law.py)."""
+    """The declarations every law owes the FMU wrapper (also used for the law of tests/laws/test_fourth_law.py)."""
     assert isinstance(L.TITLE, str) and L.TITLE
     for names in (L.GAINS, L.STATES, L.MONITORS):
         assert isinstance(names, tuple) and all(isinstance(n, str) and n.isidentifier() for n in names)

@@ -47,7 +47,7 @@ def test_ecos_runs_our_loop_from_the_written_system_equal_to_our_jacobi_master(f
 
 
 def test_the_written_system_packs_as_an_ssp_archive_that_reads_back_the_same(fmus, tmp_path):
-    from test_interop import run_cli
+    from helpers import run_cli
 
     from orchestrator.systems.ssp import pack_ssp, read_ssp, unpack_ssp
     from orchestrator.systems.structure import read_system

@@ -27,7 +27,7 @@ from typing import NamedTuple
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 DESIGN = "docs/design" + ".md"  # in pieces: this file's own text must not look like a citation
 D = DESIGN
 

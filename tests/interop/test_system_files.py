@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import json
 import re
 import zipfile
@@ -10,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import REPO, assert_valid_with_units, probe, run_cli
+from helpers import REPO, assert_valid_with_units, probe, read_csv, run_cli
 
 from orchestrator.model.mapping import number, parse_mapping
 
@@ -23,13 +22,6 @@ def test_every_other_fmu_validates_with_units_descriptions_and_default_experimen
     root = assert_valid_with_units(path)
     de = root.find("DefaultExperiment")
     assert (de.get("stepSize"), de.get("stopTime")) == ("0.05", "80.0")
-
-
-def read_csv(path: Path) -> dict[str, np.ndarray]:
-    with open(path) as fh:
-        rows = list(csv.reader(fh))
-    data = np.array(rows[1:], dtype=float)
-    return {h: data[:, i] for i, h in enumerate(rows[0])}
 
 
 def test_libcosim_runs_our_loop_from_the_osp_file_equal_to_our_jacobi_master(fmus, tmp_path):

@@ -30,7 +30,7 @@ from xml.etree import ElementTree
 import numpy as np
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 if str(REPO) not in sys.path:  # the interop package is not installed; it lives in the source tree
     sys.path.insert(0, str(REPO))
 

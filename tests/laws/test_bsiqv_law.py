@@ -41,7 +41,7 @@ def law_for(vehicle: str, trajectory: str = "linear", plant=None, **kw) -> Law:
 # ---------------------------------------------------------------------------------------------
 
 def test_option_defaults_are_the_papers_reading():
-    # the names, units and generic checks are held for every law in tests/test_law_contract.py
+    # the names, units and generic checks are held for every law in tests/laws/test_law_contract.py
     assert Law.TITLE == "BS-IQV"
     assert {n: d for n, (d, _doc) in Law.OPTIONS.items()} == {
         "delta_sign": 1, "lambda2_literal": 0, "zeta_dot_method": 0, "anti_windup": 0}

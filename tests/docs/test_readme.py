@@ -21,7 +21,7 @@ from helpers import REPO
 VENV_BIN = Path(sys.executable).parent
 #: commands of README.md not run here, and why
 NOT_RUN = {
-    "iqv-paper": "the whole paper suite (83 runs, minutes on 2 cores; tests/test_paper.py runs a subset)",
+    "iqv-paper": "the whole paper suite (83 runs, minutes on 2 cores; tests/paper/test_paper_suite.py runs a subset)",
 }
 
 

@@ -27,7 +27,7 @@ from test_law_contract import check_behaviour, check_declarations
 
 from plant_fmu.vehicles import load_vehicle
 
-LAW_SOURCE = '''"""Constant thrust: a fixed surge force, no yaw moment (the trivial law of tests/test_fourth_law.py)."""
+LAW_SOURCE = '''"""Constant thrust: a fixed surge force, no yaw moment (tests/laws/test_fourth_law.py)."""
 
 from __future__ import annotations
 

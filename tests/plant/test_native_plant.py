@@ -14,7 +14,6 @@ Measured on this machine (gcc 12.2, FMPy 0.3.32's CVode), with the stated tolera
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import shutil
@@ -26,25 +25,13 @@ from xml.etree import ElementTree
 
 import numpy as np
 import pytest
-from helpers import REPO, assert_valid_with_units, probe, run_cli
+from helpers import REPO, assert_valid_with_units, crosscheck, probe, run_cli
 
 from plant_fmu.vehicles import load_vehicle
 
 H = 0.05
 N = 1600
 STATE0 = (0.7, 0.7, math.pi / 4, 0.3, -0.1, 0.05)
-
-
-def crosscheck(task: str, **kwargs) -> dict:
-    """``interop.crosscheck.<task>`` in a fresh interpreter (the FMU runs there, not in pytest)."""
-    env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
-    res = subprocess.run([sys.executable, "-m", "interop.crosscheck"], input=json.dumps({"task": task, **kwargs}),
-                         capture_output=True, text=True, timeout=300, env=env, cwd=REPO)
-    for line in res.stdout.splitlines():
-        if line.startswith("@@RESULT@@"):
-            assert res.returncode == 0, res.stderr[-3000:]
-            return json.loads(line[len("@@RESULT@@"):])
-    raise AssertionError(f"crosscheck {task}: no result (rc {res.returncode}):\n{res.stderr[-3000:]}")
 
 
 def md_root(path: Path) -> ElementTree.Element:
@@ -198,7 +185,7 @@ def test_cs_equals_the_pythonfmu_plant_step_by_step(fmus, vehicle, s23, n_sub, s
 
 
 def test_closed_loop_on_the_native_cs_plant_equals_the_pythonfmu_plant(fmus, tmp_path):
-    from test_interop import read_csv
+    from helpers import read_csv
 
     outs = {}
     for label, plant in (("native", "cranger_me.fmu"), ("python", "cranger.fmu")):

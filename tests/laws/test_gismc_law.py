@@ -170,7 +170,7 @@ def test_heading_error_is_wrapped_and_first_sample_latches_the_global_surfaces()
     assert mon[5] == 0.0 and mon[6] == 0.0
     t = law.terms(meas, ref, law.reset())
     assert state[2:5] == (t["u_e"], t["r_e"], 1.0)
-    # (h = 0 and purity: tests/test_law_contract.py)
+    # (h = 0 and purity: tests/laws/test_law_contract.py)
 
 
 def test_zero_speed_reference_gives_finite_commands():
