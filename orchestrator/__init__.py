@@ -54,6 +54,7 @@ _PUBLIC = {
     "ensure_fmu": "orchestrator.build",
     "fmu_dir": "orchestrator.build",
     "tracking_metrics": "orchestrator.results.metrics",
+    "TrackingMetrics": "orchestrator.results.metrics",
     "Plan": "orchestrator.cosim.plan",
     "plan_scenario": "orchestrator.cosim.plan",
     "CoSimulation": "orchestrator.cosim.master",

@@ -17,7 +17,15 @@ class IqvError(Exception):
 
 
 class FmuError(IqvError):
-    """An FMU problem, with a one-line message naming the FMU (``str(exc)``)."""
+    """An FMU problem, with a one-line message naming the FMU (``str(exc)``).
+
+    ``diverged`` is true when the FMU said that the failure is a divergence (a state or output left the
+    finite range): it logged the error under :data:`plant_fmu.DIVERGED_LOG_CATEGORY`.
+    """
+
+    def __init__(self, message: str, diverged: bool = False) -> None:
+        super().__init__(message)
+        self.diverged = diverged
 
 
 class PlanError(IqvError):

@@ -29,6 +29,7 @@ from typing import Any
 
 from pythonfmu.default_experiment import DefaultExperiment
 
+from . import DIVERGED_LOG_CATEGORY
 from .initial_state import PAPER_INITIAL_STATE
 from .kernels import vessel_observe, vessel_step
 from .model import VesselDynamics, saturate
@@ -147,12 +148,12 @@ class VesselPlant(IqvSlave):
                               tu + f_u, f_v, tr + f_r, step_size, self.n_substeps)
         except (ValueError, OverflowError) as exc:  # pure Python: e.g. cos(inf) in an RK4 stage (compiled: nan)
             return self.fail(f"the state left the finite range in the step from t = {current_time:.6g} s "
-                             f"({exc}; plant blew up; last finite state kept)")
+                             f"({exc}; plant blew up; last finite state kept)", DIVERGED_LOG_CATEGORY)
         if not math.isfinite(sum(new)):
             for n, val in zip(STATE_NAMES, new):
                 if not math.isfinite(val):
                     return self.fail(f"state {n} became {val!r} in the step from t = {current_time:.6g} s "
-                                     f"(plant blew up; last finite state kept)")
+                                     f"(plant blew up; last finite state kept)", DIVERGED_LOG_CATEGORY)
         self.x, self.y, self.psi, self.u, self.v, self.r = new
         self.tau_u_applied, self.tau_r_applied = tu, tr
         self.compute_outputs()

@@ -26,6 +26,8 @@ from typing import Any
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
 
+from . import DIVERGED_LOG_CATEGORY
+
 #: FMI unit name -> SI base-unit exponents (FMI 2.0 §2.2.2 BaseUnit attributes).
 UNITS: dict[str, dict[str, int]] = {
     "s": {"s": 1},
@@ -71,6 +73,8 @@ class IqvSlave(Fmi2Slave):
 
     author = "iqv-cosim developers"
     license = "MIT"
+    log_categories = {**Fmi2Slave.log_categories,
+                      DIVERGED_LOG_CATEGORY: "an error that is a divergence: a state or output left the finite range"}
     #: attribute names that are state but not FMI variables (serialised too)
     hidden_state: tuple[str, ...] = ()
     #: name of the vendored library inside resources/ (set by the generated FMU script)
@@ -134,11 +138,14 @@ class IqvSlave(Fmi2Slave):
             self.units[name] = unit
 
     # -- errors ----------------------------------------------------------
-    def fail(self, message: str) -> bool:
-        """Latch a failure: log it with status error and return ``False`` (for ``do_step``)."""
+    def fail(self, message: str, category: str | None = None) -> bool:
+        """Latch a failure: log it with status error (under ``category``, if given) and return ``False``.
+
+        ``category`` :data:`~plant_fmu.DIVERGED_LOG_CATEGORY` says that the failure is a divergence.
+        """
         if not self.failure:
             self.failure = message
-        self.log(f"{self.__class__.__name__}: {message}", status=Fmi2Status.error)
+        self.log(f"{self.__class__.__name__}: {message}", status=Fmi2Status.error, category=category)
         return False
 
     def check_finite(self, names: tuple[str, ...], what: str) -> bool:

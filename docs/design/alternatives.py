@@ -107,7 +107,7 @@ def run(vehicle: str, law: str, trajectory: str, *, plant: VehicleParams | None 
     with disturbance(dist_fn):
         d = inprocess.simulate_inprocess(p, controller, trajectory, FINAL_TIME[trajectory], h, x0=x0,
                                          n_substeps=n_substeps, s23=s23, ordering=ordering)
-    m = tracking_metrics(d, p.tau_u_max, p.tau_r_max)
+    m = tracking_metrics(d, p.tau_u_max, p.tau_r_max).as_dict()
     t = d["time"]
     late = t >= t[-1] - 0.25 * (t[-1] - t[0])
     path_dir = np.arctan2(d["yd_dot"], d["xd_dot"])

@@ -1,7 +1,7 @@
 """From design points to cases: each case is a complete :class:`~orchestrator.model.scenario.Scenario`.
 
 A case is exactly what ``iqv-cosim --scenario case.json`` accepts (its ``scenario`` dict), so any case
-of a campaign can be re-run on its own.  Factor values become scenario fields and ``--set`` entries
+of a campaign can be re-run on its own.  Factor values become scenario fields and overrides (``--set``)
 here, on the client, with the plant FMU's start values read once per plant:
 
 * ``scale:plant.A,...`` -> ``plant.A = start(A) x value``;
@@ -11,7 +11,8 @@ here, on the client, with the plant FMU's start values read once per plant:
 * a base without ``x0`` -> the paper's start of the case's controller (its calibrated psi0,
   :mod:`orchestrator.paper.start`), written into the case as numbers.
 
-Values enter the ``--set`` strings as ``repr(float)``, which reads back to the same double.  Each case is
+Values enter the overrides as floats (``--set`` texts write them as ``repr``, which reads back to the same
+double).  Each case is
 keyed by a hash of its scenario, the engine and the build identities of its FMUs (:func:`case_key`).
 """
 
@@ -20,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 from collections.abc import Callable, Mapping, Sequence
 from functools import lru_cache
 from pathlib import Path
@@ -27,6 +29,7 @@ from typing import Any
 
 from plant_fmu.vehicles import DRAG_NAMES, INERTIA_NAMES
 
+from ..model.overrides import format_override
 from ..model.scenario import Scenario
 from .design import DesignPoint
 from .factors import STATE_COMPONENTS, Factor
@@ -51,7 +54,7 @@ class CampaignCase:
         """The :class:`Scenario` of this case."""
         data = dict(self.scenario)
         data["x0"] = tuple(data["x0"])
-        data["sets"] = list(data["sets"])
+        data["overrides"] = dict(data["overrides"])
         data["alias_lines"] = list(data["alias_lines"])
         return Scenario(**data)
 
@@ -76,16 +79,10 @@ def scenario_dict(sc: Scenario) -> dict[str, Any]:
     return data
 
 
-def _set_values(sets: Sequence[str], comp: str) -> dict[str, float]:
-    out: dict[str, float] = {}
-    for item in sets:
-        key, _, val = item.partition("=")
-        if key.startswith(comp + "."):
-            try:
-                out[key[len(comp) + 1:]] = float(val)
-            except ValueError:
-                pass  # the plan reports it with the whole case
-    return out
+def _values_of(overrides: Mapping[str, Any], comp: str) -> dict[str, float]:
+    """The numbers ``overrides`` set on component ``comp`` (``comp.var`` entries)."""
+    prefix = comp + "."
+    return {k[len(prefix):]: v for k, v in overrides.items() if k.startswith(prefix) and isinstance(v, float)}
 
 
 def flatten(factors: Sequence[Factor], values: Mapping[str, Any]) -> dict[str, Any]:
@@ -107,7 +104,7 @@ def apply_factors(base: Scenario, factors: Sequence[Factor], values: Mapping[str
     values = flatten(factors, values)
     by_name.update({m.name: m for f in factors for m in f.members})
     fields: dict[str, Any] = {}
-    sets = list(base.sets)
+    overrides = dict(base.overrides)  # a factor's value replaces the base's override of the same name
     nominal_model = values.get("nominal_model", nominal_model)
     for name, value in values.items():
         f = by_name[name]
@@ -126,34 +123,26 @@ def apply_factors(base: Scenario, factors: Sequence[Factor], values: Mapping[str
     for name, value in values.items():
         f = by_name[name]
         if f.kind == "set":
-            sets.append(f"{f.targets[0]}={float(value)!r}")
+            overrides[f.targets[0]] = float(value)
         elif f.kind == "scale":
             for target in f.targets:
                 var = target.split(".", 1)[1]
-                sets.append(f"{target}={starts[var] * float(value)!r}" if var in starts else f"{target}=nan")
+                overrides[target] = starts[var] * float(value) if var in starts else math.nan
         changed += [p for p in f.plant_parameters if p not in changed]
     scale = 1.0 + sc.model_error
     if nominal_model == "keeps":
         for p in changed:
             if p in starts:
-                sets.append(f"controller.{p}={starts[p] * scale if p in SCALED_BY_MODEL_ERROR else starts[p]!r}")
-    plant_now = {**starts, **_set_values(sets, "plant")}
+                overrides[f"controller.{p}"] = starts[p] * scale if p in SCALED_BY_MODEL_ERROR else starts[p]
+    plant_now = {**starts, **_values_of(overrides, "plant")}
     for name, value in values.items():
         f = by_name[name]
         if f.kind == "error":
             p = f.targets[0]
             used = starts[p] if (nominal_model == "keeps" and p in changed) else plant_now.get(p, float("nan"))
             nominal = used * scale if p in SCALED_BY_MODEL_ERROR else used
-            sets.append(f"controller.{p}={nominal * (1.0 + float(value))!r}")
-    return dataclasses.replace(sc, sets=_last_of_each(sets))
-
-
-def _last_of_each(sets: list[str]) -> list[str]:
-    """A factor's value replaces the base's ``--set`` of the same name (a name set twice is an error in a run)."""
-    names = [item.split("=", 1)[0].strip() for item in sets]
-    if len(set(names)) == len(names):
-        return sets
-    return [item for i, (item, n) in enumerate(zip(sets, names)) if n not in names[i + 1:]]
+            overrides[f"controller.{p}"] = nominal * (1.0 + float(value))
+    return dataclasses.replace(sc, overrides=overrides)
 
 
 @lru_cache(maxsize=64)
@@ -197,8 +186,8 @@ def cosim_command(case: CampaignCase) -> list[str]:
         args += ["--vehicle", sc["vehicle"]]
     if sc["mapping"]:
         args += ["--map", sc["mapping"]]
-    for item in sc["sets"]:
-        args += ["--set", item]
+    for name, value in sc["overrides"].items():
+        args += ["--set", format_override(name, value)]
     for line in sc["alias_lines"]:
         args += ["--alias", line]
     return args

@@ -9,7 +9,7 @@
 * :func:`check_workers` -- a LocalCluster takes 1 to :data:`WORKERS_PER_CORE` x cores worker processes;
 * :func:`check_values` -- a case's scenario values (:meth:`~orchestrator.model.scenario.Scenario.check`: types,
   h > 0, t_final > 0, model_error > -1, the ordering and the path by name), for every case;
-* :func:`check_set_values` -- every ``comp.var=value`` a case sets fits the variable's type (an
+* :func:`check_set_values` -- every override (``--set``) a case sets fits the variable's type (an
   Integer parameter takes an integral value, a Boolean 0 or 1) and its declared min/max.
 """
 
@@ -17,10 +17,11 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from ..errors import IqvError
+from ..model.overrides import OverrideError, OverrideValue, format_override
 from ..model.scenario import Scenario
 from .factors import DEFAULT_MAX_CASES, CampaignError, Factor
 
@@ -107,27 +108,32 @@ def check_values(sc: Scenario, where: str) -> None:
     sc.check(where)
 
 
-def check_set_values(items: Iterable[str], views: Any) -> None:
-    """Every ``comp.var=value`` fits its variable (``views``: a plan's component views); one line if not."""
-    from ..cosim.plan import parse_sets
+def check_set_values(overrides: Mapping[str, OverrideValue], views: Any) -> None:
+    """Every override fits its variable (``views``: a plan's component views); one line if not.
 
-    for item in items:
-        for comp, values in parse_sets([item], views).items():
+    Raises :class:`~orchestrator.model.overrides.OverrideError` (it names the entry, so that the
+    campaign can name the factor that wrote it).
+    """
+    from ..cosim.plan import resolve_overrides
+
+    for name, raw in overrides.items():
+        text = format_override(name, raw)
+        for comp, values in resolve_overrides({name: raw}, views).items():
             for var, value in values.items():
                 v = views[comp].variables[var]
                 if v.type in ("Integer", "Enumeration") and not (math.isfinite(value) and value.is_integer()):
-                    raise CampaignError(f"{comp}.{var} = {value!r}: {comp}.{var} is an {v.type} variable; "
-                                        "give a whole number")
+                    raise OverrideError(name, text, f"{comp}.{var} = {value!r}: {comp}.{var} is an {v.type} "
+                                        "variable; give a whole number")
                 if v.type == "Boolean" and value not in (0.0, 1.0):
-                    raise CampaignError(f"{comp}.{var} = {value!r}: {comp}.{var} is a Boolean; give 0 or 1")
+                    raise OverrideError(name, text, f"{comp}.{var} = {value!r}: {comp}.{var} is a Boolean; give 0 or 1")
                 for side, bound in (("min", v.min), ("max", v.max)):
                     try:
                         b = float(bound) if bound is not None else math.nan
                     except ValueError:
                         continue
                     if math.isfinite(value) and (value < b if side == "min" else value > b):
-                        raise CampaignError(f"{comp}.{var} = {value!r}: outside the FMU's declared range "
-                                            f"({side} = {b:g})")
+                        raise OverrideError(name, text, f"{comp}.{var} = {value!r}: outside the FMU's declared "
+                                            f"range ({side} = {b:g})")
 
 
 def check_batch(batch: Any) -> None:

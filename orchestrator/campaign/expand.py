@@ -8,13 +8,13 @@ component does not have is one line here, not a thousand failed cases.
 
 from __future__ import annotations
 
-import re
 from collections.abc import Iterable, Mapping
 from functools import lru_cache
 from typing import Any
 
 from ..cosim.plan import plan_scenario, resolve_fmu
 from ..errors import IqvError, ModelValueError
+from ..model.overrides import OverrideError
 from ..model.roles import ROLES
 from ..model.scenario import Scenario
 from .cases import CampaignCase, apply_factors, build_identity, flatten, make_case
@@ -40,7 +40,7 @@ def builds_of(sc: Scenario) -> dict[str, str]:
 
 def _shape(sc: Scenario) -> tuple[Any, ...]:
     """What the plan's checks depend on: the FMUs, the path, the mapping and the *names* set."""
-    names = tuple(s.split("=", 1)[0] for s in sc.sets)
+    names = tuple(sc.overrides)
     return (sc.plant, sc.controller, sc.reference, sc.disturbance, sc.trajectory, sc.mapping,
             tuple(sc.alias_lines), names, sc.ordering)
 
@@ -57,13 +57,11 @@ def set_origins(factors: Iterable[Factor]) -> dict[str, str]:
     return out
 
 
-def _name_factor(message: str, origins: Mapping[str, str]) -> str:
-    """A plan's ``--set 'comp.var=value'`` in ``message`` -> ``factor 'NAME'`` when a factor wrote that entry."""
-    def repl(m: re.Match[str]) -> str:
-        name = origins.get(m.group(1))
-        return f"factor {name!r}" if name is not None else m.group(0)
-
-    return re.sub(r"--set '([^'=]+)=[^']*'", repl, message)
+def _explain(exc: IqvError, origins: Mapping[str, str]) -> str:
+    """The error's line, naming the factor instead of the ``--set`` entry when a factor wrote that entry."""
+    if isinstance(exc, OverrideError) and exc.name in origins:
+        return f"factor {origins[exc.name]!r}: {exc.reason}"
+    return str(exc)
 
 
 def check_cases(cases: Iterable[CampaignCase], engine: str, origins: Mapping[str, str] | None = None) -> None:
@@ -73,7 +71,7 @@ def check_cases(cases: Iterable[CampaignCase], engine: str, origins: Mapping[str
     ``origins`` (:func:`set_origins`): a failing entry that a factor wrote is named by that factor.
     """
     views: dict[tuple[Any, ...], Any] = {}
-    checked: set[tuple[tuple[Any, ...], str]] = set()
+    checked: set[tuple[tuple[Any, ...], str, Any]] = set()
     for case in cases:
         sc = case.to_scenario()
         shape = _shape(sc)
@@ -86,14 +84,14 @@ def check_cases(cases: Iterable[CampaignCase], engine: str, origins: Mapping[str
                     check_inprocess(sc)
                     inprocess_inputs(plan)
                 views[shape] = plan.views
-            todo = [item for item in sc.sets if (shape, item) not in checked]
+            todo = {n: v for n, v in sc.overrides.items() if (shape, n, v) not in checked}
             check_set_values(todo, views[shape])
-            checked.update((shape, item) for item in todo)
+            checked.update((shape, n, v) for n, v in todo.items())
         except ModelValueError:  # a value the model cannot use: that case fails when it runs, the others go on
             continue
         except IqvError as exc:
             raise CampaignError(f"case {case.index} ({_describe(case.factors)}): "
-                                f"{_name_factor(str(exc), origins or {})}") from None
+                                f"{_explain(exc, origins or {})}") from None
 
 
 def _describe(values: Mapping[str, Any]) -> str:

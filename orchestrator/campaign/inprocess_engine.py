@@ -110,7 +110,7 @@ def _metrics_row(row: dict[str, Any], data: dict[str, np.ndarray], limits: tuple
     else:
         row["status"] = "ok"
     if len(data["time"]) >= 2:
-        row.update(tracking_metrics(data, *limits))
+        row.update(tracking_metrics(data, *limits).as_dict())
         row.update(late_window_statistics(data))
     row["complete"] = bool(finite.all())
 

@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ScenarioError
+from ..model.overrides import parse_overrides
 from ..model.scenario import Scenario
 from ..user_files import read_user_text
 from .design import DESIGNS
@@ -95,22 +96,12 @@ class Campaign:
 def _base(table: Any, where: str) -> Scenario:
     if not isinstance(table, dict):
         raise CampaignError(f"{where}: [base] must be a table of scenario fields")
-    fields = {f.name for f in dataclasses.fields(Scenario)}
-    unknown = sorted(set(table) - fields)
-    if unknown:
-        raise CampaignError(f"{where}: [base]: unknown key(s) {', '.join(unknown)} (scenario fields: "
-                            f"{', '.join(sorted(fields))})")
-    data = dict(table)
-    if isinstance(data.get("x0"), list):
-        from ..model.mapping import number
-
-        try:
-            data["x0"] = tuple(number(v) if isinstance(v, str) else v for v in data["x0"])
-        except (ValueError, SyntaxError, ArithmeticError):
-            raise CampaignError(f"{where}: [base] x0 = {table['x0']!r}: six numbers (pi allowed)") from None
-    sc = Scenario(**data)
-    sc.check(f"{where}: [base]")
-    return sc
+    try:
+        return Scenario.from_data(table, f"{where}: [base]")
+    except CampaignError:
+        raise
+    except ScenarioError as exc:
+        raise CampaignError(str(exc)) from None
 
 
 def load_campaign(path: str | Path, max_cases: int = DEFAULT_MAX_CASES) -> Campaign:
@@ -164,7 +155,7 @@ def load_campaign(path: str | Path, max_cases: int = DEFAULT_MAX_CASES) -> Campa
 def with_overrides(camp: Campaign, fields: dict[str, Any], sets: Sequence[str], factors: Sequence[Factor]) -> Campaign:
     """The campaign with command-line scenario fields, ``--set`` entries and ``--vary`` factors added."""
     base = dataclasses.replace(camp.base, **{k: v for k, v in fields.items() if v is not None})
-    base.sets = list(base.sets) + list(sets)
+    base.overrides = {**base.overrides, **parse_overrides(sets)}  # the command line's --set win
     known = {f.name for f in camp.factors}
     twice = [f.name for f in factors if f.name in known]
     if twice:

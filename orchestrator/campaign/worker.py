@@ -25,9 +25,9 @@ from typing import Any
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from ..cosim.master import CoSimulation
+from ..cosim.master import CoSimulation, RecorderLimitError, StopReason
 from ..cosim.plan import Plan, plan_scenario
-from ..errors import IqvError
+from ..errors import FmuError, IqvError
 from ..model.roles import ROLES
 from ..results.metrics import late_window_statistics
 from .cases import CampaignCase
@@ -113,16 +113,14 @@ def compiled_path() -> bool:
     return bool(compiled.ENABLED)
 
 
-def failure_reason(error: str | None) -> str:
-    """A short category of a failed run: step-limit, diverged, interrupted or fmu-error."""
-    text = error or ""
-    if "keeps in memory" in text:
+def failure_reason(exc: IqvError) -> str:
+    """The reason of a case whose run raised ``exc`` once planned: step-limit (the recorder's memory cap),
+    diverged (an FMU said so) or fmu-error.  A run that returns its result says why in ``stop_reason``."""
+    if isinstance(exc, RecorderLimitError):
         return "step-limit"
-    if "non-finite" in text or "blew up" in text:
-        return "diverged"
-    if "interrupted by" in text:
-        return "interrupted"
-    return "fmu-error"
+    if isinstance(exc, FmuError) and exc.diverged:
+        return StopReason.DIVERGED.value
+    return StopReason.FMU_ERROR.value
 
 
 def _numeric(metrics: dict[str, Any]) -> dict[str, float]:
@@ -149,7 +147,7 @@ def outcome_row(row: dict[str, Any], outcome: Any) -> dict[str, Any]:
         row["status"] = "ok"
     else:
         row["error"] = outcome.result.error
-        row["reason"] = failure_reason(outcome.result.error)
+        row["reason"] = outcome.result.stop_reason.value
     return row
 
 
@@ -183,7 +181,7 @@ def run_fmu_case(case: CampaignCase, out_root: str | None = None) -> dict[str, A
         outcome_row(row, outcome)
         keep_outputs(case, outcome, out_root)
     except IqvError as exc:
-        reason = "setup" if plan is None else failure_reason(str(exc))
+        reason = "setup" if plan is None else failure_reason(exc)
         row.update(status="failed", reason=reason, error=str(exc))
     except (OSError, ValueError, ArithmeticError) as exc:  # e.g. a full disk while keeping outputs
         row.update(status="failed", reason="error", error=f"{type(exc).__name__}: {exc}")

@@ -31,6 +31,7 @@ from .. import interrupt
 from ..errors import FmuError, ScenarioError
 from ..fmu.archive import ArchiveLimits
 from ..fmu.solvers import DEFAULT_RTOL, DEFAULT_SUBSTEPS, METHODS
+from ..model.overrides import parse_overrides
 from ..model.roles import ROLES
 from ..model.scenario import ORDERINGS, Scenario, parse_x0
 from ..results.animate import ANIMATION_FORMATS
@@ -165,8 +166,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
         sc = Scenario.from_file(args.scenario, **fields)
     else:
         sc = Scenario(**{k: v for k, v in fields.items() if v is not None})
-    given = {item.split("=", 1)[0].strip() for item in args.sets}   # the command line overrides the file's --set
-    sc.sets = [item for item in sc.sets if item.split("=", 1)[0].strip() not in given] + list(args.sets)
+    sc.overrides = {**sc.overrides, **parse_overrides(args.sets)}  # the command line's --set win over the file's
     sc.alias_lines = list(args.aliases)
     return sc
 

@@ -99,7 +99,7 @@ def campaign_from_args(args: argparse.Namespace) -> Any:
         if hasattr(args, dest) and getattr(args, dest) != defaults.get_default(dest):
             hint = "use it with iqv-cosim on one case; --keep-timeseries keeps every case's run folder"
             raise CampaignError(f"{opt} is an iqv-cosim option that iqv-sweep does not take ({hint})")
-    names = [f.name for f in dataclasses.fields(Scenario) if f.name not in ("x0", "disturbance_on", "sets",
+    names = [f.name for f in dataclasses.fields(Scenario) if f.name not in ("x0", "disturbance_on", "overrides",
                                                                              "alias_lines")]
     fields: dict[str, Any] = {k: getattr(args, k) for k in names if hasattr(args, k)}
     if args.x0:

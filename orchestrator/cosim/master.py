@@ -44,6 +44,7 @@ re-initialises, so that a campaign worker loads each FMU once.
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 import time as _time
 from collections.abc import Callable, Mapping, Sequence
@@ -61,10 +62,23 @@ from ..model.connections import Connection, check_connections, match_by_name
 from ..model.mapping import ComponentView
 from ..model.scenario import ORDERINGS
 
-__all__ = ["ORDERINGS", "Connection", "CoSimulation", "SimulationResult"]
+__all__ = ["ORDERINGS", "Connection", "CoSimulation", "RecorderLimitError", "SimulationResult", "StopReason"]
 
 #: the recorder is preallocated: (steps + 1) x columns x 8 bytes must stay below this [bytes]
 MAX_RECORD_BYTES = 2 * 1024 ** 3
+
+
+class RecorderLimitError(PlanError):
+    """The run's recorder would need more memory than :data:`MAX_RECORD_BYTES` (raised before it starts)."""
+
+
+class StopReason(str, enum.Enum):
+    """Why a run ended where it did (a campaign's failure reason reads this, never the error's words)."""
+
+    COMPLETED = "completed"      #: it reached t_final
+    INTERRUPTED = "interrupted"  #: SIGINT or SIGTERM (``interrupted_by`` says which)
+    DIVERGED = "diverged"        #: a recorded value became non-finite, or an FMU said it diverged
+    FMU_ERROR = "fmu-error"      #: an FMU returned an error status while stepping
 
 
 @dataclasses.dataclass
@@ -86,6 +100,8 @@ class SimulationResult:
         Seconds spent stepping (load, init and free excluded).
     interrupted_by : int or None
         The signal (SIGINT, SIGTERM) that stopped the run, if one did.
+    stop_reason : StopReason
+        Why it ended: completed, interrupted, diverged or an FMU's error.
     """
 
     time: np.ndarray
@@ -98,6 +114,7 @@ class SimulationResult:
     settings: dict[str, Any]
     wall_time: float = 0.0
     interrupted_by: int | None = None
+    stop_reason: StopReason = StopReason.COMPLETED
 
     def __getitem__(self, name: str) -> np.ndarray:
         """A column by ``component.variable`` (or ``time``)."""
@@ -345,7 +362,7 @@ class CoSimulation:
         columns = [f"{n}.{v}" for n, vs in plan.items() for v in vs]
         need = (n_steps + 1) * (len(columns) + 1) * 8
         if need > MAX_RECORD_BYTES:
-            raise PlanError(f"the run would record {n_steps + 1:,} rows x {len(columns) + 1} columns = "
+            raise RecorderLimitError(f"the run would record {n_steps + 1:,} rows x {len(columns) + 1} columns = "
                             f"{need / 2**30:.2f} GiB, more than the {MAX_RECORD_BYTES / 2**30:.0f} GiB this master "
                             "keeps in memory; use a larger step, a shorter run or record fewer variables")
         settings = {"t0": t0, "t_final": t_final, "h": h, "ordering": ordering, "order": self.order,
@@ -359,7 +376,7 @@ class CoSimulation:
         rows = np.empty((n_steps + 1, len(columns)))
         times = t0 + h * np.arange(n_steps + 1)
         wall0 = _time.perf_counter()
-        k, error, signum = self._step_loop(bus, rows, n_steps, t0, h, ordering == "gauss-seidel", progress)
+        k, error, signum, reason = self._step_loop(bus, rows, n_steps, t0, h, ordering == "gauss-seidel", progress)
         wall = _time.perf_counter() - wall0
         values = rows[:k]
         bad = ~np.isfinite(values)
@@ -367,14 +384,15 @@ class CoSimulation:
             row, col = np.argwhere(bad)[0]
             error = f"{columns[col]} = {values[row, col]} at t = {times[row]:.6g} s (non-finite output)"
             values = values[:row]
-            k = row
+            k, reason = row, StopReason.DIVERGED
         columns, values = self._alias_columns(columns, values)
         return SimulationResult(times[:k], columns, values, error is None, error, list(self.connections),
-                                list(self.unconnected), settings, wall, signum)
+                                list(self.unconnected), settings, wall, signum, reason)
 
     def _step_loop(self, bus: _Bus, rows: np.ndarray, n_steps: int, t0: float, h: float, gauss_seidel: bool,
-                   progress: Callable[[float, float], None] | None) -> tuple[int, str | None, int | None]:
-        """Step ``n_steps`` times, recording rows; returns (rows recorded, error, signal).
+                   progress: Callable[[float, float], None] | None
+                   ) -> tuple[int, str | None, int | None, StopReason]:
+        """Step ``n_steps`` times, recording rows; returns (rows recorded, error, signal, why it stopped).
 
         A non-finite recorded value ends the loop too (without an error here: :meth:`run` finds and
         names it in the rows).
@@ -410,13 +428,14 @@ class CoSimulation:
                         step(t, h)
                         read()
                 if not finite(rows[k]).all():
-                    return recorded, None, None
+                    return recorded, None, None, StopReason.DIVERGED
                 if pending:  # end at t_(k+1) as a run ends at t_final: the last row closes the step
                     if not gauss_seidel:
                         for write, _, _ in steps:
                             write()
                     np.take(values, index, out=rows[k + 1])
-                    return k + 2, f"interrupted by {interrupt.describe(pending[0])} at t = {t + h:.6g} s", pending[0]
+                    return (k + 2, f"interrupted by {interrupt.describe(pending[0])} at t = {t + h:.6g} s", pending[0],
+                            StopReason.INTERRUPTED)
                 if progress is not None and not k & 63:
                     progress(t + h, t_final)
             if not gauss_seidel:
@@ -426,8 +445,8 @@ class CoSimulation:
             if progress is not None:
                 progress(t_final, t_final)
         except FmuError as exc:
-            return recorded, str(exc), None
-        return n_steps + 1, None, None
+            return recorded, str(exc), None, StopReason.DIVERGED if exc.diverged else StopReason.FMU_ERROR
+        return n_steps + 1, None, None, StopReason.COMPLETED
 
     def _alias_columns(self, columns: list[str], values: np.ndarray) -> tuple[list[str], np.ndarray]:
         """Append ``comp.our`` = factor * ``comp.their`` + offset for every aliased recorded output."""

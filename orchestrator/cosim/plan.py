@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import types
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +37,9 @@ from plant_fmu.vehicles import DRAG_NAMES, INERTIA_NAMES, LIMIT_NAMES, MODEL_PAR
 from ..build.targets import TARGETS, ensure_fmu, fmu_dir
 from ..errors import FmuError, ModelValueError, ScenarioError
 from ..fmu import FmuDescription, describe_fmu
+from ..model.context import RunContext
 from ..model.mapping import Aliases, ComponentView, load_mapping, merge_aliases, parse_mapping
+from ..model.overrides import OverrideError, OverrideValue, format_override
 from ..model.roles import PLANT_INPUTS, PLANT_OUTPUTS, ROLES, STATE0_NAMES
 from ..model.scenario import Scenario
 from ..paper.start import resolve_x0
@@ -73,6 +76,13 @@ class Plan:
                            for k, d in self.descriptions.items()},
                 "identities": {k: dataclasses.asdict(d.identity) if d.identity else None
                                for k, d in self.descriptions.items()}}
+
+    def context(self) -> RunContext:
+        """What the run of this plan is, for the summary and the paper comparison."""
+        ident = self.descriptions["plant"].identity
+        return RunContext(self.scenario, {k: str(v) for k, v in self.paths.items()}, self.vehicle, self.law,
+                          self.gain_preset, tuple(self.x0), {"tau_u_max": self.limits[0], "tau_r_max": self.limits[1]},
+                          ident.name if ident is not None and ident.kind == "plant" else None)
 
     def cosimulation(self, echo: Any = None) -> CoSimulation:
         """The :class:`CoSimulation` of the plan (Gauss-Seidel order controller, plant, sources)."""
@@ -112,45 +122,52 @@ def resolve_fmu(name: str, build_missing: bool = True) -> Path:
     raise FmuError(f"{name}: no such FMU file (looked in . and {fmu_dir()}){hint}")
 
 
-def parse_sets(sets: list[str], views: dict[str, ComponentView]) -> dict[str, dict[str, float]]:
-    """``comp.var=value`` / ``var=value`` entries -> {component: {var: value}} (our names)."""
+def resolve_overrides(overrides: Mapping[str, OverrideValue],
+                      views: dict[str, ComponentView]) -> dict[str, dict[str, float]]:
+    """``{"comp.var" or "var": value}`` -> ``{component: {var: value}}`` (our names); one line if one cannot be.
+
+    A bare ``var`` goes to the one component with a parameter or input of that name.  A value that is
+    text (not a number) is refused here: only numbers reach the FMUs.  The error is an
+    :class:`~orchestrator.model.overrides.OverrideError` naming the entry.
+    """
     out: dict[str, dict[str, float]] = {}
-    for item in sets:
-        if "=" not in item:
-            raise ScenarioError(f"--set {item!r}: expected name=value")
-        key, val = item.split("=", 1)
-        try:
-            value = float(val)
-        except ValueError:
-            raise ScenarioError(f"--set {item!r}: value {val!r} is not a number") from None
+    for key, value in overrides.items():
+        item = format_override(key, value)
+        if isinstance(value, str):
+            raise OverrideError(key, item, f"value {value!r} is not a number")
         if "." in key and key.split(".", 1)[0] in views:
             comp, var = key.split(".", 1)
             if var not in views[comp].variables:
                 near = near_names(var, views[comp].variables)
                 hint = f"; did you mean {', '.join(near)}?" if near else ""
-                raise ScenarioError(f"--set {item!r}: component '{comp}' has no variable '{var}'{hint}")
+                raise OverrideError(key, item, f"component '{comp}' has no variable '{var}'{hint}")
         else:
-            owners = [c for c, view in views.items() if key in view.variables
-                      and view.variables[key].causality in ("parameter", "input")]
-            if not owners:
-                known = [v for view in views.values() for v in view.variables]
-                near = near_names(key.split(".")[-1], known)
-                comp, _, var = key.partition(".")
-                near_comp = difflib.get_close_matches(comp, list(views), n=1) if var else []
-                if near_comp:  # a misspelt component: suggest the whole corrected name
-                    near = [f"{near_comp[0]}.{var}"]
-                hint = f"; did you mean {', '.join(near)}?" if near else ""
-                raise ScenarioError(f"--set {item!r}: no component has a parameter or input named '{key}' "
-                                    f"(components: {', '.join(views)}){hint}")
-            if len(owners) > 1:
-                raise ScenarioError(f"--set {item!r}: '{key}' exists in {', '.join(owners)}; "
-                                    f"write e.g. {owners[0]}.{key}={val}")
-            comp, var = owners[0], key
+            comp, var = _owner(key, item, value, views), key
         if var in out.get(comp, {}) and out[comp][var] != value:
-            raise ScenarioError(f"--set {item!r}: {comp}.{var} is set twice (to {out[comp][var]:g} and {value:g}); "
+            raise OverrideError(key, item, f"{comp}.{var} is set twice (to {out[comp][var]:g} and {value:g}); "
                                 "give it once")
         out.setdefault(comp, {})[var] = value
     return out
+
+
+def _owner(key: str, item: str, value: float, views: dict[str, ComponentView]) -> str:
+    """The one component with a parameter or input ``key`` (a bare ``--set`` name)."""
+    owners = [c for c, view in views.items() if key in view.variables
+              and view.variables[key].causality in ("parameter", "input")]
+    if not owners:
+        known = [v for view in views.values() for v in view.variables]
+        near = near_names(key.split(".")[-1], known)
+        comp, _, var = key.partition(".")
+        near_comp = difflib.get_close_matches(comp, list(views), n=1) if var else []
+        if near_comp:  # a misspelt component: suggest the whole corrected name
+            near = [f"{near_comp[0]}.{var}"]
+        hint = f"; did you mean {', '.join(near)}?" if near else ""
+        raise OverrideError(key, item, f"no component has a parameter or input named '{key}' "
+                            f"(components: {', '.join(views)}){hint}")
+    if len(owners) > 1:
+        raise OverrideError(key, item, f"'{key}' exists in {', '.join(owners)}; "
+                            f"write e.g. {owners[0]}.{format_override(key, value)}")
+    return owners[0]
 
 
 def _aliases(sc: Scenario) -> Aliases:
@@ -230,7 +247,7 @@ def plan_scenario(sc: Scenario, build_missing: bool = True) -> Plan:
         params["plant"].update(dict(zip(STATE0_NAMES, start.x0)))
     else:
         start = start._replace(x0=(), source="not applied: the plant has no parameters x0, y0, psi0, u0, v0, r0")
-    user = parse_sets(sc.sets, views)
+    user = resolve_overrides(sc.overrides, views)
     if "trajectory" in user.get("reference", {}):
         raise ScenarioError("set the path with --trajectory (linear/complex), not reference.trajectory: the gain "
                             "preset, the final time and the paper comparison follow --trajectory")

@@ -9,10 +9,11 @@ import dataclasses
 import datetime
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
+from ..model.context import RunContext
 from ..model.scenario import Scenario
 from ..results.metrics import tracking_metrics
 from ..results.summary import assess
@@ -52,6 +53,20 @@ def plant_view(result: SimulationResult, parts: dict[str, str] | None = None) ->
     return data
 
 
+class Stepping(NamedTuple):
+    """When and how a run steps: from ``t0`` to ``t_final`` [s] with step ``h`` [s] in ``ordering``."""
+
+    t0: float
+    t_final: float
+    h: float
+    ordering: str = "gauss-seidel"
+
+
+def scenario_stepping(sc: Scenario) -> Stepping:
+    """A scenario's stepping (it starts at t = 0)."""
+    return Stepping(0.0, sc.final_time, sc.h, sc.ordering)
+
+
 def run_scenario(sc: Scenario, out_dir: Path | None = None, plots: bool | FigureOptions = True, overwrite: bool = False,
                  progress: Callable[[float, float], None] | None = None,
                  echo: Callable[[str], None] | None = None, command: list[str] | None = None) -> RunOutcome:
@@ -64,10 +79,16 @@ def run_scenario(sc: Scenario, out_dir: Path | None = None, plots: bool | Figure
         if folder is not None:
             folder.abandon()
         raise
-    info = plan.info()
-    info["scenario"] = dataclasses.asdict(sc)
+    info = _plan_info(plan)
     info["title"] = f"{fmu_label(plan, 'plant')} / {fmu_label(plan, 'controller')} / {sc.trajectory}"
-    return run_cosimulation(cosim, info, 0.0, sc.final_time, sc.h, sc.ordering, folder, plots, progress, command)
+    return run_cosimulation(cosim, plan.context(), info, scenario_stepping(sc), folder, plots, progress, command)
+
+
+def _plan_info(plan: Plan) -> dict[str, Any]:
+    """The manifest's ``derived`` entries of a plan's run (the scenario included, as given)."""
+    info = plan.info()
+    info["scenario"] = dataclasses.asdict(plan.scenario)
+    return info
 
 
 def fmu_label(plan: Plan, role: str) -> str:
@@ -76,11 +97,12 @@ def fmu_label(plan: Plan, role: str) -> str:
     return Path(plan.paths[role]).stem + ("" if d.fmi_version.startswith("2") else f" (FMI {d.fmi_version})")
 
 
-def run_cosimulation(cosim: CoSimulation, info: dict[str, Any], t0: float, t_final: float, h: float, ordering: str,
-         folder: RunFolder | None, plots: bool | FigureOptions, progress: Callable[[float, float], None] | None,
-         command: list[str] | None) -> RunOutcome:
+def run_cosimulation(cosim: CoSimulation, run: RunContext, info: dict[str, Any], stepping: Stepping,
+                     folder: RunFolder | None, plots: bool | FigureOptions,
+                     progress: Callable[[float, float], None] | None, command: list[str] | None) -> RunOutcome:
+    """Run ``cosim`` once, close it, and write the run folder (when ``folder``); the outcome."""
     try:
-        outcome = simulate(cosim, info, t0, t_final, h, ordering, progress)
+        outcome = simulate(cosim, run, info, stepping, progress)
     except BaseException:
         if folder is not None:
             folder.abandon()
@@ -96,26 +118,26 @@ def run_cosimulation(cosim: CoSimulation, info: dict[str, Any], t0: float, t_fin
     return outcome
 
 
-def simulate(cosim: CoSimulation, info: dict[str, Any], t0: float, t_final: float, h: float,
-             ordering: str = "gauss-seidel", progress: Callable[[float, float], None] | None = None) -> RunOutcome:
+def simulate(cosim: CoSimulation, run: RunContext, info: dict[str, Any], stepping: Stepping,
+             progress: Callable[[float, float], None] | None = None) -> RunOutcome:
     """Run ``cosim`` once (it stays open: a warm worker runs it again) and compute the metrics.
 
-    ``info`` is what the plan derived (:meth:`orchestrator.cosim.plan.Plan.info`); it needs ``limits``.
+    ``run`` says what the run is (the summary and the paper comparison read it); ``info`` is what the
+    manifest records of its plan (:meth:`orchestrator.cosim.plan.Plan.info`).
     """
     started = datetime.datetime.now(datetime.timezone.utc)
     parts = roles(cosim)
-    result = cosim.run(t_final, h, t0=t0, ordering=ordering, progress=progress)
+    result = cosim.run(stepping.t_final, stepping.h, t0=stepping.t0, ordering=stepping.ordering, progress=progress)
     data = plant_view(result, parts)
     info = dict(info, roles=parts, participants={
         n: {"fmi_version": f.description.fmi_version, "interface": f.interface, "integration": f.integration}
         for n, f in cosim.fmus.items()})
-    limits = info["limits"]["tau_u_max"], info["limits"]["tau_r_max"]
     metrics: dict[str, Any] = {"complete": result.complete, "error": result.error,
                                "t_end": float(result.time[-1]) if len(result.time) else None}
     if len(result.time) >= 2 and all(k in data for k in ("x", "y", "psi", "x_d", "y_d", "tau_u_applied",
                                                           "tau_r_applied")):
-        metrics.update(tracking_metrics(data, *limits))
-    metrics.update(assess(data, metrics, info).as_metrics(metrics))  # warnings, heading, paper comparison
+        metrics.update(tracking_metrics(data, run.limits["tau_u_max"], run.limits["tau_r_max"]).as_dict())
+    metrics.update(assess(data, metrics, run).as_metrics(metrics))  # warnings, heading, paper comparison
     info.update(started=started.isoformat(timespec="seconds"),
                 finished=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                 wall_time_s=result.wall_time)
@@ -129,14 +151,12 @@ def run_plan(plan: Plan, cosim: CoSimulation | None = None, echo: Callable[[str]
     A reused :class:`CoSimulation` gets the plan's parameters and is reset by its next run
     (``fmi2Reset``); it is left open for the next case.  Without ``cosim`` one is made and closed.
     """
-    sc = plan.scenario
-    info = plan.info()
-    info["scenario"] = dataclasses.asdict(sc)
+    stepping = scenario_stepping(plan.scenario)
     if cosim is not None:
         cosim.set_parameters(plan.parameters)
-        return simulate(cosim, info, 0.0, sc.final_time, sc.h, sc.ordering, progress)
+        return simulate(cosim, plan.context(), _plan_info(plan), stepping, progress)
     with plan.cosimulation(echo) as own:
-        return simulate(own, info, 0.0, sc.final_time, sc.h, sc.ordering, progress)
+        return simulate(own, plan.context(), _plan_info(plan), stepping, progress)
 
 
 def thrust_limits(cosim: CoSimulation, parts: dict[str, str]) -> dict[str, float | None]:

@@ -21,7 +21,9 @@ import struct
 import weakref
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
+
+from plant_fmu import DIVERGED_LOG_CATEGORY
 
 from ..errors import FmuError
 from ..suggest import near_names
@@ -146,6 +148,14 @@ def load_binary(cls: type, fmu: Path, unzipdir: Path, platform_dir: str, identif
             os.chdir(cwd)
 
 
+class LogEntry(NamedTuple):
+    """One message an FMU logged: its status (0 ok .. 4 fatal), its text and its FMI log category."""
+
+    status: int
+    text: str
+    category: str = ""
+
+
 class FmuParticipant:
     """The common part of every participant: description, variables, log, errors, extraction, close.
 
@@ -180,7 +190,7 @@ class FmuParticipant:
         self.description = description if description is not None else describe_fmu(self.path, limits)
         self.md = self.description.md
         self.variables = self.description.variables
-        self.log: list[tuple[int, str]] = []
+        self.log: list[LogEntry] = []
         self.echo = echo
         self.fatal = False
         self.instantiated = False
@@ -192,18 +202,22 @@ class FmuParticipant:
         shutil.rmtree(self._unzipdir, ignore_errors=True)
 
     # -- logging and errors ----------------------------------------------------
-    def on_log(self, status: int, text: str) -> None:
-        """Receive one log message of this instance."""
-        self.log.append((status, text))
+    def on_log(self, status: int, text: str, category: str = "") -> None:
+        """Receive one log message of this instance (its FMI log category, if the FMU gave one)."""
+        self.log.append(LogEntry(status, text, category))
         if self.echo is not None:
             self.echo(f"[{self.name}] {STATUS_LABELS[status] if 0 <= status < 6 else status}: {text}")
 
     def last_error(self) -> str:
         """The last message the FMU logged with status error or fatal ('' if none)."""
-        for status, text in reversed(self.log):
-            if status >= 3:
-                return " ".join(text.split())
-        return ""
+        entry = self._last_error_entry()
+        return " ".join(entry.text.split()) if entry is not None else ""
+
+    def _last_error_entry(self) -> LogEntry | None:
+        for entry in reversed(self.log):
+            if entry.status >= 3:
+                return entry
+        return None
 
     def _fail(self, what: str, exc: BaseException) -> FmuError:
         return self._status_error(what, getattr(exc, "status", None))
@@ -213,8 +227,10 @@ class FmuParticipant:
             self.fatal = True
         label = STATUS_LABELS[status] if isinstance(status, int) and 0 <= status < 6 else "failed"
         reason = self.last_error()
+        entry = self._last_error_entry()
         return FmuError(f"{self.name} ({self.path.name}): {what} returned {label}"
-                        + (f": {reason}" if reason else ""))
+                        + (f": {reason}" if reason else ""),
+                        diverged=entry is not None and entry.category == DIVERGED_LOG_CATEGORY)
 
     def _refuse_if_fatal(self, what: str) -> None:
         if self.fatal:

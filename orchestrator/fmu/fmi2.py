@@ -44,7 +44,7 @@ def _dispatch(env: Any, instance: bytes, status: int, category: bytes, message: 
     text = message.decode("utf-8", "replace") if message else ""
     target = INSTANCES.get(name)
     if target is not None:
-        target.on_log(status, text)
+        target.on_log(status, text, category.decode("utf-8", "replace") if category else "")
 
 
 CALLBACKS = fmi2CallbackFunctions()

@@ -60,7 +60,8 @@ class Fmi3Participant(FmuParticipant):
 
     def _on_fmi3_log(self, env: Any, status: int, category: bytes | None, message: bytes | None) -> None:
         try:
-            self.on_log(int(status), message.decode("utf-8", "replace") if message else "")
+            self.on_log(int(status), message.decode("utf-8", "replace") if message else "",
+                        category.decode("utf-8", "replace") if category else "")
         except Exception:  # noqa: BLE001, S110  (never raise into the FMU)
             pass
 

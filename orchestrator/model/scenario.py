@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +17,7 @@ from controller_fmu.reference import FINAL_TIME
 from ..errors import ScenarioError
 from ..fmu.solvers import SolverOptions
 from ..user_files import load_user_json
+from .overrides import OverrideValue, overrides_from_data, parse_overrides
 
 #: the master's algorithms: the order in which FMUs are stepped and their outputs passed on
 ORDERINGS = ("gauss-seidel", "jacobi")
@@ -38,7 +40,7 @@ class Scenario:
     ordering: str = "gauss-seidel"
     vehicle: str | None = None             # gain preset; default: recognised from the plant
     controller_law: str | None = None      # gain preset; default: recognised from the controller
-    sets: list[str] = dataclasses.field(default_factory=list)
+    overrides: dict[str, OverrideValue] = dataclasses.field(default_factory=dict)  # --set: name -> value
     mapping: str | None = None             # mapping file for third-party FMUs (orchestrator.model.mapping)
     alias_lines: list[str] = dataclasses.field(default_factory=list)  # more mapping lines
     solver: str | None = None              # Model Exchange FMUs: cvode (default), rk4, euler
@@ -51,20 +53,43 @@ class Scenario:
         return self.t_final if self.t_final is not None else FINAL_TIME[self.trajectory]
 
     @classmethod
-    def from_file(cls, path: str | Path, **overrides: Any) -> Scenario:
-        """Read a JSON scenario file (keys = field names); ``overrides`` win."""
+    def from_file(cls, path: str | Path, **fields: Any) -> Scenario:
+        """Read a JSON scenario file (:meth:`from_data`); ``fields`` (not None) win over the file's."""
         data = load_user_json(path, "scenario file")  # bounded, UTF-8, no repeated keys
         if not isinstance(data, dict):
             raise ScenarioError(f"scenario file {path}: expected a JSON object with scenario fields")
-        fields = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - fields)
+        return cls.from_data(data, f"scenario file {path}", **fields)
+
+    @classmethod
+    def from_data(cls, data: Mapping[str, Any], where: str, **fields: Any) -> Scenario:
+        """A scenario from a mapping of field names (a JSON scenario file, a campaign's ``[base]``), checked.
+
+        ``x0`` may be a list (numbers, or texts like ``"pi/4"``); the parameter overrides are an
+        ``overrides`` mapping and/or ``sets``, a list of ``--set`` texts.  ``fields`` (not None) win.
+        """
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known - {"sets"})
         if unknown:
-            raise ScenarioError(f"scenario file {path}: unknown key(s) {', '.join(unknown)}")
+            raise ScenarioError(f"{where}: unknown key(s) {', '.join(unknown)} (scenario fields: "
+                                f"{', '.join(sorted(known))})")
+        data = dict(data)
         if isinstance(data.get("x0"), list):
-            data["x0"] = tuple(data["x0"])
-        data.update({k: v for k, v in overrides.items() if v is not None})
+            from .mapping import number
+
+            try:
+                data["x0"] = tuple(number(v) if isinstance(v, str) else v for v in data["x0"])
+            except (ValueError, SyntaxError, ArithmeticError, RecursionError):
+                raise ScenarioError(f"{where}: x0 = {data['x0']!r}: six numbers (pi allowed)") from None
+        values = overrides_from_data(data.pop("overrides", {}), where)
+        if "sets" in data:
+            sets = data.pop("sets")
+            if not (isinstance(sets, list) and all(isinstance(e, str) for e in sets)):
+                raise ScenarioError(f"{where}: sets must be a list of strings like \"controller.k=1.2\", not {sets!r}")
+            values.update(parse_overrides(sets, f"{where}: sets:"))
+        data["overrides"] = values
+        data.update({k: v for k, v in fields.items() if v is not None})
         sc = cls(**data)
-        sc.check(f"scenario file {path}")
+        sc.check(where)
         return sc
 
     def check(self, where: str = "scenario") -> None:
@@ -96,10 +121,10 @@ class Scenario:
         if self.x0 is not None and not (isinstance(self.x0, tuple) and len(self.x0) == 6 and
                 all(isinstance(v, num) and not isinstance(v, bool) and math.isfinite(v) for v in self.x0)):
             raise ScenarioError(f"{where}: x0 must be six finite numbers x, y, psi, u, v, r; got {self.x0!r}")
-        for name in ("sets", "alias_lines"):
-            v = getattr(self, name)
-            if not (isinstance(v, list) and all(isinstance(e, str) for e in v)):
-                raise ScenarioError(f"{where}: {name} must be a list of strings like \"controller.k=1.2\", not {v!r}")
+        if not isinstance(self.alias_lines, list) or not all(isinstance(e, str) for e in self.alias_lines):
+            raise ScenarioError(f"{where}: alias_lines must be a list of mapping lines like \"plant.psi = heading\", "
+                                f"not {self.alias_lines!r}")
+        overrides_from_data(self.overrides, where)  # a mapping of names to numbers or texts
         self.solver_options()  # raises with one line on a bad combination
 
     def solver_options(self) -> SolverOptions | None:

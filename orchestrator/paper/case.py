@@ -9,18 +9,18 @@ the paper states no heading), no ``--set`` overrides and no variable mapping.  O
 numbers belong next to ours.
 
 :func:`paper_scenario` is the one definition of that case; :func:`paper_differences` compares a
-run against it and says, in one short phrase each, what differs.
+run (its :class:`~orchestrator.model.context.RunContext`) against it and says, in one short phrase each,
+what differs.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
 
 from ..build.targets import fmu_dir
+from ..model.context import RunContext
+from ..model.overrides import format_override
 from ..model.roles import ROLES, STATE0_NAMES
 from ..model.scenario import Scenario
 from .data import paper_row
@@ -54,26 +54,28 @@ def _fmt_x0(i: int, value: float) -> str:
     return f"{value:g} {_X0_UNITS[i]}"
 
 
-def paper_differences(sc: Scenario, info: Mapping[str, Any]) -> list[str]:
-    """What differs between the run of ``sc`` (``info`` from the plan) and the paper's case.
+def paper_differences(run: RunContext) -> list[str]:
+    """What differs between a run (its :class:`~orchestrator.model.context.RunContext`) and the paper's case.
 
-    An empty list means the run is the paper's case unchanged.
+    An empty list means the run is the paper's case unchanged.  A system file run as written is never it.
     """
-    vehicle, law = info.get("vehicle"), info.get("law")
+    sc = run.scenario
+    if sc is None:
+        return [f"a system file ({run.system_file or '?'}), not a scenario"]
+    vehicle, law = run.vehicle, run.law
     if vehicle is None or law is None:
         return ["the plant or controller is not one of ours (vehicle or law not recognised)"]
     if paper_row(vehicle, law, sc.trajectory) is None:
         return [f"the paper has no {vehicle} / {law} / {sc.trajectory} case"]
     ref = paper_scenario(vehicle, law, sc.trajectory)
     out: list[str] = []
-    paths = info.get("paths", {})
     for role in ROLES:
-        used = paths.get(role, getattr(sc, role))
+        used = run.paths.get(role, getattr(sc, role))
         if not _same_fmu(used, getattr(ref, role)):
             out.append(f"{role} FMU {used} (paper: {fmu_dir() / getattr(ref, role)})")
     expected_preset = f"{law} / {vehicle} / {sc.trajectory}"
-    if info.get("gain_preset", expected_preset) != expected_preset:
-        out.append(f"gains {info.get('gain_preset')} (paper: {expected_preset})")
+    if run.gain_preset and run.gain_preset != expected_preset:
+        out.append(f"gains {run.gain_preset} (paper: {expected_preset})")
     if sc.final_time != ref.final_time:
         out.append(f"t_final {sc.final_time:g} s (paper: {ref.final_time:g} s)")
     if sc.h != ref.h:
@@ -84,25 +86,12 @@ def paper_differences(sc: Scenario, info: Mapping[str, Any]) -> list[str]:
         out.append("disturbance off (paper: on)" if not sc.disturbance_on else "disturbance on (paper: off)")
     if sc.model_error != ref.model_error:
         out.append(f"model error {sc.model_error:+g} (paper: {ref.model_error:g})")
-    used_x0 = info.get("x0") or (sc.x0 if sc.x0 is not None else paper_start(law).x0)  # as the plan resolved it
-    for i, (a, b) in enumerate(zip(used_x0, ref.x0)):
+    for i, (a, b) in enumerate(zip(run.x0, ref.x0)):  # the start the run used, as the plan resolved it
         if not math.isclose(a, b, rel_tol=X0_TOLERANCE, abs_tol=X0_TOLERANCE):
             note = ", calibrated: the paper states no heading" if STATE0_NAMES[i] == "psi0" else ""
             out.append(f"{STATE0_NAMES[i]} = {_fmt_x0(i, a)} (paper: {_fmt_x0(i, b)}{note})")
-    out.extend(f"--set {s}" for s in sc.sets)
+    out.extend(f"--set {format_override(n, v)}" for n, v in sc.overrides.items())
     if sc.mapping:
         out.append(f"--map {sc.mapping}")
     out.extend(f"--alias {a}" for a in sc.alias_lines)
     return out
-
-
-def scenario_of(info: Mapping[str, Any]) -> Scenario | None:
-    """The :class:`Scenario` recorded in a run's ``info`` (None for a system-file run)."""
-    fields = info.get("scenario")
-    if not isinstance(fields, Mapping):
-        return None
-    known = {f.name for f in dataclasses.fields(Scenario)}
-    data = {k: v for k, v in fields.items() if k in known}
-    if isinstance(data.get("x0"), list):  # None: the paper's start (the plan's info has the x0 used)
-        data["x0"] = tuple(data["x0"])
-    return Scenario(**data)

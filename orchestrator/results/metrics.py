@@ -21,8 +21,10 @@ piecewise constant (zero-order hold), so its integral is the exact sum over the 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -56,9 +58,58 @@ def settling_time(t: np.ndarray, err: np.ndarray, band: float = 0.1) -> float:
     return float(t[last + 1]) if last + 1 < len(t) else math.nan
 
 
+def _index(unit: str, doc: str, optional: bool = False) -> Any:
+    """A field of :class:`TrackingMetrics` with its unit (``dataclasses.fields(...)[i].metadata["unit"]``)."""
+    return dataclasses.field(default=None if optional else math.nan, metadata={"unit": unit, "doc": doc})
+
+
+@dataclasses.dataclass(frozen=True)
+class TrackingMetrics:
+    """The indices of one tracking run (the module docstring), by name, with units as field metadata.
+
+    Optional indices are None when the run lacks their signals (kinetic energy, Δζ: a third-party
+    plant) or the thrust limits.  :meth:`as_dict` is what ``metrics.json`` and the campaign tables hold
+    (the None ones left out).
+    """
+
+    MIA_xe: float = _index("m", "(1/T) int |x_e| dt, body frame")
+    MIA_ye: float = _index("m", "(1/T) int |y_e| dt, body frame")
+    RMS_e: float = _index("m", "sqrt((1/T) int (x_e^2 + y_e^2) dt)")
+    MIAC_tau_u: float = _index("N", "(1/T) int |tau_u applied| dt")
+    MIAC_tau_r: float = _index("N.m", "(1/T) int |tau_r applied| dt")
+    MIAC_tau: float = _index("N+N.m", "MIAC_tau_u + MIAC_tau_r")
+    mean_K: float | None = _index("J", "(1/T) int K dt", optional=True)
+    mean_K1: float | None = _index("J", "(1/T) int K1 dt", optional=True)
+    mean_K2: float | None = _index("J", "(1/T) int K2 dt", optional=True)
+    mean_K3: float | None = _index("J", "(1/T) int K3 dt", optional=True)
+    max_abs_delta_zeta1: float | None = _index("m/s", "max |zeta1 - u|", optional=True)
+    max_abs_delta_zeta2: float | None = _index("m/s", "max |zeta2 - v|", optional=True)
+    time_in_saturation_u: float | None = _index("s", "time tau_u applied is at its limit", optional=True)
+    max_abs_tau_u_applied: float | None = _index("N", "max |tau_u applied|", optional=True)
+    time_in_saturation_r: float | None = _index("s", "time tau_r applied is at its limit", optional=True)
+    max_abs_tau_r_applied: float | None = _index("N.m", "max |tau_r applied|", optional=True)
+    settling_time: float = _index("s", "first time after which ||e|| stays inside the band (NaN: never)")
+    final_position_error: float = _index("m", "||eta1 - eta1d|| at t_N")
+
+    def as_dict(self) -> dict[str, float]:
+        """``{name: value}`` of the indices this run has (None ones left out), in field order."""
+        return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
+
+    @classmethod
+    def units(cls) -> dict[str, str]:
+        """``{name: unit}`` of every index."""
+        return {f.name: f.metadata["unit"] for f in dataclasses.fields(cls)}
+
+
+#: the six indices of the paper's Tables 2-4, in its column order
+TABLE_INDICES = ("MIA_xe", "MIA_ye", "RMS_e", "MIAC_tau_u", "MIAC_tau_r", "MIAC_tau")
+#: the indices of a position error [m]
+POSITION_INDICES = ("MIA_xe", "MIA_ye", "RMS_e")
+
+
 def tracking_metrics(data: Mapping[str, np.ndarray], tau_u_max: float | None = None,
-                     tau_r_max: float | None = None, band: float = 0.1) -> dict[str, float]:
-    """All indices of the module docstring from a run's columns.
+                     tau_r_max: float | None = None, band: float = 0.1) -> TrackingMetrics:
+    """All indices of the module docstring from a run's columns, as a :class:`TrackingMetrics`.
 
     ``data`` needs ``time, x, y, psi, x_d, y_d, tau_u_applied, tau_r_applied``;
     ``K, K1..K3, delta_zeta1..2`` are used when present.
@@ -67,7 +118,7 @@ def tracking_metrics(data: Mapping[str, np.ndarray], tau_u_max: float | None = N
     x_e, y_e = body_frame_errors(data["x"], data["y"], data["psi"], data["x_d"], data["y_d"])
     tu, tr = np.asarray(data["tau_u_applied"]), np.asarray(data["tau_r_applied"])
     dist = np.hypot(data["x"] - data["x_d"], data["y"] - data["y_d"])
-    m = {
+    m: dict[str, float] = {
         "MIA_xe": time_mean(t, np.abs(x_e)),
         "MIA_ye": time_mean(t, np.abs(y_e)),
         "RMS_e": math.sqrt(time_mean(t, x_e ** 2 + y_e ** 2)),
@@ -90,7 +141,7 @@ def tracking_metrics(data: Mapping[str, np.ndarray], tau_u_max: float | None = N
         m["max_abs_tau_r_applied"] = float(np.max(np.abs(tr)))
     m["settling_time"] = settling_time(t, dist, band)
     m["final_position_error"] = float(dist[-1])
-    return m
+    return TrackingMetrics(**m)
 
 
 #: the names :func:`late_window_statistics` returns

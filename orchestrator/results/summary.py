@@ -1,7 +1,8 @@
 """What a run's results say at a glance: the summary table, the warnings and the paper comparison.
 
 :func:`assess` looks at a finished run (its plant-view columns, the indices of
-:mod:`orchestrator.results.metrics` and the run's ``info``) and returns an :class:`Assessment`: the
+:mod:`orchestrator.results.metrics` and its :class:`~orchestrator.model.context.RunContext`) and returns an
+:class:`Assessment`: the
 heading figures (:mod:`orchestrator.results.heading`), command chattering, the warnings an engineer must
 not miss, and whether the paper's numbers belong next to ours (:mod:`orchestrator.paper.case`).
 ``Assessment.as_metrics()`` is what ``metrics.json`` records; :func:`format_summary` prints a
@@ -32,10 +33,11 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..paper.case import paper_differences, scenario_of
+from ..model.context import RunContext
+from ..paper.case import paper_differences
 from ..paper.data import paper_row
 from .heading import LATE_SHARE, HeadingFigures, heading_figures, heading_series
-from .metrics import tracking_metrics
+from .metrics import POSITION_INDICES, TABLE_INDICES, TrackingMetrics, tracking_metrics
 
 #: the settling band of :func:`orchestrator.results.metrics.tracking_metrics` [m] (its default, read from it)
 SETTLING_BAND: float = inspect.signature(tracking_metrics).parameters["band"].default
@@ -56,8 +58,7 @@ RATIO_BAND = (0.5, 2.0)
 #: paper comparison: position indices closer to the paper's than this are not flagged [m]
 RATIO_FLOOR_POSITION = 0.5 * SETTLING_BAND
 #: the indices of the paper's Tables 2-4 compared with ours
-PAPER_INDICES = ("MIA_xe", "MIA_ye", "RMS_e", "MIAC_tau_u", "MIAC_tau_r", "MIAC_tau", "mean_K")
-POSITION_INDICES = ("MIA_xe", "MIA_ye", "RMS_e")
+PAPER_INDICES = (*TABLE_INDICES, "mean_K")
 
 
 class Row(NamedTuple):
@@ -89,13 +90,9 @@ ROWS = (
 )
 #: the unit of every number ``metrics.json`` holds (SI; angles in rad)
 UNITS = {
-    "t_end": "s", "MIA_xe": "m", "MIA_ye": "m", "RMS_e": "m", "MIAC_tau_u": "N", "MIAC_tau_r": "N.m",
-    "MIAC_tau": "N+N.m", "mean_K": "J", "mean_K1": "J", "mean_K2": "J", "mean_K3": "J",
-    "max_abs_delta_zeta1": "m/s", "max_abs_delta_zeta2": "m/s", "time_in_saturation_u": "s",
-    "time_in_saturation_r": "s", "max_abs_tau_u_applied": "N", "max_abs_tau_r_applied": "N.m",
-    "settling_time": "s", "settling_band": "m", "final_position_error": "m",
-    "late_mean_abs_heading_offset": "rad", "heading_swing": "rad", "chatter_time_tau_u": "s",
-    "chatter_time_tau_r": "s", "peak_sign_changes_tau_u": "1/s", "peak_sign_changes_tau_r": "1/s",
+    "t_end": "s", **TrackingMetrics.units(), "settling_band": "m", "late_mean_abs_heading_offset": "rad",
+    "heading_swing": "rad", "chatter_time_tau_u": "s", "chatter_time_tau_r": "s", "peak_sign_changes_tau_u": "1/s",
+    "peak_sign_changes_tau_r": "1/s",
 }
 
 GLOSSARY = f"""\
@@ -218,17 +215,15 @@ class Assessment:
         return out
 
 
-def compare_with_paper(info: Mapping[str, Any], complete: bool = True) -> PaperComparison:
-    """:class:`PaperComparison` of a run from its ``info`` (a system-file run is never the paper's case)."""
-    sc = scenario_of(info)
-    if sc is None:
-        return PaperComparison(False, (f"a system file ({info.get('system_file', '?')}), not a scenario",))
-    diffs = paper_differences(sc, info)
-    if not complete:
+def compare_with_paper(run: RunContext, complete: bool = True) -> PaperComparison:
+    """:class:`PaperComparison` of a run (a system-file run is never the paper's case)."""
+    diffs = paper_differences(run)
+    if not complete and run.scenario is not None:
         diffs = ["the run stopped early", *diffs]
     if diffs:
         return PaperComparison(False, tuple(diffs))
-    row = paper_row(info["vehicle"], info["law"], sc.trajectory)
+    assert run.scenario is not None and run.vehicle is not None and run.law is not None
+    row = paper_row(run.vehicle, run.law, run.scenario.trajectory)
     assert row is not None  # paper_differences said it exists
     return PaperComparison(True, (), {k: float(row[k]) for k in PAPER_INDICES if k in row}, row.get("table"))
 
@@ -261,29 +256,28 @@ def _ratio_warnings(metrics: Mapping[str, Any], paper: PaperComparison) -> list[
     return out
 
 
-def _vehicle_warnings(info: Mapping[str, Any]) -> list[RunWarning]:
+def _vehicle_warnings(run: RunContext) -> list[RunWarning]:
     """``--vehicle`` naming another vehicle than the plant FMU says it is: its gains tune another hull."""
-    plant = (info.get("identities") or {}).get("plant") or {}
-    vehicle = info.get("vehicle")
-    if vehicle and plant.get("name") and plant.get("kind") == "plant" and plant["name"] != vehicle:
+    vehicle, plant = run.vehicle, run.plant_identity
+    if vehicle and plant and plant != vehicle:
         return [RunWarning("vehicle_mismatch", f"the gains are the preset for {vehicle}, but the plant FMU is "
-                           f"{plant['name']} (--vehicle chose them)", 0.0, 0.0, "")]
-    if str(info.get("gain_preset", "")).startswith("controller FMU defaults") and info.get("law"):
+                           f"{plant} (--vehicle chose them)", 0.0, 0.0, "")]
+    if run.gain_preset.startswith("controller FMU defaults") and run.law:
         return [RunWarning("no_gain_preset", "the controller runs its FMU's default gains: the plant states no "
                            "vehicle; --vehicle NAME chooses the preset of one (iqv-cosim --help lists them)",
                            0.0, 0.0, "")]
     return []
 
 
-def assess(data: Mapping[str, np.ndarray], metrics: Mapping[str, Any], info: Mapping[str, Any]) -> Assessment:
+def assess(data: Mapping[str, np.ndarray], metrics: Mapping[str, Any], run: RunContext) -> Assessment:
     """The :class:`Assessment` of a run (``metrics`` from :func:`~orchestrator.results.metrics.tracking_metrics`)."""
     complete = bool(metrics.get("complete", True))
-    paper = compare_with_paper(info, complete)
+    paper = compare_with_paper(run, complete)
     t = np.asarray(data.get("time", ()), dtype=float)
-    warnings: list[RunWarning] = _vehicle_warnings(info)
+    warnings: list[RunWarning] = _vehicle_warnings(run)
     if len(t) < 2 or "MIA_xe" not in metrics:
         return Assessment(None, {}, tuple(warnings), paper)
-    limits = info.get("limits", {})
+    limits = run.limits
     heading = None
     if all(k in data for k in ("psi", "xd_dot", "yd_dot")):
         heading = heading_figures(t, heading_series(data))

@@ -18,13 +18,14 @@ from controller_fmu.laws import law_names, law_title
 from plant_fmu.initial_state import PAPER_INITIAL_STATE
 
 from ..model.scenario import Scenario
+from ..results.metrics import TABLE_INDICES
 
 CONTROLLERS = law_names()
 TITLES = {c: law_title(c) for c in CONTROLLERS}
 VEHICLES = ("cranger", "ropos_c1", "ropos_c2")
 VEHICLE_TITLES = {"cranger": "C-Ranger", "ropos_c1": "ROPOS Case 1", "ropos_c2": "ROPOS Case 2"}
 TRAJECTORIES = ("linear", "complex")
-INDICES = ("MIA_xe", "MIA_ye", "RMS_e", "MIAC_tau_u", "MIAC_tau_r", "MIAC_tau")
+INDICES = TABLE_INDICES  # the six indices of Tables 2-4 (results.metrics is their one definition)
 ENERGIES = ("mean_K", "mean_K1", "mean_K2", "mean_K3")
 #: the share of the horizon at its end over which "steady" quantities are averaged
 LATE = 0.25
@@ -40,7 +41,7 @@ class Case:
     controller: str
     trajectory: str
     h: float = 0.05
-    sets: tuple[str, ...] = ()
+    overrides: tuple[tuple[str, float], ...] = ()   #: (name, value) pairs, as --set name=value
     x0: tuple[float, ...] | None = None
     tag: str = "main"
 
@@ -51,7 +52,7 @@ class Case:
     def scenario(self) -> Scenario:
         """The iqv-cosim scenario of this run."""
         fields = dict(plant=f"{self.vehicle}.fmu", controller=f"{self.controller}.fmu", trajectory=self.trajectory,
-                      h=self.h, sets=list(self.sets))
+                      h=self.h, overrides=dict(self.overrides))
         if self.x0 is not None:
             fields["x0"] = self.x0
         return Scenario(**fields)
@@ -67,13 +68,14 @@ def evidence_cases() -> list[Case]:
     cases = [Case(v, c, t, tag="sym") for t in TRAJECTORIES for v in ("cranger_sym", "ropos_c1_sym")
              for c in CONTROLLERS]
     # a 0.005 s communication step with the same 0.005 s RK4 step inside the plant
-    cases += [dataclasses.replace(c, h=0.005, sets=("plant.n_substeps=1",), tag="h0005") for c in main_cases()]
-    cases += [Case(v, "bsiqv", t, sets=("controller.anti_windup=1",), tag="antiwindup")
+    cases += [dataclasses.replace(c, h=0.005, overrides=(("plant.n_substeps", 1.0),), tag="h0005")
+              for c in main_cases()]
+    cases += [Case(v, "bsiqv", t, overrides=(("controller.anti_windup", 1.0),), tag="antiwindup")
               for t in TRAJECTORIES for v in VEHICLES]
     cases += [
-        Case("ropos_c1", "bsiqv", "linear", sets=("controller.delta_sign=-1",), tag="deltasign"),
-        Case("ropos_c1", "bsiqv", "complex", sets=("controller.delta_sign=-1",), tag="deltasign"),
-        Case("cranger", "bsiqv", "linear", sets=("controller.delta_sign=-1",), tag="deltasign"),
+        Case("ropos_c1", "bsiqv", "linear", overrides=(("controller.delta_sign", -1.0),), tag="deltasign"),
+        Case("ropos_c1", "bsiqv", "complex", overrides=(("controller.delta_sign", -1.0),), tag="deltasign"),
+        Case("cranger", "bsiqv", "linear", overrides=(("controller.delta_sign", -1.0),), tag="deltasign"),
     ]
     # the former default start psi0 = pi/4 for every controller (what the report compared before the calibration)
     cases += [dataclasses.replace(c, x0=PSI0_PI_4, tag="pi4") for c in main_cases()]

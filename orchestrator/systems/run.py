@@ -9,8 +9,9 @@ from typing import TYPE_CHECKING
 from ..cosim.master import CoSimulation
 from ..cosim.outcome import RunOutcome
 from ..cosim.outputs import RunFolder
-from ..cosim.run import roles, run_cosimulation, thrust_limits
+from ..cosim.run import Stepping, roles, run_cosimulation, thrust_limits
 from ..fmu.solvers import SolverOptions
+from ..model.context import RunContext
 from .structure import read_system
 
 if TYPE_CHECKING:
@@ -59,11 +60,14 @@ def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | N
     cosim.record_after = cosim.order.index(parts["plant"]) if "plant" in parts else 0
     t_end = t_final if t_final is not None else (spec.t_final if spec.t_final is not None
                                                  else spec.t0 + SYSTEM_DURATION)
-    info = {"paths": {n: str(p) for n, p in spec.components.items()}, "parameters": spec.parameters,
-            "system_file": str(path), "roles": parts, "title": f"{Path(path).name}",
+    paths = {n: str(p) for n, p in spec.components.items()}
+    limits = thrust_limits(cosim, parts)
+    info = {"paths": paths, "parameters": spec.parameters, "system_file": str(path), "roles": parts,
+            "title": f"{Path(path).name}", "limits": limits,
             "builds": {n: {"version": f.md.version, "generation_tool": f.md.generationTool}
-                       for n, f in cosim.fmus.items()}, "limits": thrust_limits(cosim, parts)}
-    return run_cosimulation(cosim, info, spec.t0, t_end, h if h is not None else spec.h, ordering, folder, plots,
-                progress, command)
+                       for n, f in cosim.fmus.items()}}
+    run = RunContext(None, paths, limits=limits, system_file=str(path))
+    stepping = Stepping(spec.t0, t_end, h if h is not None else spec.h, ordering)
+    return run_cosimulation(cosim, run, info, stepping, folder, plots, progress, command)
 
 

@@ -12,11 +12,10 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
-from helpers import REPO, run_cli
+from helpers import REPO, descendants, run_cli, wait_for, wait_gone
 
 from orchestrator.campaign import Campaign, CampaignError, make_factor, run_campaign
 from orchestrator.campaign.cases import cosim_command
@@ -87,7 +86,7 @@ def test_a_failing_case_is_recorded_and_the_rest_complete(client, tmp_path):
     assert "M is not positive definite" in rows[0]["error"] and rows[0]["reason"] == "setup"
     assert not isinstance(rows[1]["error"], str) and rows[2]["RMS_e"] > 0
     # RK4 with one 2 s substep blows the plant up; 1e-5 s for 80 s is beyond the master's recorder cap
-    camp = Campaign(base=Scenario(t_final=80.0, sets=["plant.n_substeps=1"]),
+    camp = Campaign(base=Scenario(t_final=80.0, overrides={"plant.n_substeps": 1.0}),
                     factors=[make_factor("h", [2.0, 1e-5, 0.05])])
     rows = _rows(run_campaign(camp, tmp_path / "g", client=client, progress=False))
     assert [rows[i]["reason"] for i in range(2)] == ["diverged", "step-limit"] and rows[2]["status"] == "ok"
@@ -128,13 +127,14 @@ def test_design_grid_ranges_and_seeded_draws():
 
 def test_coupled_centre_of_mass_factor_and_nominal_model_switch(fmus):
     com = make_factor("com", {"scale": ["plant.m13", "plant.m23"], "values": [2.0]})
-    follows = expand(Campaign(factors=[com]))[0].scenario["sets"]
-    keeps = expand(Campaign(factors=[com], nominal_model="keeps", base=Scenario(model_error=0.1)))[0].scenario["sets"]
+    follows = expand(Campaign(factors=[com]))[0].scenario["overrides"]
+    keeps = expand(Campaign(factors=[com], nominal_model="keeps",
+                            base=Scenario(model_error=0.1)))[0].scenario["overrides"]
     from plant_fmu.vehicles import load_vehicle
 
     cr = load_vehicle("cranger")
-    assert follows == [f"plant.m13={2 * cr.m13!r}", f"plant.m23={2 * cr.m23!r}"]
-    assert keeps[2:] == [f"controller.m13={cr.m13 * 1.1!r}", f"controller.m23={cr.m23 * 1.1!r}"]
+    assert follows == {"plant.m13": 2 * cr.m13, "plant.m23": 2 * cr.m23}
+    assert list(keeps.items())[2:] == [("controller.m13", cr.m13 * 1.1), ("controller.m23", cr.m23 * 1.1)]
 
 
 def _one_line_error(args, tmp_path):
@@ -168,15 +168,6 @@ def test_bad_campaign_file_is_one_line(fmus, tmp_path):
         expand(Campaign(factors=[make_factor("error.m11", "uniform(-1e-3, 1e-3)")], design="random"))
 
 
-def _descendants(pid):
-    import psutil
-
-    try:
-        return [p.pid for p in psutil.Process(pid).children(recursive=True)]
-    except psutil.NoSuchProcess:
-        return []
-
-
 def test_sigint_stops_cleanly_keeps_finished_cases_and_a_rerun_completes(fmus, tmp_path):
     out = tmp_path / "s"
     cmd = [sys.executable, "-m", "orchestrator.cli", "sweep", "--t-final", "10", "--vary", "x0.psi=-3:3:24",
@@ -185,10 +176,8 @@ def test_sigint_stops_cleanly_keeps_finished_cases_and_a_rerun_completes(fmus, t
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO,
                             start_new_session=True)
     rows = out / "cases.jsonl"
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and not (rows.is_file() and len(rows.read_text().splitlines()) >= 3):
-        time.sleep(0.1)
-    children = _descendants(proc.pid)
+    wait_for(lambda: rows.is_file() and len(rows.read_text().splitlines()) >= 3, proc, "three finished cases")
+    children = descendants(proc.pid)
     assert len(children) >= 2
     os.killpg(proc.pid, signal.SIGINT)      # Ctrl-C on a terminal reaches the whole process group
     _, err = proc.communicate(timeout=60)
@@ -196,11 +185,7 @@ def test_sigint_stops_cleanly_keeps_finished_cases_and_a_rerun_completes(fmus, t
     assert len(err.strip().splitlines()) == 1 and "stopped by SIGINT" in err, err
     kept = load_rows(out)
     assert 3 <= len(kept) < 24 and all(r["status"] == "ok" for r in kept.values())
-    time.sleep(1.0)
-    import psutil
-
-    alive = [p for p in children if psutil.pid_exists(p) and psutil.Process(p).status() != psutil.STATUS_ZOMBIE]
-    assert alive == [], "worker processes outlived the campaign"
+    assert wait_gone(children) == [], "worker processes outlived the campaign"
     res = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=REPO, timeout=300)
     assert res.returncode == 0, res.stderr
     assert len(load_rows(out)) == 24 and len(rows.read_text().splitlines()) == 24   # nothing ran twice

@@ -17,7 +17,7 @@ import sys
 import time
 
 import pytest
-from helpers import REPO, run_cli
+from helpers import REPO, descendants, run_cli, wait_for, wait_gone
 
 from orchestrator.campaign import Campaign, CampaignError, make_factor, run_campaign
 from orchestrator.campaign.store import load_rows
@@ -136,13 +136,9 @@ def test_cli_refuses_another_campaign_in_one_line(fmus, tmp_path):
 # 3. interrupted by a real signal: rows kept, INCOMPLETE, complete = false, no scratch files left
 
 
-def _wait_rows(path, n, proc, timeout=120):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline and proc.poll() is None:
-        if path.is_file() and len(path.read_text().splitlines()) >= n:
-            return
-        time.sleep(0.1)
-    raise AssertionError(f"fewer than {n} rows in {path}")
+def _wait_rows(path, n, proc):
+    """Wait until the campaign has written ``n`` rows (its ending first fails)."""
+    wait_for(lambda: path.is_file() and len(path.read_text().splitlines()) >= n, proc, f"{n} rows in {path}")
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
@@ -157,6 +153,7 @@ def test_a_signal_leaves_no_scratch_files_and_marks_the_folder_incomplete(fmus, 
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=cwd,
                             start_new_session=True)
     _wait_rows(out / "cases.jsonl", 3, proc)
+    children = descendants(proc.pid)
     if sig == signal.SIGINT:
         os.killpg(proc.pid, sig)          # Ctrl-C reaches the process group
     else:
@@ -170,7 +167,7 @@ def test_a_signal_leaves_no_scratch_files_and_marks_the_folder_incomplete(fmus, 
     assert manifest["complete"] is False and manifest["interrupted_by"] == sig
     kept = load_rows(out)
     assert 3 <= len(kept) < 16 and all(r["status"] == "ok" for r in kept.values())
-    time.sleep(1.0)                       # the workers' nannies are gone by now
+    assert wait_gone(children) == []      # the workers and their nannies end with the campaign
     assert sorted(p.name for p in tmp.iterdir()) == []          # no iqv_fmu_*, iqv_sweep_*, dask-scratch-space
     assert sorted(p.name for p in cwd.iterdir()) == ["run"]
     res = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=cwd, timeout=300)

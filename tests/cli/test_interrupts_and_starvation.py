@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 import pytest
-from helpers import REPO
+from helpers import REPO, Terminal
 
 H = 0.05
 
@@ -34,31 +34,19 @@ def _cli(*args: str) -> list[str]:
 
 @pytest.mark.parametrize("sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_signal_ends_the_run_cleanly_and_keeps_the_rows(fmus, tmp_path, sig, status):
-    # The signal must land while the run steps. On a loaded machine the setup after the folder's claim can
-    # outlast the wait; a signal there is a clean "nothing of this run was written" (checked), and the test
-    # tries again with a longer wait (CI saw this once in four runs with 1 s).
-    for attempt, wait in enumerate((1.0, 3.0, 8.0)):
-        out = tmp_path / f"run{attempt}"
-        proc = subprocess.Popen(_cli("--t-final", "4000", "--out", str(out), "--no-plots", "-q"),
-                                env=_env(tmp_path), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                cwd=REPO)
-        deadline = time.monotonic() + 60   # the four FMUs are unzipped into TMPDIR once the co-simulation holds them
-        while (len(os.listdir(tmp_path / "tmp")) < 4 or not (out / "INCOMPLETE").exists()) \
-                and time.monotonic() < deadline:
-            time.sleep(0.01)   # the FMUs are unpacked and the run folder is claimed
-        time.sleep(wait)  # into the stepping (the whole run would take several seconds)
-        proc.send_signal(sig)
-        _, err = proc.communicate(timeout=60)
-        assert proc.returncode == status, err
-        lines = err.strip().splitlines()
-        assert len(lines) == 1 and "interrupted by " + signal.Signals(sig).name in lines[0], err
-        assert "Traceback" not in err and "fatal" not in err.lower()
-        assert os.listdir(tmp_path / "tmp") == []                            # FMUs freed, folders removed
-        if (out / "timeseries.csv").exists():
-            break
-        assert "nothing of this run was written" in err and not out.exists(), err     # stopped in the setup
-    else:
-        pytest.fail("the signal never landed in the stepping (waited up to 8 s after the setup)")
+    # On a terminal iqv-cosim shows its progress line: once it appears the run is stepping, however loaded
+    # the machine is; the signal then lands in the stepping.
+    out = tmp_path / "run"
+    term = Terminal(_cli("--t-final", "4000", "--out", str(out), "--no-plots"), env=_env(tmp_path), cwd=REPO,
+                    stdout=subprocess.DEVNULL)
+    term.wait_text("t = ")
+    term.proc.send_signal(sig)
+    rc, lines = term.finish()
+    err = "\n".join(lines)
+    assert rc == status, err
+    assert len(lines) == 1 and "interrupted by " + signal.Signals(sig).name in lines[0], err
+    assert "Traceback" not in err and "fatal" not in err.lower()
+    assert os.listdir(tmp_path / "tmp") == []                            # FMUs freed, folders removed
     marker = (out / "INCOMPLETE").read_text()
     assert "interrupted by " + signal.Signals(sig).name in marker
     rows = (out / "timeseries.csv").read_text().splitlines()
@@ -221,13 +209,16 @@ def test_a_signal_outside_the_stepping_stops_at_once(fmus, tmp_path):
     dest = tmp_path / "fmus"
     proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "build", "--force", "--dest", str(dest)],
                             env=_env(tmp_path), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
-    time.sleep(1.5)
+    import psutil
+
+    # the observable state: the build is under way (its first builder subprocess runs), whatever the load
+    while proc.poll() is None and not psutil.Process(proc.pid).children():
+        time.sleep(0.02)
+    assert proc.poll() is None, proc.communicate()
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130 and len(err.strip().splitlines()) == 1 and "interrupted by SIGINT" in err
     assert not list(dest.glob("*.part")) if dest.exists() else True
-    import psutil
-
     workers = [p for p in psutil.process_iter(["cmdline"])     # this build's worker: its files are in our TMPDIR
                if "orchestrator.build.pythonfmu_worker" in " ".join(p.info["cmdline"] or [])
                and str(tmp_path) in " ".join(p.info["cmdline"] or [])]

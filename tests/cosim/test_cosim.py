@@ -66,14 +66,14 @@ def test_paper_case_linear_through_fmus_converges_within_limits_and_matches_the_
     assert np.abs(d["tau_u_applied"]).max() <= p.tau_u_max
     assert np.abs(d["tau_r_applied"]).max() <= p.tau_r_max
     m = tracking_metrics(d, p.tau_u_max, p.tau_r_max)
-    assert m["final_position_error"] < 0.1
+    assert m.final_position_error < 0.1
     row = paper_row(vehicle, "bsiqv", "linear")
     # Stated tolerance (measured, see the issue note): the force/torque indices within 45 %, the
     # error indices within a factor of 4 of the paper (our MIA_ye is 3x smaller on C-Ranger).
     for k in ("MIAC_tau_u", "MIAC_tau_r"):
-        assert 1 / 1.45 < m[k] / row[k] < 1.45, (k, m[k], row[k])
+        assert 1 / 1.45 < getattr(m, k) / row[k] < 1.45, (k, getattr(m, k), row[k])
     for k in ("MIA_xe", "MIA_ye", "RMS_e"):
-        assert 0.25 < m[k] / row[k] < 4.0, (k, m[k], row[k])
+        assert 0.25 < getattr(m, k) / row[k] < 4.0, (k, getattr(m, k), row[k])
 
 
 def test_default_connections_by_name_and_the_unconnected_inputs(fmus):

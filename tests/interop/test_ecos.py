@@ -33,7 +33,7 @@ pytestmark = pytest.mark.skipif(importlib.util.find_spec("ecospy") is None or ct
 
 @pytest.mark.parametrize("case", ["paper default", "other parameters"])
 def test_ecos_runs_our_loop_from_the_written_system_equal_to_our_jacobi_master(fmus, tmp_path, case):
-    kw = {} if case == "paper default" else {"sets": ["controller.k=1.0"], "x0": [1.0, 0.2, 0.3, 0.0, 0.0, 0.0]}
+    kw = {} if case == "paper default" else {"overrides": {"controller.k": 1.0}, "x0": [1.0, 0.2, 0.3, 0.0, 0.0, 0.0]}
     res = probe("ecos_probe", "loop_vs_master", {"folder": str(tmp_path), **kw})
     tol = 1e-9 if case == "paper default" else 1e-7   # see the module docstring: ecos's time drift, amplified
     for col, diff in res["jacobi"].items():

@@ -28,13 +28,13 @@ def test_baselines_track_the_linear_path_on_the_symmetric_twin(fmus, controller)
     res, d = run(plant="cranger_sym.fmu", controller=f"{controller}.fmu", disturbance_on=False)
     assert res["info"] == {"vehicle": "cranger_sym", "law": controller}
     m = tracking_metrics(d, 120.0, 32.0)
-    assert m["final_position_error"] < 0.1, m["final_position_error"]
-    assert m["max_abs_tau_u_applied"] <= 120.0 and m["max_abs_tau_r_applied"] <= 32.0
+    assert m.final_position_error < 0.1, m.final_position_error
+    assert m.max_abs_tau_u_applied <= 120.0 and m.max_abs_tau_r_applied <= 32.0
 
 
 def test_adsmc_also_tracks_the_twin_with_the_disturbance_on(fmus):
     _, d = run(plant="cranger_sym.fmu", controller="adsmc.fmu")
-    assert tracking_metrics(d)["final_position_error"] < 0.1
+    assert tracking_metrics(d).final_position_error < 0.1
 
 
 def late(d, frac=0.25):
@@ -60,7 +60,7 @@ def test_both_baselines_use_less_control_effort_than_bsiqv_on_c_ranger_linear(fm
     effort = {}
     for c in ("bsiqv", "gismc", "adsmc"):
         _, d = run(controller=f"{c}.fmu")
-        effort[c] = tracking_metrics(d)["MIAC_tau"]
+        effort[c] = tracking_metrics(d).MIAC_tau
     # Table 5 "CIV ++": measured 25.5 and 25.5 N against 65.6 N; asserted with margin
     assert effort["gismc"] < 0.6 * effort["bsiqv"] and effort["adsmc"] < 0.6 * effort["bsiqv"]
 

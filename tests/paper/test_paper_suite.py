@@ -14,7 +14,7 @@ from orchestrator.suite.cases import CONTROLLERS, INDICES, PSI0_PI_4, Case
 from orchestrator.suite.report import table5_single_runs, write_report
 from orchestrator.suite.runs import run_suite
 
-AW = ("controller.anti_windup=1",)
+AW = (("controller.anti_windup", 1.0),)
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +24,7 @@ def suite(fmus, tmp_path_factory):
     cases += [Case("cranger_sym", c, t, tag="sym") for t in ("linear", "complex") for c in CONTROLLERS]
     # windup or start: the complex case from the former default pi/4, as printed and with anti-windup
     cases += [Case("cranger", "bsiqv", "complex", x0=PSI0_PI_4, tag="pi4"),
-              Case("cranger", "bsiqv", "complex", sets=AW, x0=PSI0_PI_4, tag="pi4aw")]
+              Case("cranger", "bsiqv", "complex", overrides=AW, x0=PSI0_PI_4, tag="pi4aw")]
     results = run_suite(cases, out, jobs=2, plots_for=lambda c: False, progress=False)
     assert all(r["complete"] for r in results.values()), {n: r["error"] for n, r in results.items()}
     return {"results": results, "manifest": {"command": ["pytest"], "n_runs": len(cases)}}, out
@@ -104,8 +104,8 @@ def test_report_numbers_come_from_the_runs(suite, tmp_path):
 
 
 def test_suite_reports_a_failing_case_instead_of_stopping(fmus, tmp_path):
-    cases = [Case("cranger", "bsiqv", "linear", sets=("plant.m33=1",), tag="bad"),
-             Case("cranger", "gismc", "linear", sets=("plant.n_substeps=5",), tag="ok")]
+    cases = [Case("cranger", "bsiqv", "linear", overrides=(("plant.m33", 1.0),), tag="bad"),
+             Case("cranger", "gismc", "linear", overrides=(("plant.n_substeps", 5.0),), tag="ok")]
     res = run_suite(cases, tmp_path, jobs=2, plots_for=lambda c: False, progress=False)
     bad, ok = res["bad/cranger-bsiqv-linear"], res["ok/cranger-gismc-linear"]
     assert not bad["complete"] and "M is not positive definite" in bad["error"]

@@ -20,10 +20,11 @@ COLS = {"plant": ["x", "y", "psi", "u", "r", "tau_u_applied", "tau_r_applied"],
         "controller": ["tau_u", "tau_r", "S1", "S2"]}
 
 
-def loop_vs_master(folder: str, t_final: float = 80.0, sets: list | None = None, x0: list | None = None) -> dict:
+def loop_vs_master(folder: str, t_final: float = 80.0, overrides: dict | None = None,
+                   x0: list | None = None) -> dict:
     """Our loop written as SSD (as --write-system does) and packed as .ssp, run by ecos three ways
     (per-component parameter sets set through ecospy, one named set, the .ssp), against our Jacobi master."""
-    kw = {"sets": sets or [], **({"x0": tuple(x0)} if x0 else {})}
+    kw = {"overrides": overrides or {}, **({"x0": tuple(x0)} if x0 else {})}
     sc = Scenario(**kw)
     spec = spec_from_scenario(sc)
     n = int(round(t_final / sc.h))

@@ -17,10 +17,11 @@ import pytest
 from helpers import run_cli
 
 from orchestrator.build.targets import fmu_dir
+from orchestrator.model.context import RunContext
 from orchestrator.model.scenario import Scenario
 from orchestrator.paper.case import paper_differences, paper_scenario
 from orchestrator.paper.data import paper_row
-from orchestrator.paper.start import calibrated_psi0
+from orchestrator.paper.start import calibrated_psi0, paper_start
 from orchestrator.results import summary
 from orchestrator.results.heading import HeadingSeries, heading_figures, heading_series, path_tangent, wrap
 from orchestrator.results.summary import (
@@ -95,12 +96,14 @@ def test_heading_figures_of_a_vessel_going_stern_first():
 
 # -- the paper comparison ------------------------------------------------------------------------------
 
-def _info(vehicle="cranger", law="bsiqv", trajectory="linear", **paths):
+def _context(sc, vehicle="cranger", law="bsiqv", x0=None, **paths):
+    """The RunContext a plan of ``sc`` would give with our FMUs of ``vehicle`` and ``law`` (x0: the start used)."""
     p = {"plant": f"{vehicle}.fmu", "controller": f"{law}.fmu", "reference": "reference.fmu",
          "disturbance": "disturbance.fmu"}
     p.update(paths)
-    return {"vehicle": vehicle, "law": law, "gain_preset": f"{law} / {vehicle} / {trajectory}",
-            "paths": {k: str(fmu_dir() / v) if "/" not in v else v for k, v in p.items()}}
+    used = x0 if x0 is not None else (sc.x0 if sc.x0 is not None else paper_start(law or "bsiqv").x0)
+    return RunContext(sc, {k: str(fmu_dir() / v) if "/" not in v else v for k, v in p.items()}, vehicle, law,
+                      f"{law} / {vehicle} / {sc.trajectory}", tuple(used))
 
 
 def test_the_paper_scenario_is_the_default_scenario_for_the_default_case():
@@ -108,10 +111,10 @@ def test_the_paper_scenario_is_the_default_scenario_for_the_default_case():
     ref = paper_scenario("cranger", "bsiqv", "linear")
     assert dataclasses.replace(ref, x0=None) == Scenario()
     assert ref.x0 == (0.7, 0.7, calibrated_psi0("bsiqv"), 0.0, 0.0, 0.0)
-    assert paper_differences(Scenario(), _info()) == []
-    assert paper_differences(ref, _info()) == []
+    assert paper_differences(_context(Scenario())) == []
+    assert paper_differences(_context(ref)) == []
     sc = paper_scenario("ropos_c2", "gismc", "complex")
-    assert paper_differences(sc, _info("ropos_c2", "gismc", "complex")) == []
+    assert paper_differences(_context(sc, "ropos_c2", "gismc")) == []
 
 
 @pytest.mark.parametrize("change, words", [
@@ -122,36 +125,35 @@ def test_the_paper_scenario_is_the_default_scenario_for_the_default_case():
     (dict(model_error=0.2), "model error +0.2"),
     (dict(x0=(0.7, 0.7, 0.0, 0.0, 0.0, 0.0)), f"psi0 = 0 rad (0 deg) (paper: {calibrated_psi0('bsiqv'):g} rad"),
     (dict(x0=PAPER_INITIAL_STATE), "psi0 = 0.785398 rad (45 deg) (paper: "),
-    (dict(sets=["controller.k=1.2"]), "--set controller.k=1.2"),
+    (dict(overrides={"controller.k": 1.2}), "--set controller.k=1.2"),
     (dict(mapping="m.txt"), "--map m.txt"),
 ])
 def test_each_difference_from_the_paper_case_is_named(change, words):
-    diffs = paper_differences(dataclasses.replace(Scenario(), **change), _info())
+    diffs = paper_differences(_context(dataclasses.replace(Scenario(), **change)))
     assert len(diffs) == 1 and words in diffs[0], diffs
 
 
 def test_a_value_typed_differently_is_still_the_paper_case():
     psi0 = calibrated_psi0("gismc")
     typed = (0.7, 0.7, float(f"{psi0:.17g}") * (1 + 1e-15), 0, 0, 0)
-    assert paper_differences(Scenario(controller="gismc.fmu", x0=typed), _info(law="gismc")) == []
+    assert paper_differences(_context(Scenario(controller="gismc.fmu", x0=typed), law="gismc")) == []
     assert PAPER_INITIAL_STATE[2] == pytest.approx(math.pi / 4)  # the plant FMU's own start, unchanged
 
 
 def test_the_x0_the_plan_used_decides_not_the_scenario_field():
     # a run of the default scenario whose plan resolved another start (e.g. an older calibration) is not the case
-    info = {**_info(), "x0": [0.7, 0.7, 0.0, 0.0, 0.0, 0.0]}
-    diffs = paper_differences(Scenario(), info)
+    diffs = paper_differences(_context(Scenario(), x0=(0.7, 0.7, 0.0, 0.0, 0.0, 0.0)))
     assert len(diffs) == 1 and diffs[0].startswith("psi0 = 0 rad") and "calibrated" in diffs[0], diffs
 
 
 def test_other_fmus_or_cases_hide_the_paper_column():
     # a gain preset forced for another vehicle on C-Ranger's plant: ROPOS's paper row must not show
-    diffs = paper_differences(Scenario(vehicle="ropos_c1"), _info("ropos_c1", plant="cranger.fmu"))
+    diffs = paper_differences(_context(Scenario(vehicle="ropos_c1"), "ropos_c1", plant="cranger.fmu"))
     assert any("plant FMU" in d and "cranger.fmu" in d for d in diffs), diffs
-    assert paper_differences(Scenario(plant="cranger_sym.fmu"), _info("cranger_sym")) == [
+    assert paper_differences(_context(Scenario(plant="cranger_sym.fmu"), "cranger_sym")) == [
         "the paper has no cranger_sym / bsiqv / linear case"]
-    assert "not one of ours" in paper_differences(Scenario(), {"vehicle": None, "law": "bsiqv"})[0]
-    third = paper_differences(Scenario(plant="/x/their.fmu"), _info(plant="/x/their.fmu"))
+    assert "not one of ours" in paper_differences(_context(Scenario(), vehicle=None))[0]
+    third = paper_differences(_context(Scenario(plant="/x/their.fmu"), plant="/x/their.fmu"))
     assert third and "plant FMU /x/their.fmu" in third[0]
 
 
