@@ -93,7 +93,7 @@ def guarded(prog: str, body: Callable[[], int], argv: Sequence[str] | None = Non
 
 
 def _unexpected(prog: str, exc: BaseException, argv: Sequence[str] | None, label: str) -> int:
-    debug = debug_enabled(argv)
+    debug = debug_enabled(sys.argv[1:] if argv is None else argv)
     if debug:
         traceback.print_exception(type(exc), exc, exc.__traceback__, file=sys.stderr)
     hint = "" if debug else f" (run with {DEBUG_FLAG} or {DEBUG_ENV}=1 for the traceback)"

@@ -40,7 +40,7 @@ from ..results.summary import GLOSSARY, format_summary
 from ..suggest import near_names
 from ..version import __version__
 from . import guarded
-from .parser import OneLineParser
+from .parser import OneLineParser, Subcommand, expand_subcommand, subcommand_help
 
 #: the FMU options' defaults (None in the parser, so that a given option can be told from a default)
 DEFAULT_FMUS = {role: getattr(Scenario, role) for role in ("plant", "controller", "reference", "disturbance")}
@@ -56,7 +56,16 @@ NOT_WITH_SYSTEM = {"plant": "--plant", "controller": "--controller", "reference"
                    "trajectory": "--trajectory", "x0": "--x0", "no_disturbance": "--no-disturbance",
                    "model_error": "--model-error", "vehicle": "--vehicle", "mapping": "--map", "aliases": "--alias",
                    "sets": "--set"}
+#: the modes of iqv-cosim besides a run (the first word of the command line; the flags stay aliases)
+SUBCOMMANDS = (
+    Subcommand("list-params", "--list-params", True, "every parameter, input and output of an FMU or a role"),
+    Subcommand("explain", "--explain", False, "the glossary of the summary and the warnings"),
+    Subcommand("system", "--system", True, "run an OspSystemStructure.xml, SystemStructure.ssd or .ssp as written"),
+    Subcommand("write-system", "--write-system", True, "write the scenario as system files (a folder) or an .ssp"),
+)
 EPILOG = f"""\
+{subcommand_help("iqv-cosim", SUBCOMMANDS)}
+
 Outputs in --out: timeseries.csv, metrics.json (indices, warnings, paper comparison), manifest.json
 and overview.png (every panel on one page; --panels adds each panel as its own file, --animate a GIF).
 
@@ -252,7 +261,8 @@ class Progress:
 
 def main(argv: list[str] | None = None) -> int:
     """Parse, run, report; SIGINT and SIGTERM end the run at the next step (exit 130 / 143, one line)."""
-    args = parser().parse_args(join_negative_values(list(sys.argv[1:] if argv is None else argv)))
+    words = expand_subcommand(sys.argv[1:] if argv is None else argv, SUBCOMMANDS)
+    args = parser().parse_args(join_negative_values(words))
     for flag, env, _, _ in LIMIT_FLAGS:  # the limits apply to every FMU read in this process and its children
         value = getattr(args, flag[2:].replace("-", "_"))
         if value is not None:

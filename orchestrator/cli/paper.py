@@ -18,15 +18,23 @@ import time
 from pathlib import Path
 
 from . import guarded
-from .parser import OneLineParser
+from .parser import OneLineParser, Subcommand, expand_subcommand, subcommand_help
 
 #: where the committed studies live (the report reads them when --studies is not given)
 DEFAULT_STUDIES = Path("docs/robustness")
 
 
+#: the modes of iqv-paper besides running the suite (the first word; the flags stay aliases)
+SUBCOMMANDS = (
+    Subcommand("report", "--report-only", False, "rebuild report.md from results.json (and the studies)"),
+    Subcommand("calibrate", "--calibrate", True, "only calibrate psi0 from the heading study in DIR/heading"),
+)
+
+
 def parser() -> argparse.ArgumentParser:
     ap = OneLineParser(prog="iqv-paper", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+                       epilog=subcommand_help("iqv-paper", SUBCOMMANDS),
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, default=Path("runs/paper"), help="run folders and report [runs/paper]")
     ap.add_argument("--docs", type=Path, default=None,
                     help="also copy report.md and its figures there (the repository keeps one in docs/paper)")
@@ -94,6 +102,7 @@ def _run(args: argparse.Namespace, argv: list[str] | None) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = expand_subcommand(sys.argv[1:] if argv is None else argv, SUBCOMMANDS)
     args = parser().parse_args(argv)
     return guarded("iqv-paper", lambda: _main(args, argv), argv)
 

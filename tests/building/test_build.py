@@ -61,7 +61,7 @@ def test_the_hash_depends_on_the_sources(monkeypatch, tmp_path):
 
 def test_cli_unknown_target_is_one_line(tmp_path):
     res = run_cli("-m", "orchestrator.cli", "build", "titanic", "--dest", str(tmp_path))
-    assert res.returncode == 2
+    assert res.returncode == 1   # a value that cannot be used: 1, as every command (2 is a malformed command line)
     assert res.stderr.strip().startswith("iqv-build: error: unknown FMU target(s) titanic")
 
 
