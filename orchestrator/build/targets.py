@@ -126,7 +126,7 @@ def source_hash(target: Target) -> str:
     h = hashlib.sha256()
     h.update(f"{package_version()}|{pythonfmu.__version__}|{target!r}".encode())
     for f in _input_files(target):
-        if f.parent.name != "orchestrator":
+        if not f.is_relative_to(BUILD_DIR):  # the packages' files by their path too (the build's own by content)
             h.update(str(f.relative_to(REPO_ROOT)).encode())
         h.update(f.read_bytes())
     return h.hexdigest()[:10]
