@@ -30,6 +30,7 @@ import numpy as np
 
 import orchestrator.cosim.inprocess as inprocess
 from controller_fmu.common import wrap_angle
+from controller_fmu.contract import LawStep
 from controller_fmu.laws import GAINS_FILE, gain_preset, law_class
 from controller_fmu.reference import FINAL_TIME, reference
 from orchestrator.paper.data import paper_row
@@ -242,14 +243,14 @@ class SaturateAfter:
         self.MONITORS = law.MONITORS
         self.tau_r_max = law.nominal.tau_r_max
 
-    def initial_state(self) -> tuple[float, ...]:
-        return self.law.initial_state()
+    def reset(self) -> tuple[float, ...]:
+        return self.law.reset()
 
-    def step(self, meas: Sequence[float], ref: Sequence[float], state: Sequence[float], h: float) -> tuple:
-        tau_u, _, new_state, monitors = self.law.step(meas, ref, state, h)
+    def step(self, meas: Sequence[float], ref: Sequence[float], state: Sequence[float], h: float) -> LawStep:
+        out = self.law.step(meas, ref, state, h)
         terms = self.law.terms(meas, ref, state)
         tau_r = saturate(terms["tau_zeta3"] - self.law.Phi13 * terms["tau_u"], self.tau_r_max)
-        return tau_u, tau_r, new_state, monitors
+        return out._replace(tau_r=tau_r)
 
 
 def exp_sat_order() -> None:
