@@ -21,7 +21,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from ..errors import IqvError
-from ..model.overrides import OverrideError, OverrideValue, format_override
+from ..model.overrides import OverrideValue
 from ..model.scenario import Scenario
 from .factors import DEFAULT_MAX_CASES, CampaignError, Factor
 
@@ -111,29 +111,29 @@ def check_values(sc: Scenario, where: str) -> None:
 def check_set_values(overrides: Mapping[str, OverrideValue], views: Any) -> None:
     """Every override fits its variable (``views``: a plan's component views); one line if not.
 
-    Raises :class:`~orchestrator.model.overrides.OverrideError` (it names the entry, so that the
-    campaign can name the factor that wrote it).
+    An entry the plan cannot resolve raises :class:`~orchestrator.model.overrides.OverrideError` (it names
+    the entry, so that the campaign can name the factor that wrote it); a value that does not fit its
+    variable a :class:`CampaignError` naming the variable and the value.
     """
     from ..cosim.plan import resolve_overrides
 
     for name, raw in overrides.items():
-        text = format_override(name, raw)
         for comp, values in resolve_overrides({name: raw}, views).items():
             for var, value in values.items():
                 v = views[comp].variables[var]
                 if v.type in ("Integer", "Enumeration") and not (math.isfinite(value) and value.is_integer()):
-                    raise OverrideError(name, text, f"{comp}.{var} = {value!r}: {comp}.{var} is an {v.type} "
-                                        "variable; give a whole number")
+                    raise CampaignError(f"{comp}.{var} = {value!r}: {comp}.{var} is an {v.type} variable; "
+                                        "give a whole number")
                 if v.type == "Boolean" and value not in (0.0, 1.0):
-                    raise OverrideError(name, text, f"{comp}.{var} = {value!r}: {comp}.{var} is a Boolean; give 0 or 1")
+                    raise CampaignError(f"{comp}.{var} = {value!r}: {comp}.{var} is a Boolean; give 0 or 1")
                 for side, bound in (("min", v.min), ("max", v.max)):
                     try:
                         b = float(bound) if bound is not None else math.nan
                     except ValueError:
                         continue
                     if math.isfinite(value) and (value < b if side == "min" else value > b):
-                        raise OverrideError(name, text, f"{comp}.{var} = {value!r}: outside the FMU's declared "
-                                            f"range ({side} = {b:g})")
+                        raise CampaignError(f"{comp}.{var} = {value!r}: outside the FMU's declared range "
+                                            f"({side} = {b:g})")
 
 
 def check_batch(batch: Any) -> None:

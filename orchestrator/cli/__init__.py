@@ -101,13 +101,14 @@ def _unexpected(prog: str, exc: BaseException, argv: Sequence[str] | None, label
     return 1
 
 
-def launch(name: str, argv: list[str] | None = None) -> None:
-    """Start command ``name`` of :data:`COMMANDS`: defer signals, import it, run ``main(argv)``, exit.
+def launch(name: str | Command, argv: list[str] | None = None) -> None:
+    """Start command ``name`` of :data:`COMMANDS` (or a :class:`Command`): defer signals, import it, run
+    ``main(argv)``, exit.
 
     The process ends with :func:`orchestrator.interrupt.exit_process` (no interpreter finalisation:
     docs/design.md, trap F14).
     """
-    command = COMMANDS[name]
+    command = COMMANDS[name] if isinstance(name, str) else name
     with interrupt.deferred_signals():
         try:
             main = importlib.import_module(command.module).main

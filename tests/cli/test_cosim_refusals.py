@@ -85,10 +85,14 @@ def test_the_summary_line_names_the_fmi3_plant_and_solver_refusals_name_the_opti
 
 
 def test_a_plant_without_identity_warns_that_the_controller_keeps_its_fmu_defaults():
+    import dataclasses
+
+    from orchestrator.model.context import RunContext
+    from orchestrator.model.scenario import Scenario
     from orchestrator.results.summary import _vehicle_warnings
 
-    info = {"identities": {"plant": None}, "vehicle": None, "law": "bsiqv",
-            "gain_preset": "controller FMU defaults (--vehicle not known: a third-party FMU states no identity)"}
-    (w,) = _vehicle_warnings(info)
+    run = RunContext(Scenario(), {}, vehicle=None, law="bsiqv",
+                     gain_preset="controller FMU defaults (--vehicle not known: a third-party FMU states no identity)")
+    (w,) = _vehicle_warnings(run)
     assert w.code == "no_gain_preset" and "--vehicle NAME" in w.message
-    assert _vehicle_warnings({**info, "vehicle": "cranger", "gain_preset": "bsiqv / cranger / linear"}) == []
+    assert _vehicle_warnings(dataclasses.replace(run, vehicle="cranger", gain_preset="bsiqv / cranger / linear")) == []

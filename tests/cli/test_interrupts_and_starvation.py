@@ -167,7 +167,7 @@ def test_a_signal_while_a_tool_starts_is_one_line_not_a_traceback(tmp_path, sig,
     # that takes a while to import stands in for numpy + FMPy + the package, and tells us when it is busy
     (tmp_path / "slowtool.py").write_text("import sys, time\nprint('importing', flush=True)\ntime.sleep(3)\n"
                                           "def main():\n    print('ran', flush=True)\n    return 0\n")
-    code = "from orchestrator.cli import _launch; _launch('slowtool', 'slowtool')"
+    code = "from orchestrator.cli import Command, launch; launch(Command('slowtool', 'slowtool', 'a slow import'))"
     proc = subprocess.Popen([sys.executable, "-c", code], env=dict(_env(tmp_path), PYTHONPATH=f"{tmp_path}:{REPO}"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stdout.readline().strip() == "importing"

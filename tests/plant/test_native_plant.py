@@ -108,7 +108,7 @@ def test_without_a_c_compiler_the_build_fails_with_one_line(tmp_path, env, words
     res = subprocess.run([sys.executable, "-m", "orchestrator.cli", "build", "cranger_me", "--dest", str(tmp_path)],
                          capture_output=True, text=True, env=full, cwd=REPO, timeout=120)
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
-    assert res.returncode == 2 and len(lines) == 1, res.stderr
+    assert res.returncode == 1 and len(lines) == 1, res.stderr   # a build that cannot be done: 1 (every command)
     assert lines[0].startswith("iqv-build: error: ") and words in lines[0]
     # iqv-cosim asked for a native plant that must be built: the same single line, exit 1
     full["IQV_FMU_DIR"] = str(tmp_path)
