@@ -403,7 +403,7 @@ def write_system(sc: Scenario, target: Path, overwrite: bool, ordering_given: bo
         print(f"iqv-cosim: warning: connection {linear[0]} scales or offsets a value, which OspSystemStructure.xml "
               "cannot express: wrote only SystemStructure.ssd", file=sys.stderr)
         return [write_ssd(spec, target)]
-    from ..cosim.run import SYSTEM_DURATION
+    from ..systems.run import SYSTEM_DURATION
 
     if sc.final_time != SYSTEM_DURATION:
         print(f"iqv-cosim: warning: OspSystemStructure.xml holds no stop time (SystemStructure.ssd does; --system "
