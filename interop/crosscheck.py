@@ -115,7 +115,7 @@ def run(fmu: str, inputs: Sequence[Sequence[float]], params: dict[str, float] | 
             f.do_step(i * h, h)
             raw.append(list(get()))
         elapsed = time.perf_counter() - t0
-        log = [[s, m] for s, m in f.log]
+        log = [[e.status, e.text] for e in f.log]
     rows = [[math.radians(v) if j in k["degrees"] else v for j, v in enumerate(r)] for r in raw]
     return {"rows": rows, "raw": raw, "us_per_step": 1e6 * elapsed / max(len(inputs), 1), "log": log}
 
@@ -143,7 +143,7 @@ def bad(fmu: str, params: dict[str, float] | None = None, inputs: Sequence[Seque
             where = None
         except FmuError as exc:
             message = str(exc)
-        log = [[s, m] for s, m in f.log]
+        log = [[e.status, e.text] for e in f.log]
         fatal = f.fatal
     return {"where": where, "message": message, "log": log, "fatal": fatal}
 
