@@ -183,13 +183,15 @@ class LawBase:
     kernel: ClassVar[Any] = None
     evaluate: ClassVar[Any] = None
 
-    State: ClassVar[type]
-    Monitors: ClassVar[type]
+    #: NamedTuple classes made by ``__init_subclass__`` from ``STATES`` and ``MONITORS``
+    State: ClassVar[Any]
+    Monitors: ClassVar[Any]
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
         for attr, fields in (("State", cls.STATES), ("Monitors", cls.MONITORS)):
-            nt = namedtuple(attr, fields, module=cls.__module__)
+            # made at run time from the subclass's field names, which mypy's static namedtuple() cannot follow
+            nt = namedtuple(attr, fields, module=cls.__module__)  # type: ignore[misc]
             nt.__qualname__ = f"{cls.__qualname__}.{attr}"    # picklable as <module>.Law.State
             setattr(cls, attr, nt)
 

@@ -17,12 +17,15 @@ import importlib
 import json
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 try:  # inside an FMU the packages are siblings under a private root package
     from ..plant_fmu.vehicles import load_vehicle
 except ImportError:  # installed as top-level packages
     from plant_fmu.vehicles import load_vehicle
+
+if TYPE_CHECKING:
+    from .contract import ControlLaw
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 GAINS_FILE = DATA_DIR / "gains.json"
@@ -39,7 +42,7 @@ def law_names(path: Path = GAINS_FILE) -> tuple[str, ...]:
     return tuple(_gains(path))
 
 
-def law_class(name: str) -> type:
+def law_class(name: str) -> type[ControlLaw]:
     """The ``Law`` class of the law ``name`` (``KeyError`` naming the known laws).
 
     Reads no file, so it is safe inside an FMU (where module-relative paths may point at another

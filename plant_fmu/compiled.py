@@ -137,7 +137,8 @@ def _value_digest(value: Any, h: Any, seen: set[int]) -> None:
         h.update(repr(getattr(value, "__qualname__", type(value).__qualname__)).encode())
 
 
-def _function_digest(fn: types.FunctionType, h: Any, seen: set[int]) -> None:
+def _function_digest(fn: Any, h: Any, seen: set[int]) -> None:
+    # fn: a plain Python function (types.FunctionType), as python_of returns it for a compiled one
     if id(fn) in seen:
         return
     seen.add(id(fn))

@@ -50,7 +50,7 @@ def inertia_matrix(p: Any) -> np.ndarray:
     return np.array([[p.m11, 0.0, p.m13], [0.0, p.m22, p.m23], [p.m13, p.m23, p.m33]])
 
 
-def coriolis_matrix(p: Any, nu: Sequence[float], s23: int = 1) -> np.ndarray:
+def coriolis_matrix(p: Any, nu: Sequence[float] | np.ndarray, s23: int = 1) -> np.ndarray:
     """C(nu) of eq. (2) / Appendix A (skew-symmetric).
 
     c13 = -m22 v - m23 r,  c23 = m11 u + s23 m13 r  (A3).
@@ -87,7 +87,7 @@ def damping_coefficients(p: Any, u: float, v: float, r: float) -> DampingCoeffic
     )
 
 
-def damping_matrix(p: Any, nu: Sequence[float]) -> np.ndarray:
+def damping_matrix(p: Any, nu: Sequence[float] | np.ndarray) -> np.ndarray:
     """D(nu) of eq. (2) / Appendix A; the plant applies -D(nu) nu."""
     d = damping_coefficients(p, *nu)
     return np.array([[d.d11, 0.0, d.d13], [0.0, d.d22, d.d23], [d.d31, d.d32, d.d33]])

@@ -131,6 +131,7 @@ class VesselPlant(IqvSlave):
         self.tau_r_applied = 0.0
 
     def compute_outputs(self) -> None:
+        assert self.dyn is not None  # rebuilt from valid parameters (the base class steps no failed instance)
         u, v, r = self.u, self.v, self.r
         (self.zeta1, self.zeta2, self.zeta3, self.K, self.K1, self.K2, self.K3) = vessel_observe(
             self.dyn.kernel_constants, u, v, r)
@@ -143,6 +144,7 @@ class VesselPlant(IqvSlave):
             return False
         tu = saturate(tau_u, self.tau_u_max)
         tr = saturate(tau_r, self.tau_r_max)
+        assert self.dyn is not None  # (as in compute_outputs)
         try:
             new = vessel_step(self.dyn.kernel_constants, self.x, self.y, self.psi, self.u, self.v, self.r,
                               tu + f_u, f_v, tr + f_r, step_size, self.n_substeps)
