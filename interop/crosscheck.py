@@ -19,20 +19,20 @@ import json
 import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 COMMON_INPUTS = ("tau_u", "tau_v", "tau_r", "f_u", "f_v", "f_r")
 STATE = ("x", "y", "psi", "u", "v", "r", "tau_u_applied", "tau_r_applied")
 
-NATIVE = {
+NATIVE: dict[str, tuple[Any, ...]] = {
     "inputs": ("force[1]", "force[2]", "force[3]", "disturbance[1]", "disturbance[2]", "disturbance[3]"),
     "input_columns": (0, 1, 2, 3, 4, 5),
     "outputs": ("position[1]", "position[2]", "position[3]", "velocity[1]", "velocity[2]", "velocity[3]",
                 "appliedForce[1]", "appliedForce[3]"),
     "degrees": (2, 5),  # output columns in deg / deg/s
 }
-PLANT = {
+PLANT: dict[str, tuple[Any, ...]] = {
     "inputs": ("tau_u", "tau_r", "f_u", "f_v", "f_r"),
     "input_columns": (0, 2, 3, 4, 5),
     "outputs": STATE,
@@ -170,7 +170,7 @@ def libcosim(fmu: str, inputs: dict[str, float], n_steps: int, h: float = 0.05,
     return {"ok": bool(ok), "final": list(obs.last_real_values(idx, [vrs[n] for n in outputs]))}
 
 
-TASKS = {"run": run, "bad": bad, "libcosim": libcosim}
+TASKS: dict[str, Callable[..., dict[str, Any]]] = {"run": run, "bad": bad, "libcosim": libcosim}
 
 
 def main() -> int:

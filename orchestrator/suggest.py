@@ -11,7 +11,7 @@ def near_names(name: str, known: Iterable[str], n: int = 3) -> list[str]:
     :func:`difflib.get_close_matches` on the lower-cased names."""
     known = list(dict.fromkeys(known))
     same = [k for k in known if k.lower() == name.lower() and k != name]
-    lower = {}
+    lower: dict[str, str] = {}
     for k in known:
         lower.setdefault(k.lower(), k)
     close = [lower[m] for m in difflib.get_close_matches(name.lower(), list(lower), n=n)]

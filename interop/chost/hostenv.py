@@ -22,7 +22,7 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
 
-from .run import HostError, find_libpython, site_packages
+from .run import HostError, find_libpython, site_packages, xml_attr
 
 
 def environment_lines() -> list[str]:
@@ -40,12 +40,12 @@ def fmu_lines(fmu: Path, unzip_dir: Path) -> list[str]:
     with zipfile.ZipFile(fmu) as z:
         z.extractall(unzip_dir)
     root = ElementTree.parse(unzip_dir / "modelDescription.xml").getroot()
-    ident = root.find("CoSimulation").get("modelIdentifier")
+    ident = xml_attr(root.find("CoSimulation"), "modelIdentifier", f"{fmu}: CoSimulation")
     lib = (unzip_dir / "binaries" / "linux64" / f"{ident}.so").resolve()
-    out = [f"FMU_LIB={shlex.quote(str(lib))}", f"FMU_GUID={shlex.quote(root.get('guid'))}",
+    out = [f"FMU_LIB={shlex.quote(str(lib))}", f"FMU_GUID={shlex.quote(xml_attr(root, 'guid', str(fmu)))}",
            f"FMU_RESOURCES={shlex.quote((unzip_dir / 'resources').resolve().as_uri())}"]
     for sv in root.iter("ScalarVariable"):
-        name = sv.get("name")
+        name = xml_attr(sv, "name", f"{fmu}: ScalarVariable")
         if name.isidentifier() and name.isascii():
             out.append(f"VR_{name}={sv.get('valueReference')}")
     return out

@@ -47,6 +47,14 @@ class HostError(RuntimeError):
     """The C host could not be built or run (the message says why)."""
 
 
+def xml_attr(e: ElementTree.Element | None, name: str, where: str) -> str:
+    """The attribute ``name`` of the model-description element ``e``; HostError if either is missing."""
+    val = e.get(name) if e is not None else None
+    if val is None:
+        raise HostError(f"{where}: no {name} attribute in the model description")
+    return val
+
+
 def fmi2_header_dir() -> Path:
     import fmpy
 
@@ -132,7 +140,7 @@ def _variables(root: ElementTree.Element) -> dict[str, tuple[int, str]]:
     out = {}
     for sv in root.iter("ScalarVariable"):
         typ = next(iter(sv)).tag
-        out[sv.get("name")] = (int(sv.get("valueReference")), typ)
+        out[xml_attr(sv, "name", "ScalarVariable")] = (int(xml_attr(sv, "valueReference", "ScalarVariable")), typ)
     return out
 
 
@@ -167,7 +175,7 @@ def run_fmu(fmu: str | Path = DEFAULT_FMU, steps: int = 1600, h: float = 0.05,
         with zipfile.ZipFile(fmu) as z:
             z.extractall(tmp)
         root = ElementTree.parse(Path(tmp) / "modelDescription.xml").getroot()
-        ident = root.find("CoSimulation").get("modelIdentifier")
+        ident = xml_attr(root.find("CoSimulation"), "modelIdentifier", f"{fmu.name}: CoSimulation")
         variables = _variables(root)
 
         def ref(name: str, kind: str | None = None) -> tuple[int, str]:
@@ -178,7 +186,7 @@ def run_fmu(fmu: str | Path = DEFAULT_FMU, steps: int = 1600, h: float = 0.05,
                 raise HostError(f"{fmu.name}: {name} is {typ}, not {kind}")
             return vr, typ
 
-        cmd = [str(exe), str(Path(tmp) / "binaries" / "linux64" / f"{ident}.so"), root.get("guid"),
+        cmd = [str(exe), str(Path(tmp) / "binaries" / "linux64" / f"{ident}.so"), xml_attr(root, "guid", fmu.name),
                (Path(tmp) / "resources").as_uri(), str(steps), repr(float(h))]
         for name, value in (params or {}).items():
             vr, typ = ref(name)

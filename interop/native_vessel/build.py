@@ -176,7 +176,8 @@ def _variables() -> list[tuple[str, str, int, str, str | None, str]]:
                          f"{sorted(set(reals) - set(meta))}, only in build.py: {sorted(set(meta) - set(reals))}")
     if set(integers) != set(INTEGER_META):
         raise BuildError(f"{C_SOURCE.name} and build.py disagree on the Integer variables: {sorted(integers)}")
-    rows = [(n, "Real", vr, *meta[n]) for n, vr in sorted(reals.items(), key=lambda kv: kv[1])]
+    rows: list[tuple[str, str, int, str, str | None, str]] = [
+        (n, "Real", vr, *meta[n]) for n, vr in sorted(reals.items(), key=lambda kv: kv[1])]
     rows += [(n, "Integer", vr, "parameter", None, INTEGER_META[n][3])
              for n, vr in sorted(integers.items(), key=lambda kv: kv[1])]
     return rows
@@ -268,6 +269,7 @@ def _model_description(vehicle: str, guid: str, starts: dict[str, float]) -> byt
                 ta["max"] = hi
             ET.SubElement(sv, "Integer", ta)
             continue
+        assert unit is not None  # every Real has a unit (_variables)
         ta = {"unit": unit}
         if causality == "parameter":
             attrs.update(variability="fixed", initial="exact")
@@ -330,8 +332,8 @@ def build_native_fmu(vehicle: str, dest: Path) -> Path:
     starts = start_values(vehicle)
     guid = _guid(vehicle, starts)
     reals, _ = c_tables()
-    with tempfile.TemporaryDirectory(prefix="vessel3dof_") as tmp:
-        tmp = Path(tmp)
+    with tempfile.TemporaryDirectory(prefix="vessel3dof_") as tmpdir:
+        tmp = Path(tmpdir)
         header = _config_header(vehicle, guid, starts, reals)
         (tmp / "vessel3dof_config.h").write_text(header)
         lib = tmp / f"{ident}.so"

@@ -57,6 +57,12 @@ class Var:
     description: str
     start: float | None = None
 
+    @property
+    def start_value(self) -> float:
+        """``start`` of a parameter or an input, which always has one."""
+        assert self.start is not None, self.name
+        return self.start
+
 
 def _channel(i: str, unit: str, what: str, T: float, R: float, d: float) -> dict[str, list[Var]]:
     return {
@@ -139,10 +145,10 @@ def model_description(guid: str, compiler_version: str) -> bytes:
         typed: dict[str, str] = {"unit": v.unit} if v.unit else {}
         if v.causality == "parameter":
             attrs.update(variability="fixed", initial="exact")
-            typed["start"] = fmt(v.start)
+            typed["start"] = fmt(v.start_value)
         elif v.causality == "input":
             attrs["variability"] = "continuous"
-            typed["start"] = fmt(v.start)
+            typed["start"] = fmt(v.start_value)
         else:
             attrs.update(variability="discrete" if v.type == "Integer" or v.name.startswith("t_switch")
                          else "continuous", initial="calculated")

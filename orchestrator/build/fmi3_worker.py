@@ -45,7 +45,10 @@ def finish_description(xml: bytes, version: str, identity: dict[str, str]) -> by
         for k, v in flags.items():
             node.set(k, v)
     defined = {u.get("name") for u in root.iter("Unit")}
-    for var in root.find("ModelVariables"):
+    variables = root.find("ModelVariables")
+    if variables is None:
+        raise ValueError("the model description has no ModelVariables element")
+    for var in variables:
         if not var.get("description"):
             raise ValueError(f"variable {var.get('name')} has no description")
         if var.tag == "Float64" and var.get("unit") not in defined:

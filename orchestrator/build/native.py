@@ -182,6 +182,12 @@ class Variable:
     start: float | None  # parameters and inputs only
 
     @property
+    def start_value(self) -> float:
+        """``start`` of a parameter or an input, which always has one."""
+        assert self.start is not None, self.name
+        return self.start
+
+    @property
     def symbol(self) -> str:
         return c_symbol(self.name)
 
@@ -297,7 +303,7 @@ def config_header(iface: PlantInterface, guid: str, state_tag: str) -> str:
     lines.append("#define PLANT_DEFAULT_REALS { \\")
     lines += [f"    {fmt(r.start if r.start is not None else 0.0)}, /* {r.name} */ \\" for r in reals]
     lines.append("}")
-    lines.append("#define PLANT_DEFAULT_INTEGERS { " + ", ".join(str(int(v.start)) for v in ints) + " }")
+    lines.append("#define PLANT_DEFAULT_INTEGERS { " + ", ".join(str(int(v.start_value)) for v in ints) + " }")
     lines += ["#endif", ""]
     return "\n".join(lines)
 
@@ -336,10 +342,10 @@ def model_description(iface: PlantInterface, ident: str, name: str, guid: str, v
         typed: dict[str, str] = {}
         if v.causality == "parameter":
             attrs.update(variability="fixed", initial="exact")
-            typed["start"] = fmt(v.start) if v.type == "Real" else str(int(v.start))
+            typed["start"] = fmt(v.start_value) if v.type == "Real" else str(int(v.start_value))
         elif v.causality == "input":
             attrs["variability"] = "continuous"
-            typed["start"] = fmt(v.start)
+            typed["start"] = fmt(v.start_value)
         else:
             attrs.update(variability="continuous", initial="calculated")
         if v.type == "Real":

@@ -49,12 +49,17 @@ def add_units(xml: bytes, units: dict[str, str], unit_defs: dict[str, dict[str, 
         unit = ET.SubElement(ud, "Unit", name=u)
         ET.SubElement(unit, "BaseUnit", {k: str(v) for k, v in unit_defs[u].items()})
     cosim = root.find("CoSimulation")
+    if cosim is None:
+        raise ValueError("the model description has no CoSimulation element")
     root.insert(list(root).index(cosim) + 1, ud)
     if identity:
         root.set("generationTool", f"iqv-cosim {identity['version']} with {root.get('generationTool', 'PythonFMU')}")
         va = ET.Element("VendorAnnotations")
         ET.SubElement(ET.SubElement(va, "Tool", name="iqv-cosim"), "Identity", identity)
-        root.insert(list(root).index(root.find("ModelVariables")), va)
+        variables = root.find("ModelVariables")
+        if variables is None:
+            raise ValueError("the model description has no ModelVariables element")
+        root.insert(list(root).index(variables), va)
     ET.indent(root, space="  ")
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 

@@ -260,7 +260,10 @@ def build_fmus(names: Iterable[str] | None = None, dest_dir: Path | None = None,
         raise KeyError(f"unknown FMU target(s) {', '.join(unknown)}; known: {', '.join(known)}")
     paths = []
     for n in names:
-        path, built, secs = (build_one_fmi3 if n in FMI3_TARGETS else build_one)(known[n], dest_dir, force)
+        if n in FMI3_TARGETS:  # (known[n] is FMI3_TARGETS[n] then, else TARGETS[n])
+            path, built, secs = build_one_fmi3(FMI3_TARGETS[n], dest_dir, force)
+        else:
+            path, built, secs = build_one(TARGETS[n], dest_dir, force)
         if verbose:
             print(f"{path}: " + (f"built in {secs:.2f} s" if built else "up to date"))
         paths.append(path)

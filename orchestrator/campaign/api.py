@@ -213,7 +213,8 @@ def run_campaign(campaign: Campaign | str | Path, out_dir: str | Path, workers: 
         check_workers(workers, scheduler)
     check_batch(batch)
     camp = load_campaign(campaign, max_cases) if isinstance(campaign, (str, Path)) else campaign
-    changes = {k: v for k, v in (("engine", engine), ("keep_timeseries", keep_timeseries)) if v is not None}
+    changes: dict[str, Any] = {k: v for k, v in (("engine", engine), ("keep_timeseries", keep_timeseries))
+                               if v is not None}
     camp = dataclasses.replace(camp, **changes)
     cases = expand(camp, max_cases)
     settings = EngineSettings(engine=camp.engine, workers=workers, scheduler=scheduler, batch=batch,

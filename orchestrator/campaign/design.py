@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from .factors import CampaignError, CampaignWarning, Factor
+from .factors import CampaignError, CampaignWarning, Distribution, Factor
 
 DESIGNS = ("grid", "random", "lhs", "sobol")
 
@@ -38,16 +38,35 @@ class DesignPoint:
     seed: int | None = None     #: the seed that reproduces this case's draw (random: per case; lhs/sobol: design)
 
 
+def _distributions(factors: Sequence[Factor]) -> list[Distribution]:
+    """The distributions of random factors (each has one: that is what makes it random)."""
+    out = []
+    for f in factors:
+        assert f.distribution is not None, f.name
+        out.append(f.distribution)
+    return out
+
+
+def _levels(factors: Sequence[Factor]) -> list[tuple[Any, ...]]:
+    """The levels of grid factors (each has them: a factor without a distribution has levels)."""
+    out = []
+    for f in factors:
+        assert f.levels is not None, f.name
+        out.append(f.levels)
+    return out
+
+
 def random_points(factors: Sequence[Factor], design: str, samples: int, seed: int) -> list[DesignPoint]:
     """``samples`` points of the random factors."""
     if not factors:
         return [DesignPoint({})]
+    dists = _distributions(factors)
     if design == "random":
         out = []
         for i in range(samples):
             case_seed = int(np.random.SeedSequence(seed, spawn_key=(i,)).generate_state(1, np.uint64)[0] >> 1)
             rng = np.random.default_rng(case_seed)
-            out.append(DesignPoint({f.name: f.distribution.draw(rng) for f in factors}, i, case_seed))
+            out.append(DesignPoint({f.name: d.draw(rng) for f, d in zip(factors, dists)}, i, case_seed))
         return out
     from scipy.stats import qmc
 
@@ -61,7 +80,7 @@ def random_points(factors: Sequence[Factor], design: str, samples: int, seed: in
         warnings.warn(CampaignWarning(f"design sobol with samples = {samples}: Sobol' points keep their balance "
                                       f"properties only for a power of 2 (e.g. {lo} or {2 * lo}); running "
                                       f"{samples} anyway"), stacklevel=2)
-    cols = [f.distribution.from_unit(unit[:, j]) for j, f in enumerate(factors)]
+    cols = [d.from_unit(unit[:, j]) for j, d in enumerate(dists)]
     return [DesignPoint({f.name: float(cols[j][i]) for j, f in enumerate(factors)}, i, seed) for i in range(samples)]
 
 
@@ -98,7 +117,7 @@ def design_points(factors: Sequence[Factor], design: str | None = None, samples:
         raise CampaignError(f"factor(s) {', '.join(dup)} given twice")
     draws = random_points(rand, design, samples or 1, seed)
     points = []
-    for combo in itertools.product(*(f.levels for f in grid)):
+    for combo in itertools.product(*_levels(grid)):
         fixed = dict(zip((f.name for f in grid), combo))
         for p in draws:
             points.append(DesignPoint({**fixed, **p.values}, p.draw, p.seed))

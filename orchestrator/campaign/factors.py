@@ -330,6 +330,7 @@ def make_factor(name: str, spec: Any, max_levels: int = DEFAULT_MAX_CASES) -> Fa
     where = f"factor {name!r}"
     levels, dist = parse_values(spec, where, kind == "categorical", max_levels)
     if kind == "categorical" and name == "nominal_model":
+        assert levels is not None  # a categorical factor has levels (parse_values refuses a distribution)
         bad = [v for v in levels if v not in NOMINAL_MODELS]
         if bad:
             raise CampaignError(f"{where}: {', '.join(bad)}: use {' or '.join(NOMINAL_MODELS)}")

@@ -78,8 +78,8 @@ def axis_label(name: str, frame: Any, kind: str | None = None) -> str:
         return f"{name}: factor on the plant FMU's values [-]"
     role, _, var = name.partition(".")
     if var and role in ("plant", "controller", "reference", "disturbance"):
-        unit = _fmu_unit(frame, role, var)
-        return f"{name} [{unit}]" if unit else f"{name} [unit not stated by the FMU]"
+        fmu_unit = _fmu_unit(frame, role, var)
+        return f"{name} [{fmu_unit}]" if fmu_unit else f"{name} [unit not stated by the FMU]"
     return f"{name} [-]"
 
 
@@ -101,7 +101,7 @@ def paper_setting(factor: str, kind: str | None = None) -> float | None:
 
 
 def _factor_names(manifest: dict[str, Any], frame: Any) -> list[str]:
-    names = []
+    names: list[str] = []
     for f in manifest.get("campaign", {}).get("factors", []):
         names += f["targets"] if f["kind"] == "linked" else [f["name"]]
     return [n for n in names if n in frame.columns]

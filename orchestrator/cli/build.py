@@ -7,8 +7,8 @@ import sys
 from pathlib import Path
 
 from .. import interrupt
-from ..build.fmi3 import FMI3_TARGETS
-from ..build.targets import TARGETS, build_fmus
+from ..build.fmi3 import FMI3_TARGETS, Fmi3Target
+from ..build.targets import TARGETS, Target, build_fmus
 from ..errors import IqvError
 from . import guarded
 from .parser import OneLineParser
@@ -16,7 +16,8 @@ from .parser import OneLineParser
 
 def main(argv: list[str] | None = None) -> int:
 
-    listing = "\n".join(f"  {t.name + '.fmu':<24} {t.doc}" for t in [*TARGETS.values(), *FMI3_TARGETS.values()])
+    targets: list[Target | Fmi3Target] = [*TARGETS.values(), *FMI3_TARGETS.values()]
+    listing = "\n".join(f"  {t.name + '.fmu':<24} {t.doc}" for t in targets)
     ap = OneLineParser(
         prog="iqv-build", description="Build the iqv-cosim FMUs into fmus/.",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -42,8 +43,9 @@ def _build(args: argparse.Namespace) -> int:
             if interrupt.requested() is None:
                 print(f"iqv-build: error: {str(msg).splitlines()[0]}", file=sys.stderr)
                 return 1
-    if interrupt.requested() is not None:
-        print(f"iqv-build: interrupted by {interrupt.describe(interrupt.requested())}; "
+    signum = interrupt.requested()  # the first signal: it stays the same once received
+    if signum is not None:
+        print(f"iqv-build: interrupted by {interrupt.describe(signum)}; "
               "the FMUs built so far are complete, no partial file is left", file=sys.stderr)
-        return interrupt.exit_status(interrupt.requested())
+        return interrupt.exit_status(signum)
     return 0

@@ -23,6 +23,7 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from controller_fmu.reference import FINAL_TIME, TRAJECTORIES
 from plant_fmu.vehicles import vehicle_names
@@ -38,6 +39,9 @@ from ..results.animate import ANIMATION_FORMATS
 from ..results.plots import FORMATS, PNG_DPI
 from ..results.summary import GLOSSARY, format_summary
 from ..suggest import near_names
+
+if TYPE_CHECKING:
+    from ..cosim.outcome import RunOutcome
 from ..version import __version__
 from . import guarded
 from .parser import OneLineParser, Subcommand, expand_subcommand, subcommand_help
@@ -423,16 +427,17 @@ def _seconds(t: float | None) -> str:
     return "no time recorded" if t is None else f"{t:.10g} s"
 
 
-def _finish(outcome: object, out: Path) -> int:
+def _finish(outcome: RunOutcome, out: Path) -> int:
     signum = outcome.result.interrupted_by
     if signum is not None:
         print(f"iqv-cosim: {outcome.result.error}; the rows computed so far are in {out}, marked INCOMPLETE",
               file=sys.stderr)
         return interrupt.exit_status(signum)
-    if interrupt.requested() is not None:
-        print(f"iqv-cosim: interrupted by {interrupt.describe(interrupt.requested())} after the run; "
+    late = interrupt.requested()  # the first signal: it stays the same once received
+    if late is not None:
+        print(f"iqv-cosim: interrupted by {interrupt.describe(late)} after the run; "
               f"the results in {out} are {'complete' if outcome.complete else 'marked INCOMPLETE'}", file=sys.stderr)
-        return interrupt.exit_status(interrupt.requested())
+        return interrupt.exit_status(late)
     if not outcome.complete:
         print(f"iqv-cosim: error: {outcome.result.error} (results up to the failure kept in {out}, "
               "marked INCOMPLETE)", file=sys.stderr)

@@ -61,13 +61,13 @@ def versions() -> dict[str, str]:
 
 def _lock_exclusive(fd: int) -> None:
     """An exclusive, non-blocking lock on an open file that the OS drops when the process dies (OSError if held)."""
-    try:
-        import fcntl
-    except ImportError:  # Windows
+    if sys.platform == "win32":  # no fcntl there
         import msvcrt
 
         msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
         return
+    import fcntl
+
     fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
 
 

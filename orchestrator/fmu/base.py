@@ -14,12 +14,13 @@ The subclasses (:class:`orchestrator.fmu.Fmu` for FMI 2.0 co-simulation,
 
 from __future__ import annotations
 
+import ctypes
 import os
 import platform as _platform
 import shutil
 import struct
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
@@ -38,7 +39,7 @@ STATUS_LABELS = ("ok", "warning", "discard", "error", "fatal", "pending")
 _ELF_MACHINES = {"x86_64": 62, "amd64": 62, "aarch64": 183, "arm64": 183}
 
 
-def _guarded(cls: type) -> type:
+def _guarded(cls: Any) -> type:  # an FMPy class (FMPy has no type hints)
     """``cls`` (an FMPy FMU class) that unloads its library when a required FMI function is missing.
 
     FMPy loads the library, then looks up every function and raises ``AttributeError`` at the first
@@ -275,13 +276,34 @@ class FmuParticipant:
         return v.valueReference
 
     # -- life cycle (the FMI calls are the subclasses') ---------------------------
+    def _load(self, fmpy_class: type) -> None:
+        raise NotImplementedError
+
+    def instantiate(self, start_time: float = 0.0, stop_time: float | None = None) -> None:
+        raise NotImplementedError
+
     def enter_initialization(self) -> None:
         raise NotImplementedError
 
     def exit_initialization(self) -> None:
         raise NotImplementedError
 
+    def do_step(self, t: float, h: float) -> None:
+        raise NotImplementedError
+
+    def reset(self, start_time: float | None = None, stop_time: float | None = None) -> None:
+        raise NotImplementedError
+
     def set(self, values: dict[str, float]) -> None:
+        raise NotImplementedError
+
+    def get(self, names: Sequence[str]) -> list[float]:
+        raise NotImplementedError
+
+    def real_getter(self, names: Sequence[str]) -> Callable[[], ctypes.Array]:
+        raise NotImplementedError
+
+    def real_setter(self, names: Sequence[str]) -> tuple[Callable[[], None], ctypes.Array]:
         raise NotImplementedError
 
     def _terminate_and_free(self) -> None:

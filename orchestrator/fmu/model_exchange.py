@@ -79,6 +79,8 @@ class ModelExchangeParticipant(FmuParticipant):
     """The co-simulation step of a Model Exchange FMU, over version-specific primitives (see module doc)."""
 
     interface = ME
+    #: the solver settings, set in ``__init__`` (never None here)
+    integration: dict[str, Any]
     #: FMI call names used in messages, set by the subclasses
     _names = {"event": "EnterEventMode", "update": "NewDiscreteStates"}
     #: the FMI version a subclass runs ("2.0", "3.0") and FMPy's Model Exchange class for it
@@ -208,6 +210,7 @@ class ModelExchangeParticipant(FmuParticipant):
             nxt = self._next_event
             time_event = nxt is not None and nxt <= target + eps
             if time_event:
+                assert nxt is not None  # time_event implies it (for the type checker)
                 target = max(nxt, now)
             state_event = step_event = False
             if target - now > eps:

@@ -288,7 +288,7 @@ class CVodeIntegrator:
         self.tol = np.ctypeslib.as_array(self.ptol, (self.nx,))
         self.NV_DATA_S = NV_DATA_S
         self._read_states()
-        self.mem = c_void_p(CVodeCreate(CV_BDF, self.ctx))
+        self.mem: c_void_p | None = c_void_p(CVodeCreate(CV_BDF, self.ctx))
         self.f_, self.g_ = CVRhsFn(self._rhs), CVRootFn(self._roots)
         self._check(CVodeInit(self.mem, self.f_, t0, self.xv), "CVodeInit")
         self._check(CVodeSVtolerances(self.mem, rtol, self.tolv), "CVodeSVtolerances")
@@ -396,7 +396,7 @@ class _Sundials:
         core.SUNMatDestroy.argtypes, core.SUNMatDestroy.restype = [c_void_p], None
         core.SUNLinSolFree.argtypes, core.SUNLinSolFree.restype = [c_void_p], c_int
 
-    def set_stop_time(self, mem: c_void_p, t: float) -> None:
+    def set_stop_time(self, mem: c_void_p | None, t: float) -> None:
         self._stop(mem, t)
 
     def clear_err_handlers(self, ctx: Any) -> None:

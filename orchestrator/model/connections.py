@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 from ..errors import PlanError
 from ..suggest import near_names
@@ -80,7 +81,9 @@ def check_connections(views: Mapping[str, ComponentView], connections: Sequence[
                 raise PlanError(f"connection {c}: no component named '{comp}' (components: {', '.join(views)})")
         if c.src == c.dst:
             raise PlanError(f"connection {c}: a component cannot feed itself")
-        sv, dv = views[c.src].real_variables.get(c.src_var), views[c.dst].real_variables.get(c.dst_var)
+        # FMPy ModelVariables (untyped), or None: the loop below raises for a None
+        sv: Any = views[c.src].real_variables.get(c.src_var)
+        dv: Any = views[c.dst].real_variables.get(c.dst_var)
         for v, comp, var in ((sv, c.src, c.src_var), (dv, c.dst, c.dst_var)):
             if v is None:
                 near = near_names(var, views[comp].real_variables)

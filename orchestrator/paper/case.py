@@ -86,6 +86,7 @@ def paper_differences(run: RunContext) -> list[str]:
         out.append("disturbance off (paper: on)" if not sc.disturbance_on else "disturbance on (paper: off)")
     if sc.model_error != ref.model_error:
         out.append(f"model error {sc.model_error:+g} (paper: {ref.model_error:g})")
+    assert ref.x0 is not None  # paper_scenario states x0
     for i, (a, b) in enumerate(zip(run.x0, ref.x0)):  # the start the run used, as the plan resolved it
         if not math.isclose(a, b, rel_tol=X0_TOLERANCE, abs_tol=X0_TOLERANCE):
             note = ", calibrated: the paper states no heading" if STATE0_NAMES[i] == "psi0" else ""

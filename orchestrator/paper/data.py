@@ -22,7 +22,7 @@ def paper_results() -> dict[str, Any]:
         return json.load(fh)
 
 
-def paper_row(vehicle: str | None, law: str | None, trajectory: str) -> dict[str, Any] | None:
+def paper_row(vehicle: str | None, law: str | None, trajectory: str | None) -> dict[str, Any] | None:
     """The paper's row of Tables 2-4 for one case, or None if the paper has no such case."""
     for row in paper_results()["runs"]:
         if (row["vehicle"], row["controller"], row["trajectory"]) == (vehicle, law, trajectory):

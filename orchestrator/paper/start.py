@@ -62,7 +62,7 @@ def source_of(law: str) -> str:
 def paper_start(law: str | None) -> InitialState:
     """The paper's start for ``law``: PAPER_INITIAL_STATE with the law's calibrated psi0, if it has one."""
     psi0 = calibrated_psi0(law)
-    if psi0 is None:
+    if psi0 is None or not law:  # (no law has no calibrated psi0: the second test only tells the type checker)
         return InitialState(tuple(PAPER_INITIAL_STATE), SOURCE_DEFAULT)
     x0 = list(PAPER_INITIAL_STATE)
     x0[2] = psi0

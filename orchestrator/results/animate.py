@@ -62,7 +62,8 @@ def write_animation(data: Mapping[str, np.ndarray], path: str | Path, note: Anno
     frames = np.unique(np.linspace(0, len(t) - 1, max(2, min(len(t), int(FPS * LENGTH)))).round().astype(int))
     extent = max(np.ptp(np.concatenate([y, y_d])), np.ptp(np.concatenate([x, x_d])), 1e-3)
     length = 1.5 * HULL_SHARE * extent
-    with matplotlib.rc_context(STYLE):
+    # matplotlib's stubs want the keys typed as its Literal of rc names; STYLE is a plain dict of valid ones
+    with matplotlib.rc_context(STYLE):  # type: ignore[arg-type]
         fig = Figure(figsize=(SIZE, SIZE))
         FigureCanvasAgg(fig)
         ax = fig.add_subplot()

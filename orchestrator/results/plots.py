@@ -134,7 +134,9 @@ def draw_path(ax, data: Mapping[str, np.ndarray], note: Annotation) -> None:
     idx = np.unique(np.searchsorted(t, np.arange(t[0], t[-1] + 1e-9, dt)))
     idx = idx[idx < len(t)]
     hulls = hull_outline(x[idx], y[idx], np.asarray(data["psi"])[idx], HULL_SHARE * extent)
-    ax.add_collection(PolyCollection(hulls, facecolors="C0", edgecolors="k", alpha=0.5, lw=0.6, zorder=3,
+    # an (N, 5, 2) array is a valid sequence of polygons (matplotlib's docs); its stubs accept only a Sequence
+    ax.add_collection(PolyCollection(hulls, facecolors="C0",  # type: ignore[arg-type]
+                                     edgecolors="k", alpha=0.5, lw=0.6, zorder=3,
                                      label=f"hull every {dt:g} s (bow pointed; not to scale)"))
     ax.plot(y[0], x[0], "o", color="C2", ms=6, label="start", zorder=5)
     ax.plot(y[-1], x[-1], "s", color="C3", ms=6, label="end", zorder=5)

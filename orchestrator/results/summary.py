@@ -242,7 +242,9 @@ def _saturation_warnings(metrics: Mapping[str, Any], limits: Mapping[str, Any], 
 
 
 def _ratio_warnings(metrics: Mapping[str, Any], paper: PaperComparison) -> list[RunWarning]:
-    out = []
+    out: list[RunWarning] = []
+    if not paper.values:  # not the paper's case: no ratios (as paper.ratios says)
+        return out
     lo, hi = RATIO_BAND
     for k, ratio in paper.ratios(metrics).items():
         if lo <= ratio <= hi:
@@ -292,7 +294,7 @@ def assess(data: Mapping[str, np.ndarray], metrics: Mapping[str, Any], run: RunC
                                        f"{c.peak_rate:.0f} sign changes/s (threshold {CHATTER_RATE:g}/s), "
                                        f"amplitude +-{c.amplitude:.3g} {unit}", c.time, CHATTER_MIN_TIME, "s"))
     warnings += _saturation_warnings(metrics, limits, float(t[-1] - t[0]))
-    final = metrics.get("final_position_error")
+    final: Any = metrics.get("final_position_error")  # a float (tracking_metrics always gives it)
     settling = metrics.get("settling_time")
     if settling is None or (isinstance(settling, float) and math.isnan(settling)):
         warnings.append(RunWarning("not_settled", f"not settled: ||e|| = {final:.3g} m at t = {t[-1]:g} s, outside "

@@ -13,6 +13,7 @@ report finds its runs by these names.
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 from controller_fmu.laws import law_names, law_title
 from plant_fmu.initial_state import PAPER_INITIAL_STATE
@@ -51,8 +52,8 @@ class Case:
 
     def scenario(self) -> Scenario:
         """The iqv-cosim scenario of this run."""
-        fields = dict(plant=f"{self.vehicle}.fmu", controller=f"{self.controller}.fmu", trajectory=self.trajectory,
-                      h=self.h, overrides=dict(self.overrides))
+        fields: dict[str, Any] = dict(plant=f"{self.vehicle}.fmu", controller=f"{self.controller}.fmu",
+                                      trajectory=self.trajectory, h=self.h, overrides=dict(self.overrides))
         if self.x0 is not None:
             fields["x0"] = self.x0
         return Scenario(**fields)

@@ -47,7 +47,8 @@ def run_libcosim(system_file: str | Path, n_steps: int,
             raise FmuError(f"libcosim has no simulator named {comp!r} (has {', '.join(slaves)})")
         by_name = {v.name.decode(): v.reference for v in ex.slave_variables(slaves[comp])}
         refs[comp] = [by_name[n] for n in names]
-    rows, times = [], []
+    rows: list[list[float]] = []
+    times: list[float] = []
     for _ in range(n_steps):
         if not ex.step(1):
             raise FmuError(f"libcosim step failed at step {len(rows)}")

@@ -98,8 +98,8 @@ def section_calibration(w: Writer, heading: Any, fig_dir: Path, source: str) -> 
         w(f"| {TITLES[law]} | {c.psi0:.4f} rad ({deg(c.psi0)}) | {c.distance:.3f} | {c.at(math.pi / 4):.3f} | "
           f"{c.at(0.0):.3f} | {flatness(c)} |")
     w("")
-    stale = [law for law, c in cals.items() if calibrated_psi0(law) is None
-             or not math.isclose(calibrated_psi0(law), c.psi0, abs_tol=1e-12)]
+    stale = [law for law, c in cals.items() if (psi0 := calibrated_psi0(law)) is None
+             or not math.isclose(psi0, c.psi0, abs_tol=1e-12)]
     if stale:
         w(f"**The data file disagrees with this study for {', '.join(stale)}** (it says "
           + ", ".join(f"{law} {data['psi0'].get(law, {}).get('psi0')}" for law in stale)

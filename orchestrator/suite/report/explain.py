@@ -204,9 +204,9 @@ def explain_windup(w: Callable[[str], None], results: Mapping[str, Any], paper: 
               + (f" The calibrated ψ0 of BS-IQV tracks; the nearest failing start is {math.degrees(gap):.1f}° "
                  "away." if gap is not None else ""))
             w("")
-    rows = [(v, traj, run_of(results, "main", v, "bsiqv", traj), run_of(results, "antiwindup", v, "bsiqv", traj))
-            for traj in TRAJECTORIES for v in VEHICLES]
-    rows = [r for r in rows if r[2] and r[3]]
+    found = [(v, traj, run_of(results, "main", v, "bsiqv", traj), run_of(results, "antiwindup", v, "bsiqv", traj))
+             for traj in TRAJECTORIES for v in VEHICLES]
+    rows = [(v, traj, a, b) for v, traj, a, b in found if a and b]
     if rows:
         w("At the calibrated heading, the main runs against anti-windup:")
         w("")

@@ -121,8 +121,8 @@ def civ(ctrl: str, obs: Mapping[str, Obs | None], ref: Mapping[str, Obs | None])
     """CIV of ``ctrl`` against BS-IQV's runs ``ref``."""
     if ctrl == "bsiqv":
         return "+"
-    smaller = all(obs.get(v) is not None and ref.get(v) is not None and obs[v].miac_tau < CIV_FACTOR * ref[v].miac_tau
-                  for v in obs)
+    smaller = all((o := obs.get(v)) is not None and (r := ref.get(v)) is not None
+                  and o.miac_tau < CIV_FACTOR * r.miac_tau for v in obs)
     return "++" if smaller else "+"
 
 
@@ -176,7 +176,7 @@ def table5(results: Mapping[str, Any], maps: Any = None, mc: Any = None) -> Verd
             mine = {k: draws[(c, traj, k)] for k in ids if (c, traj, k) in draws and ref_k.get(k)}
             out["P.Error"][c].append(_spread(perror(obs), [perror(o) for o in mine.values()]))
             out["Error_ye"][c].append(_spread(error_ye(obs), [error_ye(o) for o in mine.values()]))
-            out["CIV"][c].append(_spread(civ(c, obs, ref), [civ(c, o, ref_k[k]) for k, o in mine.items()]))
+            out["CIV"][c].append(_spread(civ(c, obs, ref), [civ(c, o, ref_k[k] or {}) for k, o in mine.items()]))
             out["CEBV"][c].append(_spread(cebv(obs, traj), [cebv(o, traj) for o in mine.values()]))
             if maps is None:
                 out["MCSR"][c].append(Verdict("–"))

@@ -84,7 +84,7 @@ def section_tables_2_4(w: Callable[[str], None], results: Mapping[str, Any], pap
                         ours = r["metrics"].get(k) if r else None
                         ratio = ratio_of(ours, pr.get(k))
                         cells.append(f"{fmt(ours)} / {fmt(pr.get(k))} ({fmt(ratio, 2)})")
-                        if ratio is not None and abs(ratio - 1) > EXPLAIN_ABOVE:
+                        if ratio is not None and ours is not None and abs(ratio - 1) > EXPLAIN_ABOVE:
                             big.append((f"{VEHICLE_TITLES[v]} {traj} {TITLES[c]}", k, ours, pr[k], ratio))
                     flag = "" if r and r["complete"] else " **(incomplete)**"
                     w(f"| {VEHICLE_TITLES[v]} | {traj} | {TITLES[c]}{flag} | " + " | ".join(cells) + " |")
