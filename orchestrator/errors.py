@@ -19,8 +19,18 @@ class IqvError(Exception):
 class FmuError(IqvError):
     """An FMU problem, with a one-line message naming the FMU (``str(exc)``).
 
-    ``diverged`` is true when the FMU said that the failure is a divergence (a state or output left the
-    finite range): it logged the error under :data:`plant_fmu.DIVERGED_LOG_CATEGORY`.
+    Parameters
+    ----------
+    message : str
+        The one line: which FMU (instance and file), which call or check, and why.
+    diverged : bool, optional
+        The FMU said that the failure is a divergence (default False).
+
+    Attributes
+    ----------
+    diverged : bool
+        True when the FMU said that the failure is a divergence (a state or output left the finite
+        range): it logged the error under :data:`plant_fmu.DIVERGED_LOG_CATEGORY`.
     """
 
     def __init__(self, message: str, diverged: bool = False) -> None:

@@ -13,7 +13,13 @@ import functools
 
 @functools.cache
 def package_version() -> str:
-    """The version of the installed iqv-cosim distribution (see the module docstring)."""
+    """The version of the installed iqv-cosim distribution (see the module docstring).
+
+    Returns
+    -------
+    str
+        The version string (``0.1.0``); ``0+unknown`` if no metadata and no ``pyproject.toml`` say it.
+    """
     import sys
     from pathlib import Path
 

@@ -12,7 +12,13 @@ BUILD_DIR = Path(__file__).resolve().parent
 
 
 def fmu_dir() -> Path:
-    """Where built FMUs go: ``$IQV_FMU_DIR``, else ``fmus/`` of the source tree, else ``./fmus``."""
+    """Where built FMUs go: ``$IQV_FMU_DIR``, else ``fmus/`` of the source tree, else ``./fmus``.
+
+    Returns
+    -------
+    Path
+        The folder (not created here).
+    """
     env = os.environ.get("IQV_FMU_DIR")
     if env:
         return Path(env)

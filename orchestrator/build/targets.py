@@ -249,7 +249,31 @@ def build_one(target: Target, dest_dir: Path, force: bool = False) -> tuple[Path
 
 def build_fmus(names: Iterable[str] | None = None, dest_dir: Path | None = None,
                force: bool = False, verbose: bool = False) -> list[Path]:
-    """Build the named FMUs (default: all) and return their paths."""
+    """Build the named FMUs (default: all) and return their paths; an FMU already up to date is kept.
+
+    Parameters
+    ----------
+    names : iterable of str, optional
+        Targets (``cranger``, ``bsiqv``, ``cranger_me``, ``fmi3/cranger``, ...; default: all).
+    dest_dir : Path, optional
+        Output folder (default: :func:`fmu_dir`).
+    force : bool, optional
+        Rebuild even if up to date.
+    verbose : bool, optional
+        Print one line per FMU (built in how long, or up to date).
+
+    Returns
+    -------
+    list of Path
+        The FMU files, in the order of ``names``.
+
+    Raises
+    ------
+    KeyError
+        An unknown target (the message lists the known ones).
+    RuntimeError
+        A build failed (the message ends with the builder's last line).
+    """
     from .fmi3 import FMI3_TARGETS, build_one_fmi3  # FMI 3.0 plants: fmi3/<vehicle> -> fmus/fmi3/
 
     dest_dir = Path(dest_dir) if dest_dir else fmu_dir()
@@ -271,5 +295,18 @@ def build_fmus(names: Iterable[str] | None = None, dest_dir: Path | None = None,
 
 
 def ensure_fmu(name: str, dest_dir: Path | None = None) -> Path:
-    """Path of ``<name>.fmu``, building it first if it is missing or stale."""
+    """Path of ``<name>.fmu``, building it first if it is missing or stale.
+
+    Parameters
+    ----------
+    name : str
+        The target (see :func:`build_fmus`).
+    dest_dir : Path, optional
+        The folder (default: :func:`fmu_dir`).
+
+    Returns
+    -------
+    Path
+        The up-to-date FMU file.
+    """
     return build_fmus([name], dest_dir)[0]

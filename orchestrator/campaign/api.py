@@ -196,14 +196,48 @@ def run_campaign(campaign: Campaign | str | Path, out_dir: str | Path, workers: 
                  overwrite: bool = False, max_cases: int = DEFAULT_MAX_CASES) -> Any:
     """Run a campaign (a :class:`Campaign` or a campaign file) into ``out_dir``; return the results table.
 
-    Cases already finished in ``out_dir`` (same scenario, engine and FMU builds) are skipped; with
-    ``retry_failed`` the failed ones run again.  ``workers``: LocalCluster processes (default: one per
-    core); ``scheduler``: an existing cluster's address; ``client``: an existing ``distributed.Client``.
-    ``workers`` is not used with ``client``.  ``engine``/``keep_timeseries`` override the campaign's.
-    ``progress``: a progress line on stderr (a library call is quiet by default).  ``overwrite``: replace
-    another campaign found in ``out_dir`` (otherwise refused).  ``max_cases``: refuse a larger campaign
-    before any case is made.  Raises :class:`CampaignInterrupted` after SIGINT/SIGTERM and
-    :class:`~orchestrator.campaign.factors.CampaignError` (one line) for a bad campaign.
+    Cases already finished in ``out_dir`` (same scenario, engine and FMU builds) are skipped.
+
+    Parameters
+    ----------
+    campaign : Campaign, str or Path
+        The campaign, or its file.
+    out_dir : str or Path
+        Where the table (``results.parquet``, ``results.csv``), ``campaign.json`` and ``cases.jsonl`` go.
+    workers : int, optional
+        LocalCluster processes (default: one per core); not used with ``client``.
+    scheduler : str, optional
+        An existing Dask cluster's address.
+    engine : {"fmu", "inprocess"}, optional
+        Overrides the campaign's.
+    keep_timeseries : bool, optional
+        Overrides the campaign's.
+    retry_failed : bool, optional
+        Run the cases that failed before again.
+    progress : bool, optional
+        A progress line on stderr (a library call is quiet by default).
+    batch : int, optional
+        Cases per task (default: the engine's).
+    client : distributed.Client, optional
+        An existing client to run on.
+    on_row : callable, optional
+        Called with each finished case's row.
+    overwrite : bool, optional
+        Replace another campaign found in ``out_dir`` (otherwise refused).
+    max_cases : int, optional
+        Refuse a larger campaign before any case is made.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The results table (:func:`read_table`).
+
+    Raises
+    ------
+    CampaignInterrupted
+        After SIGINT/SIGTERM (the finished cases are kept).
+    CampaignError
+        One line, for a bad campaign.
     """
     import dataclasses
 

@@ -58,7 +58,31 @@ CAMPAIGN_TYPES: dict[str, tuple[tuple[type, ...], str]] = {
 
 @dataclasses.dataclass
 class Campaign:
-    """What a campaign runs; :func:`orchestrator.campaign.expand.expand` turns it into cases."""
+    """What a campaign runs; :func:`orchestrator.campaign.expand.expand` turns it into cases.
+
+    Attributes
+    ----------
+    base : Scenario
+        The scenario every case starts from.
+    factors : list of Factor
+        What varies: levels (a full grid) or distributions (random designs).
+    name, description : str
+        Names the campaign in its manifest and tables.
+    design : {"grid", "random", "lhs", "sobol"} or None
+        How the factors are combined (None: grid, or random when a factor has a distribution).
+    samples : int or None
+        Points of a random design.
+    seed : int
+        The random designs' seed.
+    engine : {"fmu", "inprocess"}
+        The FMUs through our master, or the in-process twin (:mod:`orchestrator.cosim.inprocess`).
+    nominal_model : {"follows", "keeps"}
+        Whether the controller's nominal model follows the plant's changed parameters.
+    keep_timeseries : bool
+        A run folder (``timeseries.csv``, ``metrics.json``, ``manifest.json``) per case.
+    source : str or None
+        The campaign file's text, for the manifest.
+    """
 
     base: Scenario = dataclasses.field(default_factory=Scenario)
     factors: list[Factor] = dataclasses.field(default_factory=list)
@@ -107,8 +131,23 @@ def _base(table: Any, where: str) -> Scenario:
 def load_campaign(path: str | Path, max_cases: int = DEFAULT_MAX_CASES) -> Campaign:
     """Read a campaign file (TOML); one line naming the problem if it is not a valid campaign.
 
-    ``max_cases``: no factor may have more levels (the whole campaign is checked by
-    :func:`orchestrator.campaign.checks.check_case_count`).
+    Parameters
+    ----------
+    path : str or Path
+        The campaign file (``campaigns/*.toml``).
+    max_cases : int, optional
+        No factor may have more levels (the whole campaign is checked by
+        :func:`orchestrator.campaign.checks.check_case_count`).
+
+    Returns
+    -------
+    Campaign
+        The campaign, checked.
+
+    Raises
+    ------
+    CampaignError
+        One line naming the file and the problem.
     """
     path = Path(path)
     try:  # bounded, a regular UTF-8 file (a FIFO or /dev/zero is not read: orchestrator.user_files)

@@ -113,7 +113,18 @@ def write_table(frame: Any, out_dir: Path) -> tuple[Path, Path]:
 
 
 def read_table(out_dir: str | Path) -> Any:
-    """A campaign's results table (pandas DataFrame), from ``results.parquet``."""
+    """A campaign's results table (pandas DataFrame), from ``results.parquet``.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        The campaign's folder.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per case: its factors, status and indices (:class:`~orchestrator.results.metrics.TrackingMetrics`).
+    """
     import pandas as pd
 
     path = Path(out_dir) / TABLE_FILE

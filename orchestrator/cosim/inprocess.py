@@ -144,18 +144,30 @@ def simulate_inprocess(plant: Any, law: Any, trajectory: str = "linear", t_final
     ----------
     plant : VehicleParams
         True vehicle parameters (the plant); the law carries its own nominal model.
-    law : a control law (:class:`controller_fmu.contract.ControlLaw`)
-    trajectory : 'linear' or 'complex'
+    law : ControlLaw
+        A control law (:class:`controller_fmu.contract.ControlLaw`) with its nominal model and gains.
+    trajectory : {'linear', 'complex'}
+        The paper's desired path p_d(t).
     t_final, h, t0 : float
         Final time, communication step and start time [s]; t_k = t0 + k h.
-    x0 : [x, y, psi, u, v, r]
+    x0 : sequence of 6 floats
+        Initial state [x, y, psi, u, v, r] [m, m, rad, m/s, m/s, rad/s] (default: the paper's, psi0 = pi/4).
     n_substeps : int
         RK4 substeps of the plant per step.
     disturbance_scale : float
         Factor on the paper's disturbance (0 = off).
-    ordering : 'gauss-seidel' or 'jacobi'
+    s23 : {1, -1}
+        Sign of m13 in c23 = m11 u + s23 m13 r (A3): +1 Fossen, -1 the paper's print.
+    ordering : {'gauss-seidel', 'jacobi'}
+        The master's algorithm, as in :class:`~orchestrator.cosim.master.CoSimulation`.
     reference_fn : callable, optional
         t -> (x_d, y_d, xd_dot, yd_dot, xd_ddot, yd_ddot) instead of ``trajectory``.
+
+    Returns
+    -------
+    dict of str to ndarray
+        ``time`` [s], the plant's states and applied forces, the reference, the disturbance, the
+        commands ``tau_u`` [N], ``tau_r`` [N m] and the law's monitors, one row per t_k.
     """
     if ordering not in ("gauss-seidel", "jacobi"):
         raise ValueError(f"ordering must be 'gauss-seidel' or 'jacobi', not {ordering!r}")

@@ -88,16 +88,24 @@ class SimulationResult:
     Attributes
     ----------
     time : ndarray
-        t_0 .. t_k of the recorded rows.
+        t_0 .. t_k of the recorded rows [s].
     columns : list of str
         ``component.variable`` names of the recorded values.
     values : ndarray, shape (rows, columns)
+        The recorded values, in the variables' units (our names and units where a mapping applies).
     complete : bool
         False if the run stopped early; then ``error`` says why.
     error : str or None
-    connections, unconnected : what was wired and what was left open.
+        The one line that says why the run stopped early (None if it completed).
+    connections : list of Connection
+        What was wired.
+    unconnected : list of str
+        The inputs left open (``component.variable``).
+    settings : dict
+        The run's settings as the manifest records them (t0, t_final, h, ordering, order, record_after,
+        parameters).
     wall_time : float
-        Seconds spent stepping (load, init and free excluded).
+        Time spent stepping [s] (load, init and free excluded).
     interrupted_by : int or None
         The signal (SIGINT, SIGTERM) that stopped the run, if one did.
     stop_reason : StopReason

@@ -49,7 +49,36 @@ from .master import CoSimulation
 
 @dataclasses.dataclass
 class Plan:
-    """A scenario worked out: the FMUs, their descriptions and every value set before the run."""
+    """A scenario worked out: the FMUs, their descriptions and every value set before the run.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        What was asked.
+    paths : dict of str to Path
+        Role (plant, controller, reference, disturbance) -> FMU file.
+    descriptions : dict of str to FmuDescription
+        Role -> the FMU's description (read once).
+    views : dict of str to ComponentView
+        Role -> the FMU's variables under our names (mappings applied).
+    aliases : dict
+        Role -> {our name: (the FMU's name, factor, offset)}, from the mapping file and alias lines.
+    parameters : dict of str to dict of str to float
+        Role -> {our variable: value} set before initialisation (in the variables' units).
+    vehicle, law : str or None
+        The plant's vehicle data file and the controller's law (their identity, or the scenario's
+        ``vehicle`` / ``controller_law``); None for a third-party FMU that states none.
+    gain_preset : str
+        Which gains the controller runs (``bsiqv / cranger / linear``, or its FMU's defaults).
+    nominal_model : str
+        Where the controller's nominal model came from (``plant parameters x (1 + 0)``).
+    limits : tuple of 2 floats or None
+        The plant's tau_u_max [N] and tau_r_max [N m] as the run uses them (None: not stated).
+    x0 : tuple of 6 floats
+        The initial state (x, y, psi, u, v, r) [m, m, rad, m/s, m/s, rad/s] the run uses.
+    x0_source : str
+        Where x0 came from (given, or the paper's start: :mod:`orchestrator.paper.start`).
+    """
 
     scenario: Scenario
     paths: dict[str, Path]                       #: role -> FMU file
@@ -233,7 +262,25 @@ def _limits(plant: ComponentView, user_plant: dict[str, float]) -> tuple[float |
 
 
 def plan_scenario(sc: Scenario, build_missing: bool = True) -> Plan:
-    """Resolve the FMUs of ``sc``, read each description once and compute every parameter value."""
+    """Resolve the FMUs of ``sc``, read each description once and compute every parameter value.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The run asked for (checked here).
+    build_missing : bool, optional
+        Build our FMUs that are missing or stale in ``fmus/`` (default True).
+
+    Returns
+    -------
+    Plan
+        Everything the run needs, nothing run yet.
+
+    Raises
+    ------
+    ScenarioError, PlanError, FmuError
+        One line: a bad value, an impossible plan, an unusable FMU.
+    """
     sc.check()  # types, ranges, the path and the ordering
     paths = {role: resolve_fmu(getattr(sc, role), build_missing) for role in ROLES}
     aliases = _aliases(sc)

@@ -70,7 +70,30 @@ def scenario_stepping(sc: Scenario) -> Stepping:
 def run_scenario(sc: Scenario, out_dir: Path | None = None, plots: bool | FigureOptions = True, overwrite: bool = False,
                  progress: Callable[[float, float], None] | None = None,
                  echo: Callable[[str], None] | None = None, command: list[str] | None = None) -> RunOutcome:
-    """Build, run and (if ``out_dir``) write one scenario; see the module docstring."""
+    """Build, run and (if ``out_dir``) write one scenario; see the module docstring.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The run.
+    out_dir : Path, optional
+        The run folder (``timeseries.csv``, ``metrics.json``, ``manifest.json``, figures); None: write nothing.
+    plots : bool or FigureOptions, optional
+        Draw the figures into ``out_dir`` (default True), or how.
+    overwrite : bool, optional
+        Replace an earlier run's files in ``out_dir`` (otherwise refused).
+    progress : callable, optional
+        ``progress(t, t_final)`` [s, s], every 64 steps and at the end.
+    echo : callable, optional
+        Receives every FMU log line.
+    command : list of str, optional
+        The command line the manifest records (default: ``sys.argv``).
+
+    Returns
+    -------
+    RunOutcome
+        The result, data, metrics and (with ``out_dir``) where they were written.
+    """
     folder = RunFolder(out_dir, overwrite).claim() if out_dir is not None else None
     try:
         plan = plan_scenario(sc)
@@ -150,6 +173,22 @@ def run_plan(plan: Plan, cosim: CoSimulation | None = None, echo: Callable[[str]
 
     A reused :class:`CoSimulation` gets the plan's parameters and is reset by its next run
     (``fmi2Reset``); it is left open for the next case.  Without ``cosim`` one is made and closed.
+
+    Parameters
+    ----------
+    plan : Plan
+        The run (:func:`~orchestrator.cosim.plan.plan_scenario`).
+    cosim : CoSimulation, optional
+        A warm instance of the plan's FMUs to reuse.
+    echo : callable, optional
+        Receives every FMU log line (a new instance only).
+    progress : callable, optional
+        ``progress(t, t_final)`` [s, s], every 64 steps and at the end.
+
+    Returns
+    -------
+    RunOutcome
+        The result, data and metrics (``out_dir`` None).
     """
     stepping = scenario_stepping(plan.scenario)
     if cosim is not None:

@@ -52,8 +52,14 @@ def open_fmu(path: str | Path, name: str | None = None, echo: Callable[[str], No
 
     Parameters
     ----------
-    path, name, echo, description
-        As for :class:`Fmu`.
+    path : str or Path
+        The ``.fmu`` file.
+    name : str, optional
+        Instance name (default: the file stem); used in every message.
+    echo : callable, optional
+        Called with each log line of the FMU (default: collected only).
+    description : FmuDescription, optional
+        The FMU's description if already read (:func:`describe_fmu`); read here otherwise.
     solver : SolverOptions, optional
         How a Model Exchange participant is integrated (default: CVode, rtol 1e-8).
     interface : {"auto", "CoSimulation", "ModelExchange"}
@@ -61,6 +67,13 @@ def open_fmu(path: str | Path, name: str | None = None, echo: Callable[[str], No
         given (so that a solver option is never silently ignored); co-simulation otherwise.
     limits : ArchiveLimits, optional
         Size limits for reading and extracting the file (default: from the environment).
+
+    Returns
+    -------
+    FmuParticipant
+        :class:`Fmu`, :class:`~orchestrator.fmu.model_exchange.Fmu2ModelExchange`,
+        :class:`~orchestrator.fmu.fmi3.Fmu3CoSimulation` or :class:`~orchestrator.fmu.fmi3.Fmu3ModelExchange`,
+        extracted and loaded, not yet instantiated.
     """
     desc = description if description is not None else describe_fmu(path, limits)
     if interface == "auto":

@@ -73,10 +73,27 @@ _DESCRIPTIONS: collections.OrderedDict[tuple[Any, ...], FmuDescription] = collec
 
 
 def describe_fmu(path: str | Path, limits: ArchiveLimits | None = None) -> FmuDescription:
-    """Read and check an FMU's model description once per file version in this process (see :func:`read_description`).
+    """Read and check an FMU's model description once per file version in this process.
 
     A campaign worker plans thousands of cases on the same files: the description of an unchanged file
     (same path, size and modification time) is read once; the object is shared, so treat it as read-only.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.fmu`` file.
+    limits : ArchiveLimits, optional
+        Size limits for reading the archive (default: from the environment).
+
+    Returns
+    -------
+    FmuDescription
+        The checked description (:func:`read_description`): FMI version, interfaces, variables.
+
+    Raises
+    ------
+    FmuError
+        One line naming the file and what is wrong with it.
     """
     p = Path(path)
     try:

@@ -25,7 +25,43 @@ ORDERINGS = ("gauss-seidel", "jacobi")
 
 @dataclasses.dataclass
 class Scenario:
-    """One closed-loop run (defaults: the paper's C-Ranger / BS-IQV / linear case)."""
+    """One closed-loop run (defaults: the paper's C-Ranger / BS-IQV / linear case).
+
+    Attributes
+    ----------
+    plant, controller, reference, disturbance : str
+        The four FMUs: a file, or a bare name looked up in ``fmus/`` (ours are built there if missing).
+    trajectory : {"linear", "complex"}
+        The desired path p_d(t) of the paper (section 5).
+    t_final : float or None
+        Final time [s]; None: the paper's, 80 s linear and 120 s complex (:attr:`final_time`).
+    h : float
+        Communication step [s] (the paper's 0.05 s); t_k = k h.
+    x0 : tuple of 6 floats or None
+        Initial state (x, y, psi, u, v, r) [m, m, rad, m/s, m/s, rad/s]; None: the paper's start for this
+        controller, (0.7, 0.7, psi0, 0, 0, 0) with its calibrated psi0 (:mod:`orchestrator.paper.start`).
+    disturbance_on : bool
+        Whether the paper's disturbance f_d(t) acts on the plant.
+    model_error : float
+        Relative error of the controller's nominal model: its inertia and drag are the plant's
+        x (1 + model_error) [-].
+    ordering : {"gauss-seidel", "jacobi"}
+        The master's algorithm (:mod:`orchestrator.cosim.master`).
+    vehicle, controller_law : str or None
+        The gain preset (vehicle data file name, law); None: recognised from the plant and controller FMUs.
+    overrides : dict of str to float or str
+        Values set before initialisation (``--set [COMP.]NAME=VALUE``), by name.
+    mapping : str or None
+        A mapping file for third-party FMUs (:mod:`orchestrator.model.mapping`).
+    alias_lines : list of str
+        More mapping lines (``--alias``).
+    solver : {"cvode", "rk4", "euler"} or None
+        How Model Exchange FMUs are integrated (None: CVode).
+    rtol, atol : float or None
+        CVode's relative and absolute tolerance [-] (None: 1e-8, and rtol x each state's nominal).
+    substeps : int or None
+        rk4/euler internal steps per communication step (None: 10).
+    """
 
     plant: str = "cranger.fmu"
     controller: str = "bsiqv.fmu"

@@ -70,6 +70,29 @@ class TrackingMetrics:
     Optional indices are None when the run lacks their signals (kinetic energy, Δζ: a third-party
     plant) or the thrust limits.  :meth:`as_dict` is what ``metrics.json`` and the campaign tables hold
     (the None ones left out).
+
+    Attributes
+    ----------
+    MIA_xe, MIA_ye : float
+        (1/T) ∫ |x_e| dt and (1/T) ∫ |y_e| dt of the body-frame errors [m] (§5.4).
+    RMS_e : float
+        sqrt((1/T) ∫ (x_e^2 + y_e^2) dt) [m] (A17, with the square root the print lost).
+    MIAC_tau_u, MIAC_tau_r : float
+        (1/T) ∫ |tau| dt of the applied (saturated) surge force [N] and yaw moment [N m].
+    MIAC_tau : float
+        MIAC_tau_u + MIAC_tau_r [N + N m] (as Table 2 sums them).
+    mean_K, mean_K1, mean_K2, mean_K3 : float or None
+        (1/T) ∫ K_i dt of the kinetic energy K = K1 + K2 + K3 [J] (Section 6); None without K.
+    max_abs_delta_zeta1, max_abs_delta_zeta2 : float or None
+        max |zeta1 - u|, max |zeta2 - v| of the inertial quasi-velocities (eq. 5) [m/s]; None without them.
+    time_in_saturation_u, time_in_saturation_r : float or None
+        Time the applied tau_u / tau_r is at its limit [s]; None without the limits.
+    max_abs_tau_u_applied, max_abs_tau_r_applied : float or None
+        max |tau_u applied| [N], max |tau_r applied| [N m].
+    settling_time : float
+        The first time after which ||eta1 - eta1d|| stays inside the band [s] (NaN: never).
+    final_position_error : float
+        ||eta1 - eta1d|| at t_N [m].
     """
 
     MIA_xe: float = _index("m", "(1/T) int |x_e| dt, body frame")
@@ -111,8 +134,20 @@ def tracking_metrics(data: Mapping[str, np.ndarray], tau_u_max: float | None = N
                      tau_r_max: float | None = None, band: float = 0.1) -> TrackingMetrics:
     """All indices of the module docstring from a run's columns, as a :class:`TrackingMetrics`.
 
-    ``data`` needs ``time, x, y, psi, x_d, y_d, tau_u_applied, tau_r_applied``;
-    ``K, K1..K3, delta_zeta1..2`` are used when present.
+    Parameters
+    ----------
+    data : mapping of str to ndarray
+        The run's columns on a uniform grid: ``time, x, y, psi, x_d, y_d, tau_u_applied, tau_r_applied``
+        [s, m, m, rad, m, m, N, N m] are needed; ``K, K1..K3, delta_zeta1..2`` are used when present.
+    tau_u_max, tau_r_max : float, optional
+        The thrust limits [N, N m] for the time in saturation (None: those indices are None).
+    band : float, optional
+        The settling band on ||eta1 - eta1d|| [m] (default 0.1).
+
+    Returns
+    -------
+    TrackingMetrics
+        The indices by name.
     """
     t = np.asarray(data["time"], dtype=float)
     x_e, y_e = body_frame_errors(data["x"], data["y"], data["psi"], data["x_d"], data["y_d"])

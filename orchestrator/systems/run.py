@@ -32,6 +32,34 @@ def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | N
     The Gauss-Seidel order puts the controller(s) first, then the plant, then the
     rest, as for a scenario; components are recognised by their variable names.  An ``.ssp`` archive
     is unpacked into a temporary folder for the run (size and path checks: :func:`orchestrator.systems.ssp.unpack_ssp`).
+
+    Parameters
+    ----------
+    path : str or Path
+        The system file, its folder, or an ``.ssp`` archive.
+    out_dir : Path, optional
+        The run folder (None: write nothing).
+    t_final : float, optional
+        Final time [s] (default: the file's stop time, else t0 + 80 s).
+    h : float, optional
+        Communication step [s] (default: the file's).
+    ordering : {"gauss-seidel", "jacobi"}
+        The master's algorithm.
+    plots : bool or FigureOptions, optional
+        Draw the figures into ``out_dir`` (default True), or how.
+    overwrite : bool, optional
+        Replace an earlier run's files in ``out_dir`` (otherwise refused).
+    progress : callable, optional
+        ``progress(t, t_final)`` [s, s], every 64 steps and at the end.
+    command : list of str, optional
+        The command line the manifest records (default: ``sys.argv``).
+    solver : SolverOptions, optional
+        How the Model Exchange FMUs are integrated (default: CVode).
+
+    Returns
+    -------
+    RunOutcome
+        The result, data, metrics and (with ``out_dir``) where they were written.
     """
     if Path(path).suffix == ".ssp":
         import shutil

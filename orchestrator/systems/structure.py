@@ -232,7 +232,23 @@ def _attr(e: ET.Element, name: str, where: str) -> str:
 
 
 def read_system(path: str | Path) -> SystemSpec:
-    """Read an ``OspSystemStructure.xml`` or a ``SystemStructure.ssd`` (file or its folder)."""
+    """Read an ``OspSystemStructure.xml`` or a ``SystemStructure.ssd`` (file or its folder).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file, or a folder holding one of the two.
+
+    Returns
+    -------
+    SystemSpec
+        Components (name -> FMU file), connections, parameter values, step h [s], start and stop time [s].
+
+    Raises
+    ------
+    ScenarioError
+        One line naming the file and what in it cannot be read.
+    """
     path = Path(path)
     if path.is_dir():
         for cand in ("OspSystemStructure.xml", "SystemStructure.ssd"):
