@@ -55,7 +55,7 @@ import numpy as np
 
 from .. import interrupt
 from ..errors import FmuError, PlanError
-from ..fmu import Fmu, FmuDescription, FmuParticipant, open_fmu
+from ..fmu import FmuDescription, FmuParticipant, open_fmu
 from ..fmu.archive import ArchiveLimits
 from ..fmu.solvers import SolverOptions
 from ..model.connections import Connection, check_connections, match_by_name
@@ -88,16 +88,24 @@ class SimulationResult:
     Attributes
     ----------
     time : ndarray
-        t_0 .. t_k of the recorded rows.
+        t_0 .. t_k of the recorded rows [s].
     columns : list of str
         ``component.variable`` names of the recorded values.
     values : ndarray, shape (rows, columns)
+        The recorded values, in the variables' units (our names and units where a mapping applies).
     complete : bool
         False if the run stopped early; then ``error`` says why.
     error : str or None
-    connections, unconnected : what was wired and what was left open.
+        The one line that says why the run stopped early (None if it completed).
+    connections : list of Connection
+        What was wired.
+    unconnected : list of str
+        The inputs left open (``component.variable``).
+    settings : dict
+        The run's settings as the manifest records them (t0, t_final, h, ordering, order, record_after,
+        parameters).
     wall_time : float
-        Seconds spent stepping (load, init and free excluded).
+        Time spent stepping [s] (load, init and free excluded).
     interrupted_by : int or None
         The signal (SIGINT, SIGTERM) that stopped the run, if one did.
     stop_reason : StopReason
@@ -143,7 +151,7 @@ class _Bus:
     fmi2SetReal); :attr:`record_index` picks the recorded columns.
     """
 
-    def __init__(self, fmus: Mapping[str, Fmu], connections: Sequence[Connection],
+    def __init__(self, fmus: Mapping[str, FmuParticipant], connections: Sequence[Connection],
                  record: Mapping[str, Sequence[str]]) -> None:
         needed = {n: list(record.get(n, ())) for n in fmus}
         for c in connections:
@@ -158,11 +166,13 @@ class _Bus:
         self.write = {n: self._writer(fmus[n], [c for c in connections if c.dst == n]) for n in fmus}
         self.record_index = np.array([self.index[(n, v)] for n, vs in record.items() for v in vs], dtype=np.intp)
 
-    def _reader(self, comp: str, fmu: Fmu, names: list[str]) -> Callable[[], None]:
+    def _reader(self, comp: str, fmu: FmuParticipant, names: list[str]) -> Callable[[], None]:
         if not names:
             return _nothing
         get = fmu.real_getter(names)
-        src = np.frombuffer(get(), dtype=np.float64)  # a view of the getter's own buffer
+        # a view of the getter's own buffer (a ctypes array exports the buffer protocol on every Python;
+        # typeshed declares its __buffer__ only from 3.12)
+        src = np.frombuffer(get(), dtype=np.float64)  # type: ignore[call-overload]
         a = self.index[(comp, names[0])]
         dst = self.values[a:a + len(names)]
 
@@ -171,11 +181,11 @@ class _Bus:
             dst[:] = src
         return read
 
-    def _writer(self, fmu: Fmu, conns: list[Connection]) -> Callable[[], None]:
+    def _writer(self, fmu: FmuParticipant, conns: list[Connection]) -> Callable[[], None]:
         if not conns:
             return _nothing
         put, buf = fmu.real_setter([c.dst_var for c in conns])
-        dst = np.frombuffer(buf, dtype=np.float64)
+        dst = np.frombuffer(buf, dtype=np.float64)  # type: ignore[call-overload]  # (as in _reader)
         idx = np.array([self.index[(c.src, c.src_var)] for c in conns], dtype=np.intp)
         gain = np.array([c.gain for c in conns])
         offset = np.array([c.offset for c in conns])
@@ -296,7 +306,9 @@ class CoSimulation:
                 raise PlanError(f"parameters given for unknown component '{comp}' "
                                 f"(components: {', '.join(self.fmus)})")
             for var in values:
-                v = self.views[comp].variables.get(var)
+                # an FMPy ModelVariable; None for a name the view lacks.  Known gap (left as it is): the FMU's
+                # own name of an aliased variable passes variable() below and then fails as AttributeError
+                v: Any = self.views[comp].variables.get(var)
                 if v is None:
                     self.fmus[comp].variable(var)  # raises with "did you mean"
                 if v.causality not in ("parameter", "input") or v.variability == "constant":
