@@ -306,10 +306,12 @@ class CoSimulation:
                 raise PlanError(f"parameters given for unknown component '{comp}' "
                                 f"(components: {', '.join(self.fmus)})")
             for var in values:
-                # an FMPy ModelVariable; None for a name the view lacks.  Known gap (left as it is): the FMU's
-                # own name of an aliased variable passes variable() below and then fails as AttributeError
-                v: Any = self.views[comp].variables.get(var)
+                v: Any = self.views[comp].variables.get(var)  # an FMPy ModelVariable under our name
                 if v is None:
+                    view = self.views[comp]
+                    if view.renamed(var):  # the FMU's own name of a variable presented under ours
+                        raise PlanError(f"{comp}.{var} is presented as {comp}.{view.ours(var)} by the mapping; "
+                                        f"set it under that name")
                     self.fmus[comp].variable(var)  # raises with "did you mean"
                 if v.causality not in ("parameter", "input") or v.variability == "constant":
                     raise PlanError(f"{comp}.{var} is {_a(v.causality)} ({v.variability}); "

@@ -125,6 +125,10 @@ class ComponentView:
         #: our name -> variable (aliased names and the FMU's own names that carry no alias)
         self.variables = {self._ours_of.get(n, n): v for n, v in self.real_variables.items()}
 
+    def renamed(self, real: str) -> bool:
+        """Whether the FMU's variable ``real`` is presented under another (our) name."""
+        return real in self._ours_of and self._ours_of[real] != real
+
     def real(self, ours: str) -> str:
         """The FMU's name of our variable ``ours``."""
         return self.aliases[ours][0] if ours in self.aliases else ours

@@ -158,3 +158,32 @@ def test_bad_values_never_make_our_fmus_fatal(fmus, fmu, params, inputs, garbage
                                               "init_inputs": inputs, "garbage_state": garbage})
     assert words in res["message"], res["message"]
     assert res["fatal"] is False
+
+
+SET_UNDER_THE_FMU_NAME = """
+from orchestrator.build import fmu_dir
+from orchestrator.cosim.master import CoSimulation
+from orchestrator.errors import PlanError
+from orchestrator.interrupt import exit_process
+cosim = CoSimulation({"plant": fmu_dir() / "cranger.fmu"}, aliases={"plant": {"mass": ("m11", 1.0, 0.0)}})
+try:
+    cosim.set_parameters({"plant": {"m11": 200.0}})
+except PlanError as exc:
+    print("PlanError:", exc)
+cosim.close()
+exit_process(0)
+"""
+
+
+def test_a_parameter_set_under_the_fmus_own_name_of_a_renamed_variable_is_one_line(fmus):
+    # was an AttributeError ('NoneType' object has no attribute 'causality')
+    import subprocess
+    import sys
+
+    from helpers import REPO
+
+    res = subprocess.run([sys.executable, "-c", SET_UNDER_THE_FMU_NAME], capture_output=True, text=True, cwd=REPO,
+                         timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == ("PlanError: plant.m11 is presented as plant.mass by the mapping; "
+                                  "set it under that name"), res.stdout
