@@ -29,9 +29,15 @@ Layers (FMPy style): :func:`orchestrator.fmu.describe_fmu` reads a description,
 
 5. terminate and free every instance, also on error (never after fmi2Fatal).
 
-The data path of a step is lean (:class:`_Bus`): each component's outputs are read once, right after
-it stepped, into one float64 array that feeds both the connections and a preallocated recorder.
+The data path of a step is lean (:class:`_Bus`): each component's Real outputs are read once, right
+after it stepped, into one float64 array that feeds both the connections and a preallocated recorder.
+Every other FMI type (Integer, Boolean, String, Enumeration, FMI 3's Float32, integer types, Binary
+and arrays) travels beside it, one array per kind (:mod:`orchestrator.cosim.channels`); a run of Real
+signals only never touches that part.
 
+An FMU that ends the simulation itself (FMI 2: ``fmi2Discard`` with ``fmi2Terminated``; FMI 3 or Model
+Exchange: ``terminateSimulation``) ends the run cleanly at the time it says, that row kept
+(:attr:`StopReason.ENDED_BY_FMU`; the components after it in the order take the step up to that time).
 A failure at any step (an error status, a NaN or infinite output, SIGINT/SIGTERM inside
 :func:`orchestrator.interrupt.deferred_signals`) stops the run with one line naming the component,
 variable and time; the rows recorded so far are kept in the result, which is marked incomplete.
@@ -57,10 +63,13 @@ from .. import interrupt
 from ..errors import FmuError, PlanError
 from ..fmu import Fmu, FmuDescription, FmuParticipant, open_fmu
 from ..fmu.archive import ArchiveLimits
+from ..fmu.base import SimulationEnded
 from ..fmu.solvers import SolverOptions
+from ..fmu.values import coerce, fmi_type, shape_of
 from ..model.connections import Connection, check_connections, match_by_name
 from ..model.mapping import ComponentView
 from ..model.scenario import ORDERINGS
+from .channels import TypedChannels, convert_value, on_real_bus
 
 __all__ = ["ORDERINGS", "Connection", "CoSimulation", "RecorderLimitError", "SimulationResult", "StopReason"]
 
@@ -79,6 +88,7 @@ class StopReason(str, enum.Enum):
     INTERRUPTED = "interrupted"  #: SIGINT or SIGTERM (``interrupted_by`` says which)
     DIVERGED = "diverged"        #: a recorded value became non-finite, or an FMU said it diverged
     FMU_ERROR = "fmu-error"      #: an FMU returned an error status while stepping
+    ENDED_BY_FMU = "ended-by-fmu"  #: an FMU ended the simulation itself (``ended`` says which and when)
 
 
 @dataclasses.dataclass
@@ -101,7 +111,15 @@ class SimulationResult:
     interrupted_by : int or None
         The signal (SIGINT, SIGTERM) that stopped the run, if one did.
     stop_reason : StopReason
-        Why it ended: completed, interrupted, diverged or an FMU's error.
+        Why it ended: completed, ended by an FMU, interrupted, diverged or an FMU's error.
+    typed : dict of str to ndarray
+        The recorded columns that are not Real (Integer, Boolean, String, FMI 3 types, array elements),
+        by ``component.variable``: int64, uint64, float32, float64, bool or object (str, bytes) arrays.
+    order : list of str
+        Every recorded column (Real and typed) in the order of the FMUs' descriptions; empty when only
+        Real columns were recorded (then ``columns`` is the order).
+    ended : dict or None
+        For a run an FMU ended: ``{"by": component, "t": time [s], "how": the FMI status}``.
     """
 
     time: np.ndarray
@@ -115,15 +133,25 @@ class SimulationResult:
     wall_time: float = 0.0
     interrupted_by: int | None = None
     stop_reason: StopReason = StopReason.COMPLETED
+    typed: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    order: list[str] = dataclasses.field(default_factory=list)
+    ended: dict[str, Any] | None = None
 
     def __getitem__(self, name: str) -> np.ndarray:
-        """A column by ``component.variable`` (or ``time``)."""
+        """A column by ``component.variable`` (or ``time``), Real or typed."""
         if name == "time":
             return self.time
+        if name in self.typed:
+            return self.typed[name]
         try:
             return self.values[:, self.columns.index(name)]
         except ValueError:
             raise KeyError(f"no recorded column {name!r}") from None
+
+    @property
+    def all_columns(self) -> list[str]:
+        """Every recorded column, Real and typed, in the order they are written."""
+        return self.order or list(self.columns)
 
     def component(self, name: str) -> dict[str, np.ndarray]:
         """All columns of one component, keyed by variable name, plus ``time``."""
@@ -132,6 +160,9 @@ class SimulationResult:
         for i, c in enumerate(self.columns):
             if c.startswith(prefix):
                 out[c[len(prefix):]] = self.values[:, i]
+        for c, v in self.typed.items():
+            if c.startswith(prefix):
+                out[c[len(prefix):]] = v
         return out
 
 
@@ -144,9 +175,9 @@ class _Bus:
     """
 
     def __init__(self, fmus: Mapping[str, Fmu], connections: Sequence[Connection],
-                 record: Mapping[str, Sequence[str]]) -> None:
+                 record: Mapping[str, Sequence[str]], sources: Sequence[Connection] = ()) -> None:
         needed = {n: list(record.get(n, ())) for n in fmus}
-        for c in connections:
+        for c in [*connections, *sources]:  # ``sources``: typed connections whose source is a Real
             if c.src_var not in needed[c.src]:
                 needed[c.src].append(c.src_var)
         self.index: dict[tuple[str, str], int] = {}
@@ -202,8 +233,9 @@ class CoSimulation:
 
     Parameters
     ----------
-    components : mapping name -> FMU path
-        Instance names and files, in the Gauss-Seidel order unless ``order`` is given.
+    components : mapping name -> FMU path or participant
+        Instance names and files (or participants already open, e.g. an input table,
+        :class:`orchestrator.cosim.signals.InputTable`), in the Gauss-Seidel order unless ``order`` is given.
     aliases : mapping component -> {our_name: (their_name, factor, offset)}, optional
         A third-party FMU's variables under our names, with our = factor * their + offset
         (e.g. ``psi: ("position[3]", pi/180, 0)`` for a heading in degrees).  Matching by name,
@@ -224,10 +256,11 @@ class CoSimulation:
         Receives every FMU log line.
     descriptions : mapping name -> FmuDescription, optional
         Descriptions already read (the scenario layer reads each FMU's once per run).
-    solver : SolverOptions, optional
+    solver : SolverOptions or mapping name -> SolverOptions, optional
         How Model Exchange participants are integrated (:mod:`orchestrator.fmu.solvers`; default
-        CVode, rtol 1e-8).  Given, it also makes an FMU with both interfaces run as Model Exchange
-        (:func:`orchestrator.fmu.open_fmu`).
+        CVode, rtol 1e-8).  One ``SolverOptions`` makes every FMU with both interfaces run as Model
+        Exchange (:func:`orchestrator.fmu.open_fmu`); a mapping chooses per component: the components
+        it names run as Model Exchange with their solver, the others as co-simulation where they can.
     limits : ArchiveLimits, optional
         Size limits for reading and extracting the FMU files (default: from the environment).
     """
@@ -238,7 +271,8 @@ class CoSimulation:
                  record_after: int | None = None, echo: Callable[[str], None] | None = None,
                  aliases: Mapping[str, Mapping[str, tuple[str, float, float]]] | None = None,
                  descriptions: Mapping[str, FmuDescription] | None = None,
-                 solver: SolverOptions | None = None, limits: ArchiveLimits | None = None) -> None:
+                 solver: SolverOptions | Mapping[str, SolverOptions] | None = None,
+                 limits: ArchiveLimits | None = None) -> None:
         self.fmus: dict[str, FmuParticipant] = {}
         self.runs = 0
         descriptions = descriptions or {}
@@ -248,9 +282,23 @@ class CoSimulation:
         interrupt.hold()
         self._held = True
         try:
+            per_component = solver if isinstance(solver, Mapping) else None
+            unknown_solvers = sorted(set(per_component or {}) - set(components))
+            if unknown_solvers:
+                raise PlanError(f"solver given for unknown component(s) {', '.join(unknown_solvers)} "
+                                f"(components: {', '.join(components)})")
             for name, path in components.items():
-                self.fmus[name] = open_fmu(path, name=name, echo=echo, description=descriptions.get(name),
-                                           solver=solver, limits=limits)
+                if isinstance(path, FmuParticipant) or hasattr(path, "do_step"):
+                    self.fmus[name] = path  # type: ignore[assignment]
+                    continue
+                if per_component is not None:
+                    own = per_component.get(name)
+                    self.fmus[name] = open_fmu(path, name=name, echo=echo, description=descriptions.get(name),
+                                               solver=own, interface="ModelExchange" if own else "auto",
+                                               limits=limits)
+                else:
+                    self.fmus[name] = open_fmu(path, name=name, echo=echo, description=descriptions.get(name),
+                                               solver=solver, limits=limits)
             self.order = list(order or components)
             if sorted(self.order) != sorted(self.fmus):
                 raise PlanError(f"order {self.order} must list each component once: {list(self.fmus)}")
@@ -258,13 +306,14 @@ class CoSimulation:
             if unknown:
                 raise PlanError(f"mapping given for unknown component(s) {', '.join(unknown)} "
                                 f"(components: {', '.join(self.fmus)})")
-            if solver is not None and not any(getattr(f, "interface", None) == "ModelExchange"
-                                              for f in self.fmus.values()):
+            if isinstance(solver, SolverOptions) and not any(getattr(f, "interface", None) == "ModelExchange"
+                                                             for f in self.fmus.values()):
                 raise PlanError("the solver options (--solver, --rtol, --atol, --substeps) integrate Model Exchange "
                                 f"FMUs, and none of "
                                 f"{', '.join(f.path.name for f in self.fmus.values())} runs as one (each is "
                                 "co-simulation only); leave them out, or use an FMU with Model Exchange")
-            self.views = {n: ComponentView(f.variables, (aliases or {}).get(n), n, f.path.name)
+            self.views = {n: ComponentView(f.variables, (aliases or {}).get(n), n, f.path.name,
+                                           getattr(f.description, "units", None))
                           for n, f in self.fmus.items()}
             self.connections = list(connections) if connections is not None else match_by_name(self.views)
             self.unconnected = check_connections(self.views, self.connections)
@@ -302,7 +351,7 @@ class CoSimulation:
                 if v.causality not in ("parameter", "input") or v.variability == "constant":
                     raise PlanError(f"{comp}.{var} is {_a(v.causality)} ({v.variability}); "
                                     "only parameters and inputs can be set")
-                _check_value_type(f"{comp}.{var}", v.type, values[var])
+                _check_value_type(f"{comp}.{var}", v, self.fmus[comp].description.fmi_version, values[var])
         self.parameters = {k: self.views[k].to_real(v) for k, v in parameters.items()}
         self._refuse_connected_inputs()
 
@@ -330,53 +379,75 @@ class CoSimulation:
             raise PlanError(f"t_final - t0 = {t_final - t0:g} s must be a positive multiple of h = {h:g} s")
         return n_steps
 
+    def _record_plans(self, record: Mapping[str, Sequence[str]] | None
+                      ) -> tuple[dict[str, list[str]], dict[str, list[str]]]:
+        """(Real, typed) variables to record per component: by default every output of every type."""
+        if record is None:
+            wanted = {n: f.names("output") for n, f in self.fmus.items()}
+        else:
+            wanted = {n: list(vs) for n, vs in record.items()}
+            for n, vs in wanted.items():
+                if n not in self.fmus:
+                    raise PlanError(f"cannot record from unknown component '{n}'")
+                for v in vs:
+                    self.fmus[n].variable(v)  # raises with "did you mean"
+        real = {n: [v for v in vs if on_real_bus(self.fmus[n], v)] for n, vs in wanted.items()}
+        typed = {n: [v for v in vs if not on_real_bus(self.fmus[n], v)] for n, vs in wanted.items()}
+        return real, {n: vs for n, vs in typed.items() if vs}
+
     def _record_plan(self, record: Mapping[str, Sequence[str]] | None) -> dict[str, list[str]]:
-        if record is None:  # every Real output (the recorder is float64; Integer outputs are discrete states)
-            return {n: [v for v in f.names("output") if f.variables[v].type == "Real"] for n, f in self.fmus.items()}
-        out = {n: list(vs) for n, vs in record.items()}
-        for n, vs in out.items():
-            if n not in self.fmus:
-                raise PlanError(f"cannot record from unknown component '{n}'")
-            for v in vs:
-                if self.fmus[n].variable(v).type != "Real":
-                    raise PlanError(f"cannot record {n}.{v}: only Real variables are recorded")
-        return out
+        return self._record_plans(record)[0]
 
     def record_bytes(self, n_steps: int, record: Mapping[str, Sequence[str]] | None = None) -> int:
-        """Memory of the preallocated recorder for ``n_steps`` steps [bytes]: (n_steps + 1) rows of float64."""
-        plan = self._record_plan(record)
-        return (n_steps + 1) * (1 + sum(len(v) for v in plan.values())) * 8
+        """Memory of the preallocated recorder for ``n_steps`` steps [bytes]: (n_steps + 1) rows of 8 bytes a value."""
+        real, typed = self._record_plans(record)
+        n = sum(len(v) for v in real.values()) + sum(self._n_typed_columns(typed).values())
+        return (n_steps + 1) * (1 + n) * 8
+
+    def _n_typed_columns(self, typed: Mapping[str, Sequence[str]]) -> dict[str, int]:
+        from ..fmu.values import size_of
+
+        return {n: sum(size_of(self.fmus[n].value_shape(v)) for v in vs) for n, vs in typed.items()}
 
     def run(self, t_final: float, h: float = 0.05, t0: float = 0.0, ordering: str = "gauss-seidel",
             record: Mapping[str, Sequence[str]] | None = None,
             progress: Callable[[float, float], None] | None = None) -> SimulationResult:
         """Initialise and step to ``t_final``; always returns a result (``complete`` says if it got there).
 
-        ``record`` maps component -> variables to record (default: all outputs).
+        ``record`` maps component -> variables to record (default: all outputs, of every type).
         Setup errors (bad step size, unknown variables, a recorder beyond :data:`MAX_RECORD_BYTES`,
         failing initialisation) raise an :class:`~orchestrator.errors.IqvError`; failures while
-        stepping end the run early.  ``progress(t, t_final)`` is called every 64 steps and at the end.
+        stepping end the run early; an FMU that ends the simulation ends the run there, complete.
+        ``progress(t, t_final)`` is called every 64 steps and at the end.
         """
         n_steps = self._check_run(t_final, h, t0, ordering)
-        plan = self._record_plan(record)
+        plan, typed_plan = self._record_plans(record)
         columns = [f"{n}.{v}" for n, vs in plan.items() for v in vs]
-        need = (n_steps + 1) * (len(columns) + 1) * 8
+        n_typed = sum(self._n_typed_columns(typed_plan).values())
+        need = (n_steps + 1) * (len(columns) + n_typed + 1) * 8
         if need > MAX_RECORD_BYTES:
-            raise RecorderLimitError(f"the run would record {n_steps + 1:,} rows x {len(columns) + 1} columns = "
-                            f"{need / 2**30:.2f} GiB, more than the {MAX_RECORD_BYTES / 2**30:.0f} GiB this master "
-                            "keeps in memory; use a larger step, a shorter run or record fewer variables")
+            raise RecorderLimitError(f"the run would record {n_steps + 1:,} rows x {len(columns) + n_typed + 1} "
+                                     f"columns = {need / 2**30:.2f} GiB, more than the "
+                                     f"{MAX_RECORD_BYTES / 2**30:.0f} GiB this master keeps in memory; use a larger "
+                                     "step, a shorter run or record fewer variables")
         settings = {"t0": t0, "t_final": t_final, "h": h, "ordering": ordering, "order": self.order,
                     "record_after": self.record_after, "parameters": self.parameters}
         if self.runs:
             for f in self.fmus.values():
                 f.reset(t0, t_final)
         self.runs += 1
-        self._initialise(t0, t_final)
-        bus = _Bus(self.fmus, self.connections, plan)
+        real_conns, typed_conns = self._split_connections()
+        self._initialise(t0, t_final, real_conns, typed_conns)
+        bus = _Bus(self.fmus, real_conns, plan, [c for c in typed_conns if on_real_bus(self.fmus[c.src], c.src_var)])
+        typed = None
+        if typed_conns or typed_plan:
+            typed = TypedChannels(self.fmus, typed_conns, typed_plan, bus.values, bus.index)
+            typed.allocate(n_steps + 1)
         rows = np.empty((n_steps + 1, len(columns)))
         times = t0 + h * np.arange(n_steps + 1)
         wall0 = _time.perf_counter()
-        k, error, signum, reason = self._step_loop(bus, rows, n_steps, t0, h, ordering == "gauss-seidel", progress)
+        k, error, signum, reason, ended = self._step_loop(bus, typed, rows, times, n_steps, t0, h,
+                                                          ordering == "gauss-seidel", progress)
         wall = _time.perf_counter() - wall0
         values = rows[:k]
         bad = ~np.isfinite(values)
@@ -384,27 +455,54 @@ class CoSimulation:
             row, col = np.argwhere(bad)[0]
             error = f"{columns[col]} = {values[row, col]} at t = {times[row]:.6g} s (non-finite output)"
             values = values[:row]
-            k, reason = row, StopReason.DIVERGED
+            k, reason, ended = row, StopReason.DIVERGED, None
         columns, values = self._alias_columns(columns, values)
+        typed_columns = typed.result(k) if typed is not None else {}
+        order = self._column_order(columns, typed_columns) if typed_columns else []
         return SimulationResult(times[:k], columns, values, error is None, error, list(self.connections),
-                                list(self.unconnected), settings, wall, signum, reason)
+                                list(self.unconnected), settings, wall, signum, reason, typed_columns, order, ended)
 
-    def _step_loop(self, bus: _Bus, rows: np.ndarray, n_steps: int, t0: float, h: float, gauss_seidel: bool,
-                   progress: Callable[[float, float], None] | None
-                   ) -> tuple[int, str | None, int | None, StopReason]:
-        """Step ``n_steps`` times, recording rows; returns (rows recorded, error, signal, why it stopped).
+    def _split_connections(self) -> tuple[list[Connection], list[Connection]]:
+        """(Real -> Real connections, the others): the first go through :class:`_Bus` as ever."""
+        real, typed = [], []
+        for c in self.connections:
+            both = on_real_bus(self.fmus[c.src], c.src_var) and on_real_bus(self.fmus[c.dst], c.dst_var)
+            (real if both else typed).append(c)
+        return real, typed
+
+    def _column_order(self, columns: list[str], typed: Mapping[str, np.ndarray]) -> list[str]:
+        """Real and typed columns per component in the FMU's description order (aliases after)."""
+        out: list[str] = []
+        placed: set[str] = set()
+        for n, f in self.fmus.items():
+            for v in f.variables:
+                for col in (f"{n}.{v}",) if f"{n}.{v}" in columns else \
+                        [c for c in typed if c == f"{n}.{v}" or c.startswith(f"{n}.{v}[")]:
+                    if col not in placed:
+                        out.append(col)
+                        placed.add(col)
+        out += [c for c in [*columns, *typed] if c not in placed]
+        return out
+
+    def _step_loop(self, bus: _Bus, typed: TypedChannels | None, rows: np.ndarray, times: np.ndarray, n_steps: int,
+                   t0: float, h: float, gauss_seidel: bool, progress: Callable[[float, float], None] | None
+                   ) -> tuple[int, str | None, int | None, StopReason, dict[str, Any] | None]:
+        """Step ``n_steps`` times, recording rows; returns (rows recorded, error, signal, why it stopped, end).
 
         A non-finite recorded value ends the loop too (without an error here: :meth:`run` finds and
         names it in the rows).
         """
-        steps = [(bus.write[n], self.fmus[n].do_step, bus.read[n]) for n in self.order]
+        steps = [(_both(bus.write[n], typed.write[n] if typed else None), self.fmus[n].do_step,
+                  _both(bus.read[n], typed.read[n] if typed else None)) for n in self.order]
         for _, _, read in steps:
             read()
         pre, post = steps[:self.record_after], steps[self.record_after:]
         values, index, finite = bus.values, bus.record_index, np.isfinite
+        record_typed = typed.record if typed is not None else None
         pending = interrupt.PENDING
         t_final = t0 + n_steps * h
         recorded = 0
+        k = 0
         try:
             for k in range(n_steps):
                 t = t0 + k * h
@@ -414,6 +512,8 @@ class CoSimulation:
                         step(t, h)
                         read()
                     np.take(values, index, out=rows[k])
+                    if record_typed is not None:
+                        record_typed(k)
                     recorded = k + 1
                     for write, step, read in post:
                         write()
@@ -421,6 +521,8 @@ class CoSimulation:
                         read()
                 else:
                     np.take(values, index, out=rows[k])
+                    if record_typed is not None:
+                        record_typed(k)
                     recorded = k + 1
                     for write, _, _ in steps:
                         write()
@@ -428,25 +530,90 @@ class CoSimulation:
                         step(t, h)
                         read()
                 if not finite(rows[k]).all():
-                    return recorded, None, None, StopReason.DIVERGED
+                    return recorded, None, None, StopReason.DIVERGED, None
                 if pending:  # end at t_(k+1) as a run ends at t_final: the last row closes the step
                     if not gauss_seidel:
                         for write, _, _ in steps:
                             write()
                     np.take(values, index, out=rows[k + 1])
+                    if record_typed is not None:
+                        record_typed(k + 1)
                     return (k + 2, f"interrupted by {interrupt.describe(pending[0])} at t = {t + h:.6g} s", pending[0],
-                            StopReason.INTERRUPTED)
+                            StopReason.INTERRUPTED, None)
                 if progress is not None and not k & 63:
                     progress(t + h, t_final)
             if not gauss_seidel:
                 for write, _, _ in steps:
                     write()
             np.take(values, index, out=rows[n_steps])
+            if record_typed is not None:
+                record_typed(n_steps)
             if progress is not None:
                 progress(t_final, t_final)
+        except SimulationEnded as end:
+            try:
+                n = self._finish_ended(end, steps, bus, record_typed, rows, times, k, t0, h, gauss_seidel, recorded)
+            except FmuError as exc:
+                return recorded, str(exc), None, StopReason.DIVERGED if exc.diverged else StopReason.FMU_ERROR, None
+            if progress is not None:
+                progress(float(times[n - 1]), float(times[n - 1]))
+            return n, None, None, StopReason.ENDED_BY_FMU, {"by": end.who, "t": float(times[n - 1]), "how": end.how}
         except FmuError as exc:
-            return recorded, str(exc), None, StopReason.DIVERGED if exc.diverged else StopReason.FMU_ERROR
-        return n_steps + 1, None, None, StopReason.COMPLETED
+            return recorded, str(exc), None, StopReason.DIVERGED if exc.diverged else StopReason.FMU_ERROR, None
+        return n_steps + 1, None, None, StopReason.COMPLETED, None
+
+    def _finish_ended(self, end: SimulationEnded, steps: list[tuple[Callable[[], None], Callable[[float, float], None],
+                                                                      Callable[[], None]]],
+                      bus: _Bus, record_typed: Callable[[int], None] | None, rows: np.ndarray, times: np.ndarray,
+                      k: int, t0: float, h: float, gauss_seidel: bool, recorded: int) -> int:
+        """An FMU ended the run inside step ``k`` at ``end.time``: finish the step there and record the last row.
+
+        The ended FMU's values at its end are read; the components after it in the order (which have not
+        taken step k yet) step from t_k to the end time (a shorter step, none if it ended at t_k); those
+        ahead of it have already taken the whole step.  The last row is at the end time; a Gauss-Seidel
+        run that ended before row k was recorded records row k first, as every step does.  Returns the
+        number of rows.
+        """
+        t = t0 + k * h
+        eps = 1e-9 * max(1.0, abs(t))
+        t_end = min(max(end.time, t), t + h)
+        h_end = t_end - t
+        names = [n for n in self.order]
+        pos = names.index(end.who) if end.who in names else len(names) - 1
+        steps[pos][2]()  # the ended FMU's values at its end
+        values, index = bus.values, bus.record_index
+
+        def take(row: int) -> None:
+            np.take(values, index, out=rows[row])
+            if record_typed is not None:
+                record_typed(row)
+
+        def finish(which: list[int]) -> None:
+            if h_end <= eps:
+                return
+            for i in which:
+                write, step, read = steps[i]
+                write()
+                try:
+                    step(t, h_end)
+                except SimulationEnded:  # it ends too, at the same time: its values are read below
+                    pass
+                read()
+
+        rest = list(range(pos + 1, len(steps)))
+        if gauss_seidel and recorded <= k:  # it ended among the components ahead of the recorded row
+            finish([i for i in rest if i < self.record_after])
+            take(k)
+            finish([i for i in rest if i >= self.record_after])
+        else:
+            finish(rest)
+        if not gauss_seidel:
+            for write, _, _ in steps:
+                write()
+        last = k if h_end <= eps else k + 1
+        times[last] = t_end if h_end > eps else t
+        take(last)
+        return last + 1
 
     def _alias_columns(self, columns: list[str], values: np.ndarray) -> tuple[list[str], np.ndarray]:
         """Append ``comp.our`` = factor * ``comp.their`` + offset for every aliased recorded output."""
@@ -461,7 +628,10 @@ class CoSimulation:
             return columns, values
         return columns + extra_names, np.column_stack([values, *extra])
 
-    def _initialise(self, t0: float, t_final: float) -> None:
+    def _initialise(self, t0: float, t_final: float, real_conns: Sequence[Connection] | None = None,
+                    typed_conns: Sequence[Connection] = ()) -> None:
+        if real_conns is None:
+            real_conns, typed_conns = self._split_connections()
         for name in self.order:
             if not self.fmus[name].instantiated:
                 self.fmus[name].instantiate(t0, t_final)
@@ -470,10 +640,20 @@ class CoSimulation:
         for name in self.order:
             self.fmus[name].enter_initialization()
         for name in self.order:  # each input from its source's current (initial) output
-            conns = [c for c in self.connections if c.dst == name]
+            conns = [c for c in real_conns if c.dst == name]
             if conns:
                 vals = {c.dst_var: c.gain * self.fmus[c.src].get([c.src_var])[0] + c.offset for c in conns}
                 self.fmus[name].set(vals)
+            typed = [c for c in typed_conns if c.dst == name]
+            if typed:
+                dst = self.fmus[name]
+                out: dict[str, Any] = {}
+                for c in typed:
+                    value = self.fmus[c.src].get_values([c.src_var])[0]
+                    t = dst.value_type(c.dst_var)
+                    out[c.dst_var] = [convert_value(x, t, c.gain, c.offset, str(c)) for x in value] \
+                        if isinstance(value, list) else convert_value(value, t, c.gain, c.offset, str(c))
+                dst.set(out)
         for name in self.order:
             self.fmus[name].exit_initialization()
 
@@ -492,21 +672,40 @@ class CoSimulation:
         self.close()
 
 
-def _check_value_type(where: str, vtype: str, value: object) -> None:
-    """A value fits the variable's FMI type: no Boolean for a Real, an integral number for an Integer."""
-    given = "Boolean" if isinstance(value, bool) else ("Integer" if isinstance(value, int) else "Real")
-    if isinstance(value, bool):
-        ok = vtype == "Boolean"
-    elif vtype == "Real":
-        ok = isinstance(value, (int, float))
-    elif vtype in ("Integer", "Enumeration"):
-        ok = isinstance(value, int) or (isinstance(value, float) and value.is_integer())
-    elif vtype == "Boolean":
-        ok = value in (0, 1)
-    else:
-        ok = False
-    if not ok:
-        raise PlanError(f"{where} is {vtype}; the value given is a {given} ({value!r})")
+def _check_value_type(where: str, v: Any, fmi_version: str, value: object) -> None:
+    """A value fits the variable's FMI type: no Boolean for a Real, an integral number for an Integer, text
+    for a String, ... (:func:`orchestrator.fmu.values.coerce`)."""
+    vtype = v.type
+    if vtype in ("Real", "Integer", "Enumeration", "Boolean") and not shape_of(v):
+        given = "Boolean" if isinstance(value, bool) else ("Integer" if isinstance(value, int) else
+                                                          "text" if isinstance(value, str) else "Real")
+        if isinstance(value, bool):
+            ok = vtype == "Boolean"
+        elif vtype == "Real":
+            ok = isinstance(value, (int, float))
+        elif vtype in ("Integer", "Enumeration"):
+            ok = isinstance(value, int) or (isinstance(value, float) and value.is_integer())
+        else:
+            ok = value in (0, 1) or (isinstance(value, str) and value.strip().lower() in ("true", "false", "1", "0"))
+        if not ok:
+            raise PlanError(f"{where} is {vtype}; the value given is a {given} ({value!r})")
+        return
+    try:
+        coerce(fmi_type(v, fmi_version), shape_of(v), value)
+    except ValueError as exc:
+        raise PlanError(f"{where} is {getattr(v, 'fmi3_type', vtype)}"
+                        f"{'[' + ','.join(map(str, shape_of(v))) + ']' if shape_of(v) else ''}; {exc}") from None
+
+
+def _both(a: Callable[[], None], b: Callable[[], None] | None) -> Callable[[], None]:
+    """``a`` then ``b`` (just ``a`` when there is no ``b``: the Real-only path stays one call)."""
+    if b is None:
+        return a
+
+    def both() -> None:
+        a()
+        b()
+    return both
 
 
 def _a(word: str) -> str:

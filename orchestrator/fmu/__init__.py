@@ -63,6 +63,10 @@ def open_fmu(path: str | Path, name: str | None = None, echo: Callable[[str], No
         Size limits for reading and extracting the file (default: from the environment).
     """
     desc = description if description is not None else describe_fmu(path, limits)
+    clocks = [n for n, v in desc.variables.items() if getattr(v, "fmi3_type", v.type) == "Clock"]
+    if clocks:
+        raise FmuError(f"{path}: declares the Clock variable(s) {', '.join(clocks[:3])}; FMI 3 clocks (Event Mode, "
+                       "Scheduled Execution) are not supported")
     if interface == "auto":
         chosen = ME if ME in desc.interfaces and (CS not in desc.interfaces or solver is not None) else CS
     elif interface in (CS, ME):

@@ -14,19 +14,23 @@ The subclasses (:class:`orchestrator.fmu.Fmu` for FMI 2.0 co-simulation,
 
 from __future__ import annotations
 
+import ctypes
 import os
 import platform as _platform
 import shutil
 import struct
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
+
+import numpy as np
 
 from plant_fmu import DIVERGED_LOG_CATEGORY
 
 from ..errors import FmuError
 from ..suggest import near_names
+from .values import INT_RANGES, FmiType, coerce, fmi_type, shape_of, size_of
 
 if TYPE_CHECKING:
     from .archive import ArchiveLimits
@@ -146,6 +150,18 @@ def load_binary(cls: type, fmu: Path, unzipdir: Path, platform_dir: str, identif
     finally:
         if os.getcwd() != cwd:
             os.chdir(cwd)
+
+
+class SimulationEnded(Exception):  # noqa: N818  (not an error: the FMU's own end of the simulation)
+    """An FMU asked to end the simulation (FMI 2: ``fmi2Terminated`` after ``fmi2Discard`` or
+    ``terminateSimulation``; FMI 3: ``terminateSimulation``) at ``time`` [s]; its values there can be read.
+
+    Not an :class:`~orchestrator.errors.FmuError`: the master ends the run cleanly at that time.
+    """
+
+    def __init__(self, who: str, time: float, how: str) -> None:
+        super().__init__(f"{who} ended the simulation at t = {time:.10g} s ({how})")
+        self.who, self.time, self.how = who, time, how
 
 
 class LogEntry(NamedTuple):
@@ -273,6 +289,155 @@ class FmuParticipant:
         if v.type != "Real":
             raise FmuError(f"{self.name}: {name} is {v.type}, not Real")
         return v.valueReference
+
+    # -- variables of every type ----------------------------------------------------
+    #: the FMI function prefix of the version ("fmi2", "fmi3"), set by the version classes
+    FMI_PREFIX = ""
+
+    def value_type(self, name: str) -> FmiType:
+        """The FMI type of ``name`` (:mod:`orchestrator.fmu.values`); a Clock is refused with one line."""
+        try:
+            return fmi_type(self.variable(name), self.description.fmi_version)
+        except ValueError as exc:
+            raise FmuError(f"{self.name} ({self.path.name}): {exc}") from None
+
+    def value_shape(self, name: str) -> tuple[int, ...]:
+        """``()`` for a scalar, an FMI 3 array's dimensions otherwise."""
+        return shape_of(self.variable(name))
+
+    def _type_phrase(self, t: FmiType, shape: tuple[int, ...]) -> str:
+        if shape:
+            return f"an array {t.name}[{','.join(map(str, shape))}]"
+        if t.name == "Integer":
+            return "a 32-bit Integer"
+        if t.name in INT_RANGES:
+            lo, hi = INT_RANGES[t.name]
+            return f"{t.name} ({lo} .. {hi - 1})"
+        return ("an " if t.name[0] in "AEIOU" else "a ") + t.name
+
+    def _c_call(self, t: FmiType, setter: bool) -> Callable[..., int]:
+        """The library's fmi<N>Get/Set<type> function (argument types are FMPy's)."""
+        return getattr(self.slave.dll, f"{self.FMI_PREFIX}{'Set' if setter else 'Get'}{t.call}")
+
+    def _accessor(self, names: Sequence[str], setter: bool) -> tuple[FmiType, Any, Any, int]:
+        """(type, value-reference array, value buffer, number of values) of variables of one type."""
+        if not self.instantiated:  # the fast paths bind the instance pointer: never a NULL one
+            raise FmuError(f"{self.name}: not instantiated yet")
+        types = {self.value_type(n) for n in names}
+        if len(types) != 1:
+            raise FmuError(f"{self.name}: variables {', '.join(names)} are of several types")
+        t = types.pop()
+        vrs = [self.variable(n).valueReference for n in names]
+        n_values = sum(size_of(self.value_shape(n)) for n in names)
+        vr = (ctypes.c_uint * len(vrs))(*vrs)
+        buf = (t.ctype * n_values)()
+        return t, vr, buf, n_values
+
+    def _invoke(self, t: FmiType, fn: Callable[..., int], vr: Any, buf: Any, n_values: int,
+                sizes: Any = None) -> int:
+        comp = self.slave.component
+        if self.FMI_PREFIX == "fmi2":
+            return fn(comp, vr, len(vr), buf)
+        if t.kind == "bytes":
+            return fn(comp, vr, len(vr), sizes, buf, n_values)
+        return fn(comp, vr, len(vr), buf, n_values)
+
+    def typed_getter(self, names: Sequence[str]) -> Callable[[], Any]:
+        """A reader of variables of one FMI type (arrays flattened, row-major), for the master's typed channels.
+
+        ``get()`` returns a numpy view of its own buffer for numbers and Booleans (the same array at
+        every call), a list of ``str`` for String and of ``bytes`` for Binary.
+        """
+        t, vr, buf, n_values = self._accessor(names, setter=False)
+        fn = self._c_call(t, setter=False)
+        what = f"{self.FMI_PREFIX}Get{t.call}"
+        if t.kind == "str":
+            def get_str() -> list[str]:
+                status = self._invoke(t, fn, vr, buf, n_values)
+                if status > 1:
+                    raise self._status_error(what, status)
+                return [b.decode("utf-8", "replace") if b is not None else "" for b in buf]
+            return get_str
+        if t.kind == "bytes":
+            sizes = (ctypes.c_size_t * n_values)()
+
+            def get_bytes() -> list[bytes]:
+                status = self._invoke(t, fn, vr, buf, n_values, sizes)
+                if status > 1:
+                    raise self._status_error(what, status)
+                return [ctypes.string_at(p, sizes[i]) if p else b"" for i, p in enumerate(buf)]
+            return get_bytes
+        view = np.frombuffer(buf, dtype=np.dtype(t.ctype))
+
+        def get() -> np.ndarray:
+            status = self._invoke(t, fn, vr, buf, n_values)
+            if status > 1:
+                raise self._status_error(what, status)
+            return view
+        return get
+
+    def typed_setter(self, names: Sequence[str]) -> Callable[[Sequence[Any]], None]:
+        """A writer of variables of one FMI type: ``put(values)`` sets them (arrays flattened, row-major).
+
+        The values must already fit the type (:func:`orchestrator.fmu.values.coerce`).
+        """
+        return FmuParticipant._raw_typed_setter(self, names)
+
+    def _raw_typed_setter(self, names: Sequence[str]) -> Callable[[Sequence[Any]], None]:
+        t, vr, buf, n_values = self._accessor(names, setter=True)
+        fn = self._c_call(t, setter=True)
+        what = f"{self.FMI_PREFIX}Set{t.call}({', '.join(names)})"
+        if t.kind in ("str", "bytes"):
+            sizes = (ctypes.c_size_t * n_values)()
+
+            def put_objects(values: Sequence[Any]) -> None:
+                keep = []
+                for i, value in enumerate(values):
+                    if t.kind == "str":
+                        buf[i] = value.encode("utf-8")
+                    else:
+                        data = (ctypes.c_uint8 * max(len(value), 1)).from_buffer_copy(value or b"\0")
+                        keep.append(data)
+                        buf[i] = ctypes.cast(data, t.ctype)
+                        sizes[i] = len(value)
+                status = self._invoke(t, fn, vr, buf, n_values, sizes)
+                if status > 1:
+                    raise self._status_error(what, status)
+            return put_objects
+        view = np.frombuffer(buf, dtype=np.dtype(t.ctype))
+
+        def put(values: Sequence[Any]) -> None:
+            view[:] = values
+            status = self._invoke(t, fn, vr, buf, n_values)
+            if status > 1:
+                raise self._status_error(what, status)
+        return put
+
+    def checked_value(self, name: str, value: Any) -> Any:
+        """``value`` as ``name`` takes it (:func:`~orchestrator.fmu.values.coerce`); one line naming both if not."""
+        t, shape = self.value_type(name), self.value_shape(name)
+        try:
+            return coerce(t, shape, value)
+        except ValueError as exc:
+            raise FmuError(f"{self.name}: {name} is {self._type_phrase(t, shape)}; got {value!r} ({exc})") from None
+
+    def _set_values(self, values: Mapping[str, Any]) -> None:
+        """Set variables of any type by name, one FMI call each (initialisation, parameters)."""
+        for name, value in values.items():
+            checked = self.checked_value(name, value)
+            put = FmuParticipant._raw_typed_setter(self, [name])
+            put(checked if isinstance(checked, list) else [checked])
+
+    def get_values(self, names: Sequence[str]) -> list[Any]:
+        """Values of variables of any type by name: a number, bool, str or bytes each; a list for an array."""
+        out: list[Any] = []
+        for n in names:
+            got = self.typed_getter([n])()
+            values = got.tolist() if isinstance(got, np.ndarray) else list(got)
+            if self.value_type(n).kind == "bool":
+                values = [bool(x) for x in values]
+            out.append(values if self.value_shape(n) else values[0])
+        return out
 
     # -- life cycle (the FMI calls are the subclasses') ---------------------------
     def enter_initialization(self) -> None:

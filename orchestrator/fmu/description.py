@@ -21,6 +21,7 @@ from fmpy import platform, platform_tuple, read_model_description
 from ..errors import FmuError
 from .archive import ArchiveLimits, FmuArchive, check_identifier, parse_description
 from .identity import FmuIdentity, read_identity
+from .values import UnitDef, unit_definitions
 
 __all__ = ["CS", "ME", "FmuDescription", "describe_fmu", "inspect_fmu", "read_description"]
 
@@ -51,6 +52,8 @@ class FmuDescription:
         modelIdentifier by interface.
     platform_dir : str
         Folder under ``binaries/`` for this platform ("linux64" for FMI 2, "x86_64-linux" for FMI 3).
+    units : dict
+        The ``UnitDefinitions`` that have a ``BaseUnit``, by name (:class:`orchestrator.fmu.values.UnitDef`).
     """
 
     path: Path
@@ -61,6 +64,7 @@ class FmuDescription:
     interfaces: tuple[str, ...] = (CS,)
     identifiers: dict[str, str] = dataclasses.field(default_factory=dict)
     platform_dir: str = platform
+    units: dict[str, UnitDef] = dataclasses.field(default_factory=dict)
 
 
 def inspect_fmu(path: str | Path) -> Any:
@@ -116,7 +120,9 @@ def read_description(path: str | Path, limits: ArchiveLimits | None = None) -> F
     identifiers = {kind: check_identifier(path, el.get("modelIdentifier"), kind)
                    for kind in (CS, ME) if (el := root.find(kind)) is not None}
     if not identifiers:
-        raise FmuError(f"{path}: neither a CoSimulation nor a ModelExchange interface in modelDescription.xml")
+        se = " (only ScheduledExecution, which this master does not run)" if root.find("ScheduledExecution") \
+            is not None else ""
+        raise FmuError(f"{path}: neither a CoSimulation nor a ModelExchange interface in modelDescription.xml{se}")
     usable = tuple(kind for kind, ident in identifiers.items() if f"binaries/{plat}/{ident}.so" in archive.names)
     if not usable:
         ident = next(iter(identifiers.values()))
@@ -134,7 +140,7 @@ def read_description(path: str | Path, limits: ArchiveLimits | None = None) -> F
         raise FmuError(f"{path}: invalid model description: {str(exc).splitlines()[0]}") from None
     variables = {v.name: (_fmi2_view(v) if fmi3 else v) for v in md.modelVariables}
     return FmuDescription(path, md, read_identity(root), variables, "3.0" if fmi3 else "2.0", usable,
-                          identifiers, plat)
+                          identifiers, plat, unit_definitions(md))
 
 
 class Fmi3Variable:

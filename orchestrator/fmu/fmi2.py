@@ -9,8 +9,7 @@ PythonFMU instance after fmi2Fatal crashes the host: ``docs/design.md``, trap F6
 from __future__ import annotations
 
 import ctypes
-import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -22,12 +21,15 @@ from fmpy.fmi2 import (
     fmi2CallbackFreeMemoryTYPE,
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
+    fmi2Discard,
+    fmi2LastSuccessfulTime,
     fmi2Real,
+    fmi2Terminated,
     fmi2ValueReference,
 )
 
 from ..errors import FmuError
-from .base import INSTANCES, FmuParticipant, load_binary, register
+from .base import INSTANCES, FmuParticipant, SimulationEnded, load_binary, register
 from .description import CS, FmuDescription
 
 if TYPE_CHECKING:
@@ -62,6 +64,8 @@ except Exception:  # noqa: BLE001, S110  (without the proxy, messages arrive unf
 class Fmi2Participant(FmuParticipant):
     """The FMI 2.0 calls shared by co-simulation and Model Exchange: variables, state, free."""
 
+    FMI_PREFIX = "fmi2"
+
     def _load(self, fmpy_class: type) -> None:
         try:
             self.name = register(self)
@@ -90,22 +94,9 @@ class Fmi2Participant(FmuParticipant):
         # the fast paths call the C functions directly (FMPy's argtypes, without its Python wrapper)
         self._component = self.slave.component
 
-    def set(self, values: dict[str, float]) -> None:
-        """Set variables by name (Real, Integer or Boolean)."""
-        for name, value in values.items():
-            v = self.variable(name)
-            if v.type == "Real":
-                self._call(f"fmi2SetReal({name})", self.slave.setReal, [v.valueReference], [float(value)])
-            elif v.type in ("Integer", "Enumeration"):
-                ok = isinstance(value, (int, float)) and math.isfinite(value) and float(value) == int(value) \
-                    and -2**31 <= int(value) < 2**31
-                if not ok:
-                    raise FmuError(f"{self.name}: {name} is a 32-bit Integer; got {value!r}")
-                self._call(f"fmi2SetInteger({name})", self.slave.setInteger, [v.valueReference], [int(value)])
-            elif v.type == "Boolean":
-                self._call(f"fmi2SetBoolean({name})", self.slave.setBoolean, [v.valueReference], [bool(value)])
-            else:
-                raise FmuError(f"{self.name}: cannot set {name} of type {v.type}")
+    def set(self, values: Mapping[str, Any]) -> None:
+        """Set variables by name: Real, Integer, Enumeration, Boolean or String (checked against the type)."""
+        self._set_values(values)
 
     def get(self, names: Sequence[str]) -> list[float]:
         """Values of Real or Integer variables by name."""
@@ -228,7 +219,25 @@ class Fmu(Fmi2Participant):
             raise FmuError(f"{self.name} ({self.path.name}): doStep refused: the FMU reported fmi2Fatal earlier")
         status = self._fmi2DoStep(self._component, t, h, 1)
         if status > 1:
+            if status == fmi2Discard:
+                self._ended(t, h)
             raise self._status_error(f"fmi2DoStep at t = {t:.6g} s", status)
+
+    def _ended(self, t: float, h: float) -> None:
+        """After fmi2Discard: raise :class:`SimulationEnded` if the slave says it terminated (FMI 2.0 section 4.2.3)."""
+        try:
+            terminated = self.slave.getBooleanStatus(fmi2Terminated)
+        except FMICallException:
+            return  # no status to ask: the discard is a failure
+        if not terminated:
+            return
+        try:
+            end = self.slave.getRealStatus(fmi2LastSuccessfulTime)
+        except FMICallException:
+            end = t + h
+        if not (t <= end <= t + h):
+            end = t + h
+        raise SimulationEnded(self.name, end, "fmi2DoStep returned fmi2Discard with fmi2Terminated")
 
     def reset(self, start_time: float | None = None, stop_time: float | None = None) -> None:
         """fmi2Reset, then set up the experiment again (the same one unless times are given): the

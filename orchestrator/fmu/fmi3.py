@@ -12,14 +12,13 @@ matter here, handled in this module so that the master sees the same participant
 * binaries live in ``binaries/x86_64-linux`` (the platform tuple).
 
 Co-simulation steps without event mode (``eventModeUsed = false``, no early return); an FMU that asks to
-terminate in ``fmi3DoStep`` stops the run with one line.
+terminate in ``fmi3DoStep`` ends the run there (:class:`~orchestrator.fmu.base.SimulationEnded`).
 """
 
 from __future__ import annotations
 
 import ctypes
-import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -27,7 +26,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Model, FMU3Slave, fmi3Float64, fmi3ValueReference
 
 from ..errors import FmuError
-from .base import INSTANCES, FmuParticipant, load_binary, register
+from .base import INSTANCES, FmuParticipant, SimulationEnded, load_binary, register
 from .description import CS
 from .model_exchange import EventUpdate, ModelExchangeParticipant, _raw_access
 from .solvers import ModelAccess
@@ -46,6 +45,8 @@ _SETTER = {"Enumeration": "Int64"}
 
 class Fmi3Participant(FmuParticipant):
     """The FMI 3.0 calls shared by co-simulation and Model Exchange: load, log, variables, state, free."""
+
+    FMI_PREFIX = "fmi3"
 
     def _load(self, fmpy_class: type) -> None:
         try:
@@ -91,25 +92,9 @@ class Fmi3Participant(FmuParticipant):
             raise FmuError(f"{self.name}: {name} is an array variable; only scalars are supported")
         return getattr(v, "fmi3_type", v.type)
 
-    def set(self, values: dict[str, float]) -> None:
-        """Set scalar variables by name (Float64/32, every integer type, Enumeration, Boolean)."""
-        for name, value in values.items():
-            v, kind = self.variable(name), self._type(name)
-            vr = [v.valueReference]
-            if kind in ("Float64", "Float32"):
-                self._call(f"fmi3Set{kind}({name})", getattr(self.slave, f"set{kind}"), vr, [float(value)])
-            elif kind in _INT_RANGES:
-                lo, hi = _INT_RANGES[kind]
-                ok = isinstance(value, (int, float)) and math.isfinite(value) and float(value) == int(value) \
-                    and lo <= int(value) < hi
-                if not ok:
-                    raise FmuError(f"{self.name}: {name} is {kind} ({lo} .. {hi - 1}); got {value!r}")
-                setter = _SETTER.get(kind, kind)
-                self._call(f"fmi3Set{setter}({name})", getattr(self.slave, f"set{setter}"), vr, [int(value)])
-            elif kind == "Boolean":
-                self._call(f"fmi3SetBoolean({name})", self.slave.setBoolean, vr, [bool(value)])
-            else:
-                raise FmuError(f"{self.name}: cannot set {name} of type {kind}")
+    def set(self, values: Mapping[str, Any]) -> None:
+        """Set variables by name: every FMI 3 type but Clock, scalars and arrays (checked against the type)."""
+        self._set_values(values)
 
     def get(self, names: Sequence[str]) -> list[float]:
         """Values of scalar numeric or Boolean variables by name, as floats."""
@@ -225,12 +210,12 @@ class Fmu3CoSimulation(Fmi3Participant):
         """One communication step from ``t`` to ``t + h``; an error status or a termination request raises."""
         self._refuse_if_fatal("fmi3DoStep")
         try:
-            _, terminate, _, _ = self.slave.doStep(t, h, True)
+            _, terminate, _, last = self.slave.doStep(t, h, True)
         except FMICallException as exc:
             raise self._fail(f"fmi3DoStep at t = {t:.6g} s", exc) from None
         if terminate:
-            raise FmuError(f"{self.name} ({self.path.name}): the FMU asked to terminate the simulation at "
-                           f"t = {t + h:.6g} s")
+            end = last if t <= last <= t + h else t + h
+            raise SimulationEnded(self.name, end, "fmi3DoStep returned terminateSimulation")
 
     def reset(self, start_time: float | None = None, stop_time: float | None = None) -> None:
         """fmi3Reset: back to just instantiated (parameters at their start values; the experiment the same

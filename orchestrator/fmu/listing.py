@@ -10,7 +10,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from . import inspect_fmu
+from . import describe_fmu, inspect_fmu
+from .values import shape_of, unit_of
 
 #: the sections of the listing, by causality
 SECTIONS = (("parameter", "parameters (--set COMPONENT.NAME=VALUE)"), ("input", "inputs"), ("output", "outputs"))
@@ -28,16 +29,19 @@ class VariableRow(NamedTuple):
 
 
 def _unit(v: Any) -> str:
-    unit = getattr(v, "unit", None)
-    if unit is None and getattr(v, "declaredType", None) is not None:
-        unit = getattr(v.declaredType, "unit", None)
-    return unit or ""
+    return unit_of(v) or ""
+
+
+def _type(v: Any) -> str:
+    """``Real``, ``Int8``, ``Float64[3,3]`` (an FMI 3 array with its dimensions)."""
+    shape = shape_of(v)
+    return v.type + (f"[{','.join(map(str, shape))}]" if shape else "")
 
 
 def variable_rows(path: str | Path) -> list[VariableRow]:
     """Every variable of the FMU at ``path``, in model-description order."""
     md = inspect_fmu(path)
-    return [VariableRow(v.name, v.causality, v.type, _unit(v), "" if v.start is None else str(v.start),
+    return [VariableRow(v.name, v.causality, _type(v), _unit(v), "" if v.start is None else str(v.start),
                         v.description or "") for v in md.modelVariables]
 
 
@@ -47,9 +51,12 @@ def listing(path: str | Path, run_values: Mapping[str, float] | None = None,
 
     ``run_values`` (name -> value) adds a column with what a scenario sets instead of the start value.
     """
-    md = inspect_fmu(path)
+    desc = describe_fmu(path)
+    md = desc.md
     rows = variable_rows(path)
-    lines = [f"{path}: {md.modelName} ({md.coSimulation.modelIdentifier}, FMI {md.fmiVersion})"]
+    kinds = ", ".join("CS" if k == "CoSimulation" else "ME" for k in desc.interfaces)
+    ident = next(iter(desc.identifiers.values()))
+    lines = [f"{path}: {md.modelName} ({ident}, FMI {md.fmiVersion}, {kinds})"]
     if md.description:
         lines.append(f"  {md.description}")
     if run_values:
@@ -63,13 +70,27 @@ def listing(path: str | Path, run_values: Mapping[str, float] | None = None,
         w_name = max(len("name"), *(len(r.name) for r in part))
         w_unit = max(len("unit"), *(len(r.unit) for r in part))
         w_start = max(len("start"), *(len(r.start) for r in part))
-        runs = {r.name: f"{run_values[r.name]:g}" for r in part if run_values and r.name in run_values}
+        w_type = max(7, *(len(r.type) for r in part))
+        runs = {r.name: _shown(run_values[r.name]) for r in part if run_values and r.name in run_values}
         w_run = max(len("this run"), *(len(v) for v in runs.values())) if runs else 0
         run_head = f"{'this run':>{w_run}}  " if runs else ""
-        lines += ["", f"{heading}:",
-                  f"  {'name':<{w_name}}  {'type':<7}  {'unit':<{w_unit}}  {'start':>{w_start}}  {run_head}description"]
+        head = f"  {'name':<{w_name}}  {'type':<{w_type}}  {'unit':<{w_unit}}  {'start':>{w_start}}  "
+        lines += ["", f"{heading}:", f"{head}{run_head}description"]
         for r in part:
             run_col = f"{runs.get(r.name, ''):>{w_run}}  " if runs else ""
-            lines.append(f"  {r.name:<{w_name}}  {r.type:<7}  {r.unit or '-':<{w_unit}}  {r.start:>{w_start}}  "
+            lines.append(f"  {r.name:<{w_name}}  {r.type:<{w_type}}  {r.unit or '-':<{w_unit}}  {r.start:>{w_start}}  "
                          f"{run_col}{r.description}")
     return "\n".join(lines)
+
+
+def _shown(value: Any) -> str:
+    """A value a run sets, as the listing shows it (``1.2``, ``true``, ``hello``, ``1 2 3``)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return f"{value:g}"
+    if isinstance(value, bytes):
+        return value.hex()
+    if isinstance(value, (list, tuple)):
+        return " ".join(_shown(v) for v in value)
+    return str(value)

@@ -16,9 +16,12 @@ hold), the way FMPy's ``simulate_fmu`` runs a Model Exchange FMU:
    an event iteration and a restart;
 4. repeat until t + h; the outputs read next are those at t + h (after any event at t + h).
 
-A request to terminate, an event iteration that does not settle in :data:`MAX_EVENT_ITERATIONS`,
-more than :data:`MAX_EVENTS_PER_STEP` events in one communication step, and solver failures raise
-:class:`~orchestrator.errors.FmuError`.  The saved state (``get_state``) carries the participant's
+A request to terminate (``terminateSimulation``) raises :class:`~orchestrator.fmu.base.SimulationEnded`
+at the time of the event (the FMU's values there can be read; the master ends the run there).  An event
+iteration that does not settle in :data:`MAX_EVENT_ITERATIONS`, more than :data:`MAX_EVENTS_PER_STEP`
+events in one communication step, and solver failures raise :class:`~orchestrator.errors.FmuError`.
+Every event handled is logged in :attr:`ModelExchangeParticipant.events` (time and kind).
+The saved state (``get_state``) carries the participant's
 own time and next time event along with the FMU's state; ``serialize_state`` prefixes them.
 
 :class:`ModelExchangeParticipant` is the version-independent part; :class:`Fmu2ModelExchange` adds
@@ -39,7 +42,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Model
 
 from ..errors import FmuError
-from .base import FmuParticipant
+from .base import FmuParticipant, SimulationEnded
 from .description import ME
 from .fmi2 import Fmi2Participant
 from .solvers import ModelAccess, SolverOptions, make_integrator
@@ -53,6 +56,8 @@ __all__ = ["MAX_EVENTS_PER_STEP", "MAX_EVENT_ITERATIONS", "EventUpdate", "Fmu2Mo
 
 MAX_EVENT_ITERATIONS = 1000
 MAX_EVENTS_PER_STEP = 10_000
+#: the events a participant keeps in :attr:`ModelExchangeParticipant.events` (it counts them all)
+MAX_LOGGED_EVENTS = 100_000
 _MAGIC = b"IQVME\x01"
 _HEADER = struct.Struct("<dBd")
 
@@ -105,6 +110,15 @@ class ModelExchangeParticipant(FmuParticipant):
         self._integrator: Any = None
         self._continuous = False
         self._inputs_changed = False
+        #: the events handled since the last initialisation: (time [s], "time"/"state"/"step"/"input"), the first
+        #: :data:`MAX_LOGGED_EVENTS`; ``event_count`` counts them all
+        self.events: list[tuple[float, str]] = []
+        self.event_count = 0
+
+    def _log_event(self, t: float, kind: str) -> None:
+        self.event_count += 1
+        if len(self.events) < MAX_LOGGED_EVENTS:
+            self.events.append((t, kind))
 
     # -- version-specific primitives ---------------------------------------------
     def _enter_event_mode(self) -> None:
@@ -156,7 +170,8 @@ class ModelExchangeParticipant(FmuParticipant):
         for _ in range(MAX_EVENT_ITERATIONS):
             u = self._update_discrete_states()
             if u.terminate:
-                raise FmuError(f"{self._where()}: the FMU asked to terminate the simulation at t = {t:.9g} s")
+                self._time = t
+                raise SimulationEnded(self.name, t, f"{self._names['update']} returned terminateSimulation")
             if not u.again:
                 break
         else:
@@ -175,6 +190,7 @@ class ModelExchangeParticipant(FmuParticipant):
     # -- life cycle ------------------------------------------------------------------
     def _after_exit_initialization(self) -> None:
         self.initialised = True
+        self.events, self.event_count = [], 0
         reason = self.last_error()
         if reason:
             raise FmuError(f"{self._where()}: initialisation failed: {reason}")
@@ -199,6 +215,7 @@ class ModelExchangeParticipant(FmuParticipant):
         integ = self._integrator
         if self._inputs_changed:
             self._inputs_changed = False
+            self._log_event(t, "input")
             self._event(t)
         integ.set_grid(t, h)
         needs_step_call = self._needs_completed_integrator_step()
@@ -216,10 +233,11 @@ class ModelExchangeParticipant(FmuParticipant):
                 if needs_step_call:
                     step_event, terminate = self._completed_integrator_step()
                     if terminate:
-                        raise FmuError(f"{self._where()}: the FMU asked to terminate the simulation at "
-                                       f"t = {now:.9g} s")
+                        self._time = now
+                        raise SimulationEnded(self.name, now, "completedIntegratorStep returned terminateSimulation")
                 time_event = time_event and now >= target - eps
             if time_event or state_event or step_event:
+                self._log_event(now, "time" if time_event else "state" if state_event else "step")
                 events += 1
                 if events > MAX_EVENTS_PER_STEP:
                     raise FmuError(f"{self._where()}: more than {MAX_EVENTS_PER_STEP} events between t = {t:.9g} "
@@ -270,6 +288,35 @@ class ModelExchangeParticipant(FmuParticipant):
             self._settle(self._time)
             self._integrator.reset(self._time)
         return put_in_event_mode, buf
+
+    def typed_setter(self, names: Sequence[str]) -> Callable[[Sequence[Any]], None]:
+        """A writer of variables of one type: a changed continuous input marks an input event for the next step,
+        a changed discrete one is set in Event Mode (an event iteration at the current time); unchanged values
+        are not set again."""
+        put_raw = self._raw_typed_setter(names)
+        continuous = all(self.variable(n).variability == "continuous" for n in names)
+        last: list[Any] = []
+
+        def put(values: Sequence[Any]) -> None:
+            cur = list(values)
+            if not self._continuous:
+                put_raw(cur)
+                last[:] = cur
+                return
+            if cur == last:
+                return
+            last[:] = cur
+            if continuous:
+                put_raw(cur)
+                self._inputs_changed = True
+                return
+            self._continuous = False
+            self._enter_event_mode()
+            put_raw(cur)
+            self._log_event(self._time, "input")
+            self._settle(self._time)
+            self._integrator.reset(self._time)
+        return put
 
     # -- FMU state ----------------------------------------------------------------
     def get_state(self) -> MeState:

@@ -4,6 +4,20 @@ A :class:`Connection` feeds one input from one output, ``dst.dst_var := gain * s
 :func:`match_by_name` wires every input to the single output of the same name (our names, aliases
 applied) in another component; :func:`check_connections` refuses impossible plans with one line and
 returns the inputs left open.
+
+Types: an output feeds an input of the same FMI type and shape (an FMI 2 Real is an FMI 3 Float64);
+numbers of different types (Integer -> Real, Real -> Integer, Float32 -> Float64, ...) only with a stated
+conversion (a gain or offset, an SSD LinearTransformation, ``Connection(..., convert=True)``); Boolean,
+String and Binary only to their own type.
+
+Units (FMI 2.0 section 2.2.2, FMI 3.0 section 2.4.3): where both ends declare a unit and the units
+differ, the FMUs' ``UnitDefinitions`` decide.  Units of different base-unit exponents never connect;
+otherwise the conversion dst = k * src + c follows from the two definitions, and the connection's
+transformation (its gain, from a mapping or a LinearTransformation) must state it: its gain must be
+k or -k (a sign flip is an axis convention), and its offset c where the units have one.  A plain
+renaming between different units (``plant.psi = position[3]`` with degrees into radians) is refused
+with one line naming both units and the factor; so is a wrong factor.  Units that have no ``BaseUnit``
+cannot be compared: a connection between two such units of different names needs a stated conversion.
 """
 
 from __future__ import annotations
@@ -13,13 +27,21 @@ import math
 from collections.abc import Mapping, Sequence
 
 from ..errors import PlanError
+from ..fmu.values import fmi_type, is_numeric, same_type, shape_of, unit_conversion, unit_of
 from ..suggest import near_names
 from .mapping import ComponentView
+
+#: relative tolerance of a stated unit factor against the one the unit definitions give
+UNIT_FACTOR_RTOL = 1e-9
 
 
 @dataclasses.dataclass(frozen=True)
 class Connection:
-    """``dst.dst_var := gain * src.src_var + offset`` at every exchange (the FMUs' own variable names)."""
+    """``dst.dst_var := gain * src.src_var + offset`` at every exchange (the FMUs' own variable names).
+
+    ``convert`` states a conversion between numeric types even where gain and offset are 1 and 0 (an
+    Integer output into a Real input; an SSD LinearTransformation sets it).
+    """
 
     src: str
     src_var: str
@@ -27,6 +49,7 @@ class Connection:
     dst_var: str
     gain: float = 1.0
     offset: float = 0.0
+    convert: bool = False
 
     def __str__(self) -> str:
         lin = "" if (self.gain, self.offset) == (1.0, 0.0) else f" (x{self.gain:g} {self.offset:+g})"
@@ -61,14 +84,68 @@ def match_by_name(views: Mapping[str, ComponentView]) -> list[Connection]:
     return conns
 
 
+def _close(a: float, b: float) -> bool:
+    return math.isclose(a, b, rel_tol=UNIT_FACTOR_RTOL, abs_tol=1e-300)
+
+
 def _check_units(views: Mapping[str, ComponentView], c: Connection, sv: object, dv: object) -> None:
-    """Refuse a connection between different units unless a conversion is stated (a mapping, a gain/offset)."""
-    su, du = getattr(sv, "unit", None), getattr(dv, "unit", None)
-    stated = (c.gain, c.offset) != (1.0, 0.0) or views[c.src].ours(c.src_var) != c.src_var \
-        or views[c.dst].ours(c.dst_var) != c.dst_var
-    if su and du and su != du and not stated:
-        raise PlanError(f"connection {c.src}.{c.src_var} [{su}] -> {c.dst}.{c.dst_var} [{du}]: the units differ; "
-                        "state the conversion in a mapping (--map, --alias) or as an SSD LinearTransformation")
+    """Refuse a connection whose transformation does not convert the source's unit into the input's (module doc)."""
+    su, du = unit_of(sv), unit_of(dv)
+    if not su or not du:
+        return
+    ds, dd = views[c.src].units.get(su), views[c.dst].units.get(du)
+    if su == du and (ds is None or dd is None or ds == dd):
+        return
+    head = f"connection {c.src}.{c.src_var} [{su}] -> {c.dst}.{c.dst_var} [{du}]"
+    stated = (c.gain, c.offset) != (1.0, 0.0)
+    if ds is None or dd is None:
+        if stated:
+            return  # nothing to check it against: the stated conversion stands
+        which = " and ".join(f"[{u}]" for u, d in ((su, ds), (du, dd)) if d is None)
+        raise PlanError(f"{head}: the units differ and {which} has no BaseUnit definition, so the conversion "
+                        "cannot be checked; state it in a mapping (--map, --alias) or as an SSD LinearTransformation")
+    conv = unit_conversion(ds, dd)
+    if conv is None:
+        raise PlanError(f"{head}: the units differ ({su} is {ds.describe()}, {du} is {dd.describe()}); no factor "
+                        "converts one into the other")
+    k, off = conv
+    if _close(k, 1.0) and off == 0.0:
+        return  # the same unit under another name (N.m and J): any gain is a convention, as between equal units
+    if off == 0.0:
+        ok = _close(abs(c.gain), abs(k))
+    else:
+        ok = _close(c.gain, k) and math.isclose(c.offset, off, rel_tol=UNIT_FACTOR_RTOL, abs_tol=1e-12)
+    if ok:
+        return
+    need = f"factor {k:.10g}" + (f" and offset {off:.10g}" if off else "")
+    if not stated:
+        raise PlanError(f"{head}: the units differ; [{su}] -> [{du}] needs {need}, and the connection states "
+                        "none (a plain renaming); give it in the mapping (--map, --alias: our = factor * their) or "
+                        "as an SSD LinearTransformation")
+    raise PlanError(f"{head}: the stated factor {c.gain:.10g}" + (f" and offset {c.offset:.10g}" if c.offset else "")
+                    + f" does not convert [{su}] into [{du}], which needs {need} (or -{k:.10g}: a sign flip)")
+
+
+def _check_types(c: Connection, sv: object, dv: object) -> None:
+    """Same FMI type and shape, or numbers with a stated conversion (module docstring)."""
+    try:
+        st, dt = fmi_type(sv), fmi_type(dv)
+    except ValueError as exc:
+        raise PlanError(f"connection {c}: {exc}") from None
+    ss, ds = shape_of(sv), shape_of(dv)
+    if ss != ds:
+        shown = lambda s: "x".join(map(str, s)) or "scalar"  # noqa: E731
+        raise PlanError(f"connection {c}: the shapes differ ({shown(ss)} -> {shown(ds)})")
+    stated = c.convert or (c.gain, c.offset) != (1.0, 0.0)
+    if same_type(st.name, dt.name):
+        if stated and not is_numeric(st):
+            raise PlanError(f"connection {c}: a {st.name} takes no gain or offset")
+        return
+    if not (is_numeric(st) and is_numeric(dt)):
+        raise PlanError(f"connection {c}: {st.name} -> {dt.name}: the types differ, and only numbers convert")
+    if not stated:
+        raise PlanError(f"connection {c}: {st.name} -> {dt.name}: the types differ; state the conversion (a gain, an "
+                        "SSD LinearTransformation, or Connection(..., convert=True))")
 
 
 def check_connections(views: Mapping[str, ComponentView], connections: Sequence[Connection]) -> list[str]:
@@ -90,8 +167,7 @@ def check_connections(views: Mapping[str, ComponentView], connections: Sequence[
             raise PlanError(f"connection {c}: {c.src}.{c.src_var} is {_a(sv.causality)}, not an output")
         if dv.causality != "input":
             raise PlanError(f"connection {c}: {c.dst}.{c.dst_var} is {_a(dv.causality)}, not an input")
-        if sv.type != "Real" or dv.type != "Real":
-            raise PlanError(f"connection {c}: only Real-to-Real connections are supported ({sv.type} -> {dv.type})")
+        _check_types(c, sv, dv)
         if not (math.isfinite(c.gain) and math.isfinite(c.offset)):
             raise PlanError(f"connection {c}: gain and offset must be finite")
         _check_units(views, c, sv, dv)

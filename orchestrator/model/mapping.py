@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ScenarioError
+from ..fmu.values import UnitDef
 from ..suggest import near_names
 from ..user_files import read_user_text
 
@@ -107,10 +108,14 @@ class ComponentView:
         Names the component in error messages.
     source : str
         Names the FMU file in error messages.
+    units : mapping unit name -> UnitDef, optional
+        The FMU's unit definitions (:attr:`orchestrator.fmu.FmuDescription.units`), for the unit checks of
+        :func:`orchestrator.model.connections.check_connections`.
     """
 
     def __init__(self, variables: Mapping[str, Any], aliases: Mapping[str, tuple[str, float, float]] | None = None,
-                 where: str = "component", source: str = "the FMU") -> None:
+                 where: str = "component", source: str = "the FMU", units: Mapping[str, UnitDef] | None = None) -> None:
+        self.units: dict[str, UnitDef] = dict(units or {})
         self.real_variables = dict(variables)
         self.aliases = dict(aliases or {})
         for ours, (theirs, factor, offset) in self.aliases.items():
