@@ -30,7 +30,7 @@ from plant_fmu.vehicles import vehicle_names
 from .. import interrupt
 from ..errors import FmuError, ScenarioError
 from ..fmu.archive import ArchiveLimits
-from ..fmu.solvers import DEFAULT_RTOL, DEFAULT_SUBSTEPS, METHODS
+from ..fmu.solvers import DEFAULT_RTOL, DEFAULT_SUBSTEPS, METHODS, SolverOptions
 from ..model.overrides import parse_overrides
 from ..model.roles import ROLES
 from ..model.scenario import ORDERINGS, Scenario, parse_x0
@@ -61,6 +61,7 @@ SUBCOMMANDS = (
     Subcommand("list-params", "--list-params", True, "every parameter, input and output of an FMU or a role"),
     Subcommand("explain", "--explain", False, "the glossary of the summary and the warnings"),
     Subcommand("system", "--system", True, "run an OspSystemStructure.xml, SystemStructure.ssd or .ssp as written"),
+    Subcommand("run-fmu", "--fmu", True, "run one FMU alone (its default experiment; inputs from --input CSV)"),
     Subcommand("write-system", "--write-system", True, "write the scenario as system files (a folder) or an .ssp"),
 )
 EPILOG = f"""\
@@ -117,6 +118,13 @@ def parser() -> argparse.ArgumentParser:
                    help="run an OspSystemStructure.xml, a SystemStructure.ssd or an .ssp archive as written; of the "
                         "options below only the solver options, "
                         "--t-final, --step, --ordering and the output options apply (others are an error)")
+    g.add_argument("--fmu", type=path_argument, metavar="FILE",
+                   help="run one FMU alone, any FMU (FMI 2.0 or 3.0, CS or ME): its DefaultExperiment unless "
+                        "--t-final/--step say otherwise, --set for its variables, --input for its inputs, the "
+                        "solver options for Model Exchange")
+    g.add_argument("--input", type=path_argument, metavar="CSV", dest="input_file",
+                   help="with --fmu: the FMU's inputs over time, FMPy's format (a time column, then one column per "
+                        "input; a time given twice is a step)")
     g.add_argument("--write-system", type=path_argument, metavar="DIR|FILE.ssp", dest="write_system",
                    help="write the scenario as OspSystemStructure.xml and SystemStructure.ssd into DIR, or as one "
                         "SSP archive (SSD + FMUs) when the name ends in .ssp, and exit")
@@ -136,9 +144,11 @@ def parser() -> argparse.ArgumentParser:
                    help=f"gain preset vehicle, one of {', '.join(vehicle_names())} "
                         "(default: recognised from the plant's parameters)")
     g.add_argument("--ordering", choices=ORDERINGS, help="master algorithm [gauss-seidel]")
-    g.add_argument("--solver", choices=METHODS,
-                   help="integrate Model Exchange FMUs with this solver (an FMU with both interfaces then runs as "
-                        "ME; default: co-simulation where the FMU has it, else cvode)")
+    g.add_argument("--solver", type=solver_argument, metavar="[COMP=]METHOD[,...]",
+                   help=f"integrate Model Exchange FMUs with this solver ({', '.join(METHODS)}; an FMU with both "
+                        "interfaces then runs as ME; default: co-simulation where the FMU has it, else cvode); with "
+                        "--system, COMP=METHOD,... chooses per component (the others run as co-simulation where they "
+                        "can)")
     g.add_argument("--rtol", type=float, help=f"cvode relative tolerance [{DEFAULT_RTOL:g}]")
     g.add_argument("--atol", type=float, help="cvode absolute tolerance, times each state's nominal [rtol]")
     g.add_argument("--substeps", type=int, help=f"rk4/euler internal steps per communication step [{DEFAULT_SUBSTEPS}]")
@@ -162,7 +172,44 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
+def solver_argument(text: str) -> str:
+    """``--solver``: a method, or ``COMP=METHOD`` pairs separated by commas (checked here, used later)."""
+    for part in text.split(","):
+        method = part.split("=", 1)[-1].strip()
+        comp = part.split("=", 1)[0].strip() if "=" in part else None
+        if method not in METHODS or (comp is not None and not comp):
+            raise argparse.ArgumentTypeError(f"{text!r}: expected one of {', '.join(METHODS)} or COMP=METHOD,... "
+                                             f"(METHOD: {', '.join(METHODS)})")
+    return text
+
+
+def solver_choice(args: argparse.Namespace) -> SolverOptions | dict[str, SolverOptions] | None:
+    """The solver options of ``--solver [COMP=]METHOD[,...]``, ``--rtol``, ``--atol``, ``--substeps``: one
+    :class:`SolverOptions` for every Model Exchange candidate, or one per named component."""
+    text = args.solver
+    if text is None or "=" not in text:
+        return Scenario(solver=text, rtol=args.rtol, atol=args.atol, substeps=args.substeps).solver_options()
+    out: dict[str, SolverOptions] = {}
+    for part in text.split(","):
+        comp, method = (x.strip() for x in part.split("=", 1))
+        if comp in out:
+            raise ScenarioError(f"--solver {text}: {comp} is given twice")
+        cvode = method == "cvode"
+        out[comp] = SolverOptions(method, args.rtol if cvode else None, args.atol if cvode else None,
+                                  None if cvode else args.substeps)
+    methods = {o.method for o in out.values()}
+    for flag, value, ok in (("--rtol", args.rtol, "cvode" in methods), ("--atol", args.atol, "cvode" in methods),
+                            ("--substeps", args.substeps, bool(methods - {"cvode"}))):
+        if value is not None and not ok:
+            raise ScenarioError(f"{flag} applies to {'cvode' if flag != '--substeps' else 'rk4 and euler'}, and "
+                                f"--solver {text} names no component with it")
+    return out
+
+
 def scenario_from_args(args: argparse.Namespace) -> Scenario:
+    if args.solver is not None and "=" in args.solver:
+        raise ScenarioError(f"--solver {args.solver}: a solver per component is for --system and run-fmu; a "
+                            "scenario's Model Exchange candidate is its plant: give --solver METHOD")
     fields = dict(plant=args.plant, controller=args.controller, reference=args.reference,
                   disturbance=args.disturbance, trajectory=args.trajectory, t_final=args.t_final, h=args.h,
                   model_error=args.model_error, ordering=args.ordering, vehicle=args.vehicle,
@@ -321,6 +368,12 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
         if args.list_params:
             print(list_params(args))
             return 0
+        if args.input_file is not None and args.fmu is None:
+            raise ScenarioError("--input feeds the inputs of one FMU run alone: give it with run-fmu FILE (--fmu)")
+        if args.fmu is not None:
+            if args.system:
+                raise ScenarioError("run-fmu (--fmu) and system (--system) are two modes; give one")
+            return _run_fmu(args, command, progress)
         if args.system:
             return _run_system(args, command, progress)
         return _run_scenario(args, command, progress)
@@ -336,13 +389,48 @@ def _run_system(args: argparse.Namespace, command: list[str], progress: Progress
         raise ScenarioError(f"--system runs {args.system} as written and does not use {', '.join(ignored)}; "
                             "put them into the file, or run the scenario without --system")
     out = args.out or default_out(args.system.stem)
-    solver = Scenario(solver=args.solver, rtol=args.rtol, atol=args.atol, substeps=args.substeps).solver_options()
+    notes: list[str] = []
     outcome = run_system(args.system, out, t_final=args.t_final, h=args.h, ordering=args.ordering or "gauss-seidel",
                          plots=figure_options(args), overwrite=args.overwrite, progress=progress, command=command,
-                         solver=solver)
+                         solver=solver_choice(args), notes=notes.append)
     progress.close()
     if not args.quiet:
+        for line in notes:
+            print(f"note: {line}")
         print(f"{args.system}: {_seconds(outcome.metrics.get('t_end'))}; results in {out}")
+        print(format_summary(outcome.metrics))
+    return _finish(outcome, out)
+
+
+#: options run-fmu does not use (dest -> option as typed): the scenario's roles and the system's wiring
+NOT_WITH_FMU = {k: v for k, v in NOT_WITH_SYSTEM.items() if k != "sets"} | {"ordering": "--ordering"}
+
+
+def _run_fmu(args: argparse.Namespace, command: list[str], progress: Progress) -> int:
+    from ..model.overrides import parse_overrides
+    from ..systems.run import run_fmu
+
+    ignored = [opt for dest, opt in NOT_WITH_FMU.items() if getattr(args, dest) not in (None, False, [])]
+    if ignored:
+        raise ScenarioError(f"run-fmu runs {args.fmu} alone and does not use {', '.join(ignored)}")
+    if not args.fmu.is_file():
+        raise FmuError(f"{args.fmu}: no such FMU file")
+    solver = solver_choice(args)
+    if isinstance(solver, dict):
+        raise ScenarioError(f"--solver {args.solver}: run-fmu has one component; give --solver METHOD")
+    parameters = {}
+    for name, value in parse_overrides(args.sets).items():
+        parameters[name.split(".", 1)[1] if name.startswith("fmu.") else name] = value
+    out = args.out or default_out(args.fmu.stem)
+    notes: list[str] = []
+    outcome = run_fmu(args.fmu, out, args.input_file, t_final=args.t_final, h=args.h, parameters=parameters,
+                      plots=figure_options(args), overwrite=args.overwrite, progress=progress, command=command,
+                      solver=solver, notes=notes.append)
+    progress.close()
+    if not args.quiet:
+        for line in notes:
+            print(f"note: {line}")
+        print(f"{args.fmu}: {_seconds(outcome.metrics.get('t_end'))}; results in {out}")
         print(format_summary(outcome.metrics))
     return _finish(outcome, out)
 
@@ -403,7 +491,7 @@ def write_system(sc: Scenario, target: Path, overwrite: bool, ordering_given: bo
         print(f"iqv-cosim: warning: connection {linear[0]} scales or offsets a value, which OspSystemStructure.xml "
               "cannot express: wrote only SystemStructure.ssd", file=sys.stderr)
         return [write_ssd(spec, target)]
-    from ..cosim.run import SYSTEM_DURATION
+    from ..systems.run import SYSTEM_DURATION
 
     if sc.final_time != SYSTEM_DURATION:
         print(f"iqv-cosim: warning: OspSystemStructure.xml holds no stop time (SystemStructure.ssd does; --system "

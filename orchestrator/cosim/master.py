@@ -65,7 +65,7 @@ from ..fmu import Fmu, FmuDescription, FmuParticipant, open_fmu
 from ..fmu.archive import ArchiveLimits
 from ..fmu.base import SimulationEnded
 from ..fmu.solvers import SolverOptions
-from ..fmu.values import coerce, fmi_type, shape_of
+from ..fmu.values import coerce, enumeration_value, fmi_type, shape_of
 from ..model.connections import Connection, check_connections, match_by_name
 from ..model.mapping import ComponentView
 from ..model.scenario import ORDERINGS
@@ -676,6 +676,7 @@ def _check_value_type(where: str, v: Any, fmi_version: str, value: object) -> No
     """A value fits the variable's FMI type: no Boolean for a Real, an integral number for an Integer, text
     for a String, ... (:func:`orchestrator.fmu.values.coerce`)."""
     vtype = v.type
+    value = enumeration_value(v, value)
     if vtype in ("Real", "Integer", "Enumeration", "Boolean") and not shape_of(v):
         given = "Boolean" if isinstance(value, bool) else ("Integer" if isinstance(value, int) else
                                                           "text" if isinstance(value, str) else "Real")
@@ -691,7 +692,7 @@ def _check_value_type(where: str, v: Any, fmi_version: str, value: object) -> No
             raise PlanError(f"{where} is {vtype}; the value given is a {given} ({value!r})")
         return
     try:
-        coerce(fmi_type(v, fmi_version), shape_of(v), value)
+        coerce(fmi_type(v, fmi_version), shape_of(v), enumeration_value(v, value))
     except ValueError as exc:
         raise PlanError(f"{where} is {getattr(v, 'fmi3_type', vtype)}"
                         f"{'[' + ','.join(map(str, shape_of(v))) + ']' if shape_of(v) else ''}; {exc}") from None

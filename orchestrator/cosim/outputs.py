@@ -2,13 +2,18 @@
 
 Output folder contents:
 
-``timeseries.csv``  every recorded variable (``component.variable``) at every t_k
+``timeseries.csv``  every recorded variable (``component.variable``) at every t_k: numbers as their shortest
+                    exact decimal, Booleans ``true``/``false``, Strings quoted (RFC 4180), Binary as ``0x`` hex,
+                    an array one column per element (``y[1]``, ``A[1,2]``)
+``timeseries.parquet``  only when non-Real columns were recorded: the same table with every column in its
+                    own type (int64, uint64, float32, bool, string, binary)
 ``metrics.json``    the indices of :mod:`orchestrator.results.metrics`, ``complete`` and ``error``, and
                     :mod:`orchestrator.results.summary`'s warnings, heading figures and paper comparison
 ``manifest.json``   package versions, the exact command, FMUs (with build hashes),
                     parameters, step size, ordering, start and end time of the run
 ``overview.png``    every figure panel on one page (:mod:`orchestrator.results.plots`; ``--format`` svg/pdf,
-                    ``fig_*`` single panels with ``--panels``, ``animation.gif`` with ``--animate``)
+                    ``fig_*`` single panels with ``--panels``, ``animation.gif`` with ``--animate``); a run
+                    without a vessel gets its signals over time instead (:mod:`orchestrator.results.signal_plots`)
 ``INCOMPLETE``      only when the run stopped early: the reason (the files above then
                     hold the rows up to the failure)
 
@@ -18,6 +23,7 @@ An existing, non-empty output folder is never overwritten unless asked.
 from __future__ import annotations
 
 import contextlib
+import enum
 import json
 import math
 import os
@@ -72,8 +78,8 @@ def _lock_exclusive(fd: int) -> None:
 
 
 #: the files a run writes (an --overwrite run removes these first, so that nothing stale stays beside new results)
-OUTPUT_PATTERNS = ("timeseries.csv", "metrics.json", "manifest.json", "INCOMPLETE", "fig_*.*", "overview.*",
-                   "animation.*")
+OUTPUT_PATTERNS = ("timeseries.csv", "timeseries.parquet", "metrics.json", "manifest.json", "INCOMPLETE", "fig_*.*",
+                   "overview.*", "animation.*")
 LOCK_NAME = ".iqv-run.lock"
 
 
@@ -177,6 +183,35 @@ class RunFolder:
                 fh.write(",".join(map(repr, row)) + "\n")
         return self._write(name, write)
 
+    def write_table(self, name: str, time: np.ndarray, columns: list[tuple[str, np.ndarray]]) -> Path:
+        """A CSV of typed columns (:func:`format_column`): ``time`` first, then ``columns`` (name, values)."""
+        cells = [format_column(time), *(format_column(v) for _, v in columns)]
+
+        def write(fh: Any) -> None:
+            fh.write(",".join(["time", *(_csv_field(n) for n, _ in columns)]) + "\n")
+            for row in zip(*cells):
+                fh.write(",".join(row) + "\n")
+        return self._write(name, write)
+
+    def write_parquet(self, name: str, time: np.ndarray, columns: list[tuple[str, np.ndarray]]) -> Path:
+        """The same table as Parquet, every column in its own type (strings as string, bytes as binary)."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        table = pa.table({"time": pa.array(time), **{n: _arrow(v) for n, v in columns}})
+        final = self.path / name
+        tmp = self.path / f".{name}.{os.getpid()}.part"
+        try:
+            pq.write_table(table, tmp)
+            os.replace(tmp, final)
+        except OSError as exc:
+            tmp.unlink(missing_ok=True)
+            raise OutputError(f"cannot write {final}: {exc.strerror or exc}") from None
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+        return final
+
     def finish(self, complete: bool, reason: str | None) -> None:
         """Mark the folder: remove INCOMPLETE when everything is there, else write the reason."""
         if complete:
@@ -211,7 +246,12 @@ def write_outputs(o: RunOutcome, folder: RunFolder, plots: bool | FigureOptions,
 
 def _write_outputs(o: RunOutcome, folder: RunFolder, plots: bool | FigureOptions, command: list[str] | None) -> None:
     r = o.result
-    folder.write_rows("timeseries.csv", ["time", *r.columns], np.column_stack([r.time, r.values]))
+    if r.typed:  # other types than Real: one formatter per column, and a typed Parquet copy
+        table = [(c, r[c]) for c in r.all_columns]
+        folder.write_table("timeseries.csv", r.time, table)
+        folder.write_parquet("timeseries.parquet", r.time, table)
+    else:
+        folder.write_rows("timeseries.csv", ["time", *r.columns], np.column_stack([r.time, r.values]))
     folder.write_text("metrics.json", json.dumps(jsonable(o.metrics), indent=1) + "\n")
     manifest = {
         "command": command if command is not None else sys.argv,
@@ -226,9 +266,21 @@ def _write_outputs(o: RunOutcome, folder: RunFolder, plots: bool | FigureOptions
         "compiled_path": compiled_path(),
         "complete": r.complete,
         "error": r.error,
+        "stop": {"reason": r.stop_reason.value, **(r.ended or {})},
     }
     folder.write_text("manifest.json", json.dumps(manifest, indent=1) + "\n")
-    if plots and len(r.time) >= 2 and all(k in o.data for k in ("x", "x_d", "tau_u_applied", "u")):
+    vessel = all(k in o.data for k in ("x", "x_d", "tau_u_applied", "u"))
+    if plots and len(r.time) >= 2 and not vessel:
+        from ..results.plots import FigureOptions
+        from ..results.signal_plots import write_signal_figure
+
+        options = plots if isinstance(plots, FigureOptions) else FigureOptions()
+        try:
+            write_signal_figure(r.time, {c: r[c] for c in r.all_columns}, folder.path / f"overview.{options.fmt}",
+                                _signal_title(o), options.dpi)
+        except OSError as exc:
+            raise OutputError(f"cannot write the figures into {folder.path}: {exc.strerror or exc}") from None
+    if plots and len(r.time) >= 2 and vessel:
         from ..results.plots import FigureOptions, figure_annotation, write_figures
 
         try:
@@ -244,6 +296,52 @@ def _write_outputs(o: RunOutcome, folder: RunFolder, plots: bool | FigureOptions
     folder.finish(r.complete, None if r.complete else f"run stopped at t = {o.metrics['t_end']:.10g} s: {r.error}")
 
 
+def _signal_title(o: RunOutcome) -> str:
+    r, title = o.result, o.info.get("title", "")
+    s = r.settings or {}
+    text = f"{title}: {s.get('t_final', 0) - s.get('t0', 0):g} s, h = {s.get('h', 0):g} s" if s else title
+    if r.ended:
+        text += f" (ended by {r.ended['by']} at t = {r.ended['t']:.10g} s)"
+    elif not r.complete:
+        text += f" (INCOMPLETE, stopped at t = {o.metrics.get('t_end') or 0:.10g} s)"
+    return text
+
+
+def _csv_field(text: str) -> str:
+    """A CSV field: quoted (RFC 4180) when it holds a comma, a quote or a line break."""
+    if any(ch in text for ch in ',"\r\n'):
+        return '"' + text.replace('"', '""') + '"'
+    return text
+
+
+def format_column(values: np.ndarray) -> list[str]:
+    """One column's CSV cells: floats as ``repr`` (float32 as its own shortest decimal), integers exactly,
+    Booleans ``true``/``false``, strings always quoted (``"`` doubled), bytes as ``0x`` hex."""
+    kind = values.dtype.kind
+    if kind == "f":
+        return list(map(repr, values.tolist())) if values.dtype == np.float64 else [str(x) for x in values]
+    if kind in "iu":
+        return list(map(str, values.tolist()))
+    if kind == "b":
+        return ["true" if x else "false" for x in values.tolist()]
+    out = []
+    for x in values.tolist():
+        if isinstance(x, bytes):
+            out.append("0x" + x.hex())
+        else:
+            out.append('"' + str(x).replace('"', '""') + '"')
+    return out
+
+
+def _arrow(values: np.ndarray) -> Any:
+    import pyarrow as pa
+
+    if values.dtype == object:
+        sample = next((x for x in values.tolist() if x is not None), "")
+        return pa.array(values.tolist(), type=pa.binary() if isinstance(sample, bytes) else pa.string())
+    return pa.array(values)
+
+
 def jsonable(obj: Any) -> Any:
     if isinstance(obj, dict):
         return {str(k): jsonable(v) for k, v in obj.items()}
@@ -255,4 +353,10 @@ def jsonable(obj: Any) -> Any:
         return int(obj)
     if isinstance(obj, Path):
         return str(obj)
+    if isinstance(obj, (bytes, bytearray)):
+        return "0x" + bytes(obj).hex()
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, enum.Enum):
+        return obj.value
     return obj

@@ -16,6 +16,7 @@ import numpy as np
 from ..model.context import RunContext
 from ..model.scenario import Scenario
 from ..results.metrics import tracking_metrics
+from ..results.signals import has_vessel, signal_statistics
 from ..results.summary import assess
 from .master import CoSimulation, SimulationResult
 from .outcome import RunOutcome
@@ -130,14 +131,22 @@ def simulate(cosim: CoSimulation, run: RunContext, info: dict[str, Any], steppin
     result = cosim.run(stepping.t_final, stepping.h, t0=stepping.t0, ordering=stepping.ordering, progress=progress)
     data = plant_view(result, parts)
     info = dict(info, roles=parts, participants={
-        n: {"fmi_version": f.description.fmi_version, "interface": f.interface, "integration": f.integration}
+        n: {"fmi_version": f.description.fmi_version, "interface": f.interface, "integration": f.integration,
+            **({"events": f.event_count} if hasattr(f, "event_count") else {})}
         for n, f in cosim.fmus.items()})
     metrics: dict[str, Any] = {"complete": result.complete, "error": result.error,
                                "t_end": float(result.time[-1]) if len(result.time) else None}
-    if len(result.time) >= 2 and all(k in data for k in ("x", "y", "psi", "x_d", "y_d", "tau_u_applied",
-                                                          "tau_r_applied")):
+    if result.ended is not None:  # an FMU ended the run: which, when, how (a clean end, not an error)
+        metrics.update(stop_reason=result.stop_reason.value, ended_by=result.ended["by"],
+                       ended_how=result.ended["how"])
+    if len(result.time) >= 2 and has_vessel(data):
         metrics.update(tracking_metrics(data, run.limits["tau_u_max"], run.limits["tau_r_max"]).as_dict())
+    elif len(result.time):  # no vessel: each signal's first, last, min and max instead of tracking indices
+        metrics["signals"] = signal_statistics({c: result[c] for c in result.all_columns})
     metrics.update(assess(data, metrics, run).as_metrics(metrics))  # warnings, heading, paper comparison
+    if "signals" in metrics:  # the vessel's settling band and units do not describe these signals
+        metrics.pop("settling_band", None)
+        metrics.pop("units", None)
     info.update(started=started.isoformat(timespec="seconds"),
                 finished=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                 wall_time_s=result.wall_time)

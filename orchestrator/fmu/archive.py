@@ -3,8 +3,11 @@
 An FMU is a zip archive written by somebody else.  Before anything is read or written:
 
 * every member name must be a plain relative path (no absolute path, drive letter, backslash, ``.``,
-  ``..``, empty part, control character or ``:``; no name twice), so that nothing lands outside the
-  FMU's own extraction folder;
+  ``..``, empty part, control character or ``:``), so that nothing lands outside the FMU's own
+  extraction folder; a name given twice is accepted only where it is harmless, as the zip format,
+  FMPy and ``fmpy validate`` accept it: a folder entry repeated (CMake's archives of the Reference FMUs
+  write ``extra/`` twice) or a file repeated byte for byte (extracted once); the same file name with
+  two different contents, or a name that is both a file and a folder, is refused;
 * the archive may hold at most ``max_members`` members whose declared sizes add up to at most
   ``max_extracted_bytes``, and ``modelDescription.xml`` may be at most ``max_description_bytes``;
   the extraction counts the bytes it actually writes as well, and stops at the same limit;
@@ -146,20 +149,50 @@ class FmuArchive:
         if len(self.members) > lim.max_members:
             raise FmuError(f"{self.path}: {len(self.members)} members, more than the limit of {lim.max_members} "
                            f"(set {_ENV['max_members']} to allow more)")
-        seen: set[str] = set()
+        seen: dict[str, zipfile.ZipInfo] = {}
+        unique: list[zipfile.ZipInfo] = []
+        repeated: list[tuple[zipfile.ZipInfo, zipfile.ZipInfo]] = []
         total = 0
         for info in self.members:
             problem = _member_problem(info.filename)
             if problem:
                 raise FmuError(f"{self.path}: member {info.filename!r} {problem}; refused before extraction")
-            if info.filename in seen:
-                raise FmuError(f"{self.path}: member {info.filename!r} appears twice; refused before extraction")
-            seen.add(info.filename)
+            first = seen.get(info.filename)
+            if first is not None:
+                if not _same_member(first, info):
+                    raise FmuError(f"{self.path}: member {info.filename!r} appears twice with different contents; "
+                                   "refused before extraction")
+                if not info.is_dir():
+                    repeated.append((first, info))
+                continue  # a harmless repetition: extracted once
+            seen[info.filename] = info
+            unique.append(info)
             total += info.file_size
+        files = {n for n, i in seen.items() if not i.is_dir()}
+        clash = sorted(n.rstrip("/") for n, i in seen.items() if i.is_dir() and n.rstrip("/") in files)
+        if clash:
+            raise FmuError(f"{self.path}: {clash[0]!r} is both a file and a folder in the archive; refused before "
+                           "extraction")
         if total > lim.max_extracted_bytes:
             raise FmuError(f"{self.path}: its members add up to {_mib(total)}, more than the limit of "
                            f"{_mib(lim.max_extracted_bytes)} (set {_ENV['max_extracted_bytes']} to allow more)")
-        self.names = seen
+        self._check_repeated(repeated)
+        self.names = set(seen)
+        self.members = unique
+
+    def _check_repeated(self, pairs: list[tuple[zipfile.ZipInfo, zipfile.ZipInfo]]) -> None:
+        """A file given twice must be the same bytes twice (a CRC can be forged); larger than 16 MiB, refused."""
+        for a, b in pairs:
+            same = a.file_size <= 16 * MIB
+            if same:
+                try:
+                    with zipfile.ZipFile(self.path) as z:
+                        same = z.read(a) == z.read(b)
+                except (zipfile.BadZipFile, OSError, EOFError, zlib.error, NotImplementedError, RuntimeError) as exc:
+                    raise FmuError(f"{self.path}: corrupt member {a.filename!r}: {_first_line(exc)}") from None
+            if not same:
+                raise FmuError(f"{self.path}: member {a.filename!r} appears twice with different contents; refused "
+                               "before extraction")
 
     def read_description(self) -> bytes:
         """The bytes of ``modelDescription.xml``, at most ``max_description_bytes`` of them."""
@@ -232,6 +265,13 @@ class FmuArchive:
             shutil.rmtree(folder, ignore_errors=True)
             raise
         return folder
+
+
+def _same_member(a: zipfile.ZipInfo, b: zipfile.ZipInfo) -> bool:
+    """Two entries of one name that extract to the same thing: two folder entries, or one file's bytes twice."""
+    if a.is_dir() or b.is_dir():
+        return a.is_dir() and b.is_dir() and a.file_size == b.file_size == 0
+    return a.file_size == b.file_size and a.CRC == b.CRC
 
 
 def _needed(name: str, platform_dir: str) -> bool:

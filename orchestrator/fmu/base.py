@@ -30,7 +30,7 @@ from plant_fmu import DIVERGED_LOG_CATEGORY
 
 from ..errors import FmuError
 from ..suggest import near_names
-from .values import INT_RANGES, FmiType, coerce, fmi_type, shape_of, size_of
+from .values import INT_RANGES, FmiType, coerce, enumeration_value, fmi_type, shape_of, size_of
 
 if TYPE_CHECKING:
     from .archive import ArchiveLimits
@@ -417,7 +417,7 @@ class FmuParticipant:
         """``value`` as ``name`` takes it (:func:`~orchestrator.fmu.values.coerce`); one line naming both if not."""
         t, shape = self.value_type(name), self.value_shape(name)
         try:
-            return coerce(t, shape, value)
+            return coerce(t, shape, enumeration_value(self.variable(name), value))
         except ValueError as exc:
             raise FmuError(f"{self.name}: {name} is {self._type_phrase(t, shape)}; got {value!r} ({exc})") from None
 

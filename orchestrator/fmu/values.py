@@ -33,8 +33,9 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-__all__ = ["FMI2_TYPES", "FMI3_TYPES", "KIND_DTYPES", "FmiType", "UnitDef", "coerce", "element_names", "fmi_type",
-           "same_type", "shape_of", "size_of", "unit_conversion", "unit_of"]
+__all__ = ["FMI2_TYPES", "FMI3_TYPES", "KIND_DTYPES", "FmiType", "UnitDef", "coerce", "element_names",
+           "enumeration_value", "fmi_type", "is_numeric", "same_type", "shape_of", "size_of", "unit_conversion",
+           "unit_definitions", "unit_of"]
 
 
 class FmiType(NamedTuple):
@@ -200,6 +201,17 @@ def coerce(t: FmiType, shape: tuple[int, ...], value: Any) -> Any:
     if len(items) != n:
         raise ValueError(f"an array of shape {'x'.join(map(str, shape))} takes {n} values, not {len(items)}")
     return [_one(t, x) for x in items]
+
+
+def enumeration_value(v: Any, value: Any) -> Any:
+    """An Enumeration item given by its name (``"Option 2"``, as SSP writes it) as its number; else ``value``."""
+    if not isinstance(value, str) or getattr(v, "type", None) != "Enumeration":
+        return value
+    items = getattr(getattr(v, "declaredType", None), "items", None) or ()
+    for item in items:
+        if item.name == value.strip():
+            return int(item.value)
+    return value
 
 
 class UnitDef(NamedTuple):

@@ -314,8 +314,54 @@ def _value(row: Row, v: Any, metrics: Mapping[str, Any]) -> str:
     return f"{v * row.scale:.4g}"
 
 
+#: signals listed in the summary of a run without a vessel at most (metrics.json has every one)
+MAX_SIGNAL_ROWS = 40
+
+
+def _cell(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if v is None:
+        return "n/a"
+    text = str(v)
+    return text if len(text) <= 14 else text[:11] + "..."
+
+
+def signal_lines(metrics: Mapping[str, Any]) -> list[str]:
+    """The table of a run without a vessel: each signal's first, last, min and max (``metrics["signals"]``)."""
+    signals = metrics.get("signals") or {}
+    width = min(max([len("signal"), *(len(n) for n in signals)]), 48)
+    lines = [f"{'signal':<{width}}  {'first':>14}  {'last':>14}  {'min':>14}  {'max':>14}"]
+    for name, st in list(signals.items())[:MAX_SIGNAL_ROWS]:
+        cells = [_cell(st.get(k)) if k in st else "" for k in ("first", "last", "min", "max")]
+        lines.append(f"{name:<{width}}  " + "  ".join(f"{c:>14}" for c in cells))
+    if len(signals) > MAX_SIGNAL_ROWS:
+        lines.append(f"... and {len(signals) - MAX_SIGNAL_ROWS} more signals (all of them in metrics.json)")
+    return lines
+
+
+def end_line(metrics: Mapping[str, Any]) -> str | None:
+    """``ended by Stair at t = 9 s (...)`` for a run an FMU ended itself; None otherwise."""
+    if not metrics.get("ended_by"):
+        return None
+    t = metrics.get("t_end")
+    return (f"ended by {metrics['ended_by']} at t = {t:.10g} s: the FMU ended the simulation "
+            f"({metrics.get('ended_how', 'its own request')})")
+
+
 def summary_lines(metrics: Mapping[str, Any]) -> list[str]:
-    """The summary table of a ``metrics.json`` dictionary, then the paper note and the warnings."""
+    """The summary table of a ``metrics.json`` dictionary, then the paper note and the warnings.
+
+    A run without a vessel (``signals`` instead of the tracking indices) gets its signal table and no
+    paper note; a run an FMU ended says which FMU and when.
+    """
+    if "signals" in metrics and "MIA_xe" not in metrics:
+        lines = signal_lines(metrics)
+        end = end_line(metrics)
+        lines += [end] if end else []
+        return lines + [f"warning: {w['message']}" for w in metrics.get("warnings", [])]
     paper = metrics.get("paper") or {}
     values = paper.get("values") if paper.get("is_paper_case") else None
     ratios = paper.get("ratios") or {}
@@ -341,6 +387,9 @@ def summary_lines(metrics: Mapping[str, Any]) -> list[str]:
         lines.append(f"paper: {table} of Herman 2025; this run is the paper's case unchanged")
     elif diffs:
         lines.append("no paper column: " + "; ".join(diffs))
+    end = end_line(metrics)
+    if end:
+        lines.append(end)
     for w in metrics.get("warnings", []):
         lines.append(f"warning: {w['message']}")
     return lines

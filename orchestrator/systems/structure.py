@@ -43,15 +43,20 @@ PARAMETER_SET = "iqv-cosim"
 
 @dataclasses.dataclass
 class SystemSpec:
-    """Components, connections, parameter values and timing of a co-simulation."""
+    """Components, connections, parameter values and timing of a co-simulation.
+
+    ``h_given`` is False when the file states no step (``h`` is then a placeholder: the run takes the
+    FMUs' DefaultExperiment, :func:`orchestrator.systems.run.system_timing`).
+    """
 
     components: dict[str, Path]
     connections: list[Connection]
-    parameters: dict[str, dict[str, float]]
+    parameters: dict[str, dict[str, Any]]
     h: float = 0.05
     t0: float = 0.0
     t_final: float | None = None
     name: str = "iqv-cosim"
+    h_given: bool = True
 
 
 def spec_from_scenario(sc: Any) -> SystemSpec:
@@ -80,15 +85,27 @@ def _types(spec: SystemSpec) -> dict[str, dict[str, str]]:
     return {n: {v.name: v.type for v in inspect_fmu(p).modelVariables} for n, p in spec.components.items()}
 
 
+#: the SSP/OSP value element of each FMI type (FMI 3 types under their SSP 1.0 names)
+_TAGS = {"Real": "Real", "Float64": "Real", "Float32": "Real", "Integer": "Integer", "Enumeration": "Integer",
+         "Int8": "Integer", "Int16": "Integer", "Int32": "Integer", "Int64": "Integer", "UInt8": "Integer",
+         "UInt16": "Integer", "UInt32": "Integer", "UInt64": "Integer", "Boolean": "Boolean", "String": "String",
+         "Binary": "Binary"}
+
+
 def _value_tag(vtype: str) -> str:
-    return {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"}[vtype]
+    return _TAGS[vtype]
 
 
-def _fmt(vtype: str, value: float) -> str:
-    if vtype in ("Integer", "Enumeration"):
+def _fmt(vtype: str, value: Any) -> str:
+    tag = _TAGS[vtype]
+    if tag == "Integer":
         return str(int(value))
-    if vtype == "Boolean":
+    if tag == "Boolean":
         return "true" if value else "false"
+    if tag == "String":
+        return str(value)
+    if tag == "Binary":
+        return bytes(value).hex() if isinstance(value, (bytes, bytearray)) else str(value)
     return repr(float(value))
 
 
@@ -146,7 +163,7 @@ def write_ssd(spec: SystemSpec, folder: str | Path) -> Path:
         connectors = ET.SubElement(comp, q(SSD_NS, "Connectors"))
         for var, kind in used[name].items():
             con = ET.SubElement(connectors, q(SSD_NS, "Connector"), name=var, kind=kind)
-            ET.SubElement(con, q(SSC_NS, "Real"))
+            ET.SubElement(con, q(SSC_NS, _TAGS.get(types[name].get(var, "Real"), "Real")))
         values = spec.parameters.get(name, {})
         if values:
             pb = ET.SubElement(comp, q(SSD_NS, "ParameterBindings"))
@@ -195,10 +212,21 @@ def _grandchildren(e: ET.Element, child: str, name: str) -> list[ET.Element]:
     return _children(c, name) if c is not None else []
 
 
-def _value(e: ET.Element, where: str) -> float | int | bool:
-    """A typed value: ``<Real value=..>`` a finite float, ``<Integer>`` an int, ``<Boolean>`` xs:boolean."""
+def _value(e: ET.Element, where: str) -> float | int | bool | str | bytes:
+    """A typed value: ``<Real value=..>`` a finite float, ``<Integer>`` an int, ``<Boolean>`` xs:boolean,
+    ``<String>`` its text, ``<Enumeration>`` its item's name (the FMU's declared type turns it into a number),
+    ``<Binary>`` hexadecimal bytes."""
     for c in e:
         kind, text = _local(c.tag), c.get("value")
+        if kind == "String":
+            return "" if text is None else text
+        if kind == "Enumeration":
+            return _attr(c, "value", where)
+        if kind == "Binary":
+            try:
+                return bytes.fromhex(str(text or "").strip())
+            except ValueError:
+                raise ScenarioError(f"{where}: Binary value {text!r} is not hexadecimal") from None
         if kind == "Real":
             value = _float(text, f"{where} value")
             if not math.isfinite(value):
@@ -214,7 +242,7 @@ def _value(e: ET.Element, where: str) -> float | int | bool:
             if word not in ("true", "false", "1", "0"):
                 raise ScenarioError(f"{where}: Boolean value {text!r} is not one of true, false, 1, 0")
             return word in ("true", "1")
-    raise ScenarioError(f"{where}: only Real, Integer and Boolean values are supported")
+    raise ScenarioError(f"{where}: only Real, Integer, Boolean, String, Enumeration and Binary values are supported")
 
 
 def _float(text: str | None, where: str) -> float:
@@ -277,7 +305,7 @@ def _read_osp(root: ET.Element, base: Path, path: Path) -> SystemSpec:
         raise ScenarioError(f"{path}: only VariableConnection elements are supported")
     h = _float(h_el.text, f"{path}: BaseStepSize") if h_el is not None else 0.05
     t0 = _float(t0_el.text, f"{path}: StartTime") if t0_el is not None else 0.0
-    return SystemSpec(comps, conns, params, h, t0, None, path.stem)
+    return SystemSpec(comps, conns, params, h, t0, None, path.stem, h_el is not None)
 
 
 def _causality(comps: dict[str, Path], comp: str, var: str, path: Path) -> str:
@@ -302,9 +330,12 @@ def _by_causality(a: tuple[str, str], b: tuple[str, str], comps: dict[str, Path]
 
 
 def check_system(spec: SystemSpec, path: str | Path) -> None:
-    """Refuse a system that could not be a closed loop: no components, no connections, an isolated component."""
+    """Refuse a system that cannot be what it means: no components, several with no connections, an isolated
+    one among several (a single component runs alone, with its inputs at their start values)."""
     if not spec.components:
         raise ScenarioError(f"{path}: the system has no components")
+    if len(spec.components) == 1:
+        return
     if not spec.connections:
         raise ScenarioError(f"{path}: the system has no connections ({len(spec.components)} components, "
                             "none wired to another)")
@@ -339,13 +370,14 @@ def _read_ssd(root: ET.Element, base: Path, path: Path) -> SystemSpec:
         gain = _float(lt.get("factor", 1.0), f"{path}: LinearTransformation factor") if lt is not None else 1.0
         offset = _float(lt.get("offset", 0.0), f"{path}: LinearTransformation offset") if lt is not None else 0.0
         conns.append(Connection(*(_attr(c, a, f"{path}: Connection") for a in
-                                  ("startElement", "startConnector", "endElement", "endConnector")), gain, offset))
-    h, t0, t_final = 0.05, 0.0, None
+                                  ("startElement", "startConnector", "endElement", "endConnector")), gain, offset,
+                                lt is not None))
+    h, t0, t_final, h_given = 0.05, 0.0, None, False
     de = _child(root, "DefaultExperiment")
     if de is not None:
         t0 = _float(de.get("startTime", 0.0), f"{path}: startTime")
         t_final = _float(de.get("stopTime"), f"{path}: stopTime") if de.get("stopTime") else None
         for fs in de.iter():
             if _local(fs.tag) == "FixedStepAlgorithm" and fs.get("baseStepSize"):
-                h = _float(fs.get("baseStepSize"), f"{path}: baseStepSize")
-    return SystemSpec(comps, conns, params, h, t0, t_final, root.get("name", path.stem))
+                h, h_given = _float(fs.get("baseStepSize"), f"{path}: baseStepSize"), True
+    return SystemSpec(comps, conns, params, h, t0, t_final, root.get("name", path.stem), h_given)
