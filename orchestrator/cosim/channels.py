@@ -43,12 +43,17 @@ def convert_value(value: Any, dst: FmiType, gain: float, offset: float, where: s
         return value
     if dst.kind == "bool":
         return bool(value)
-    x = float(value) if (gain, offset) == (1.0, 0.0) else gain * float(value) + offset
-    if dst.kind in ("float64", "float32"):
-        return x
-    if not math.isfinite(x):
-        raise FmuError(f"{where}: {x!r} cannot be an {dst.name}")
-    n = int(math.floor(abs(x) + 0.5)) * (1 if x >= 0 else -1)
+    identity = (gain, offset) == (1.0, 0.0)
+    if dst.kind not in ("float64", "float32") and identity and isinstance(value, (int, np.integer)) \
+            and not isinstance(value, (bool, np.bool_)):
+        n = int(value)  # an integer into an integer: exactly (a 64-bit value does not survive a double)
+    else:
+        x = float(value) if identity else gain * float(value) + offset
+        if dst.kind in ("float64", "float32"):
+            return x
+        if not math.isfinite(x):
+            raise FmuError(f"{where}: {x!r} cannot be an {dst.name}")
+        n = int(math.floor(abs(x) + 0.5)) * (1 if x >= 0 else -1)
     lo, hi = INT_RANGES[dst.name]
     if not lo <= n < hi:
         raise FmuError(f"{where}: {x:.10g} is outside {dst.name}'s range {lo} .. {hi - 1}")

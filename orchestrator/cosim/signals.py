@@ -172,7 +172,7 @@ class InputTable:
         return ""
 
     def instantiate(self, start_time: float = 0.0, stop_time: float | None = None) -> None:
-        self.instantiated, self._t = True, start_time
+        self.instantiated, self._t, self._t0 = True, start_time, start_time
 
     def enter_initialization(self) -> None:
         pass
@@ -185,10 +185,14 @@ class InputTable:
             raise FmuError(f"{self.name} ({self.path.name}): an input table has no parameters")
 
     def reset(self, start_time: float | None = None, stop_time: float | None = None) -> None:
-        self._t = start_time if start_time is not None else 0.0
+        self._t = self._t0 = start_time if start_time is not None else 0.0
 
     def do_step(self, t: float, h: float) -> None:
-        self._t = t + h
+        """To t + h; on the master's grid t_k = t0 + k h exactly (t + h can differ from t0 + (k + 1) h in its last bit)."""
+        end = t + h
+        k = round((end - self._t0) / h)
+        grid = self._t0 + k * h
+        self._t = grid if abs(grid - end) <= 1e-9 * max(1.0, abs(end)) else end
 
     def close(self) -> None:
         self.instantiated = False
@@ -206,9 +210,9 @@ class InputTable:
         if not continuous or i == len(times) - 1 or abs(times[i] - t) <= tol:
             return values[i]
         t0, t1 = times[i], times[i + 1]
-        w = (t - t0) / (t1 - t0)
+        w0 = (t1 - t) / (t1 - t0)  # as FMPy weighs the two rows: the same double for the same table
         a, b = np.asarray(values[i], dtype=float), np.asarray(values[i + 1], dtype=float)
-        out = a + w * (b - a)
+        out = w0 * a + (1 - w0) * b
         return out.tolist() if out.ndim else float(out)
 
     def get(self, names: Sequence[str]) -> list[float]:

@@ -224,7 +224,13 @@ class Fmu(Fmi2Participant):
             raise self._status_error(f"fmi2DoStep at t = {t:.6g} s", status)
 
     def _ended(self, t: float, h: float) -> None:
-        """After fmi2Discard: raise :class:`SimulationEnded` if the slave says it terminated (FMI 2.0 section 4.2.3)."""
+        """After fmi2Discard: raise :class:`SimulationEnded` if the slave says it terminated (FMI 2.0 section 4.2.3).
+
+        A discard that came with an error message is a failure whatever the status says: PythonFMU's
+        binary reports fmi2Terminated for every discard, also for the refusals of our slaves.
+        """
+        if self._last_error_entry() is not None:
+            return
         try:
             terminated = self.slave.getBooleanStatus(fmi2Terminated)
         except FMICallException:

@@ -171,7 +171,8 @@ class ModelExchangeParticipant(FmuParticipant):
             u = self._update_discrete_states()
             if u.terminate:
                 self._time = t
-                raise SimulationEnded(self.name, t, f"{self._names['update']} returned terminateSimulation")
+                update = "fmi2NewDiscreteStates" if self.FMI_VERSION == "2.0" else "fmi3UpdateDiscreteStates"
+                raise SimulationEnded(self.name, t, f"{update} returned terminateSimulation")
             if not u.again:
                 break
         else:
@@ -234,7 +235,8 @@ class ModelExchangeParticipant(FmuParticipant):
                     step_event, terminate = self._completed_integrator_step()
                     if terminate:
                         self._time = now
-                        raise SimulationEnded(self.name, now, "completedIntegratorStep returned terminateSimulation")
+                        raise SimulationEnded(self.name, now, f"fmi{self.FMI_VERSION[0]}CompletedIntegratorStep "
+                                              "returned terminateSimulation")
                 time_event = time_event and now >= target - eps
             if time_event or state_event or step_event:
                 self._log_event(now, "time" if time_event else "state" if state_event else "step")

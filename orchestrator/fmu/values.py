@@ -159,8 +159,9 @@ def _one(t: FmiType, value: Any) -> Any:
             return bool(value)
         raise ValueError(f"{value!r} is not a Boolean (true, false, 1, 0)")
     if isinstance(value, str):
-        try:
-            value = float(value)
+        text = value.strip()
+        try:  # an integer's text exactly (a 64-bit value does not survive a double)
+            value = int(text) if t.kind in ("int64", "uint64") and text.lstrip("+-").isdigit() else float(text)
         except ValueError:
             raise ValueError(f"{value!r} is not a number") from None
     if isinstance(value, (bool, np.bool_)):
