@@ -17,6 +17,19 @@ PROBES = Path(__file__).resolve().parent / "probes"
 PAPER = json.loads((REPO / "orchestrator" / "paper" / "data" / "paper_results.json").read_text())
 
 
+def reference_fmus() -> Path | None:
+    """The Modelica Association's Reference FMUs (``fmi2/``, ``fmi3/``): ``$IQV_REFERENCE_FMUS`` or
+    ``../shared/third_party/reference-fmus`` beside the repository; None where they are absent."""
+    env = os.environ.get("IQV_REFERENCE_FMUS")
+    folder = Path(env) if env else REPO.parent / "shared" / "third_party" / "reference-fmus"
+    return folder if (folder / "fmi2").is_dir() or (folder / "fmi3").is_dir() else None
+
+
+#: the reason of a test skipped because the Reference FMUs are absent
+NO_REFERENCE_FMUS = "the Reference FMUs are not in ../shared/third_party/reference-fmus beside the repository " \
+                    "(or $IQV_REFERENCE_FMUS)"
+
+
 def probe(script: str, *args: Any, timeout: float = 600) -> Any:
     """Run ``tests/probes/<script>.py`` with JSON arguments on stdin; return what it printed as JSON.
 

@@ -683,7 +683,7 @@ def _check_value_type(where: str, v: Any, fmi_version: str, value: object) -> No
         if isinstance(value, bool):
             ok = vtype == "Boolean"
         elif vtype == "Real":
-            ok = isinstance(value, (int, float))
+            ok = isinstance(value, (int, float)) or (isinstance(value, str) and _is_number(value))
         elif vtype in ("Integer", "Enumeration"):
             ok = isinstance(value, int) or (isinstance(value, float) and value.is_integer())
         else:
@@ -696,6 +696,14 @@ def _check_value_type(where: str, v: Any, fmi_version: str, value: object) -> No
     except ValueError as exc:
         raise PlanError(f"{where} is {getattr(v, 'fmi3_type', vtype)}"
                         f"{'[' + ','.join(map(str, shape_of(v))) + ']' if shape_of(v) else ''}; {exc}") from None
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _both(a: Callable[[], None], b: Callable[[], None] | None) -> Callable[[], None]:

@@ -188,7 +188,7 @@ class InputTable:
         self._t = self._t0 = start_time if start_time is not None else 0.0
 
     def do_step(self, t: float, h: float) -> None:
-        """To t + h; on the master's grid t_k = t0 + k h exactly (t + h can differ from t0 + (k + 1) h in its last bit)."""
+        """To t + h, on the grid t_k = t0 + k h exactly (t + h can differ from t0 + (k + 1) h in its last bit)."""
         end = t + h
         k = round((end - self._t0) / h)
         grid = self._t0 + k * h

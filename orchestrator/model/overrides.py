@@ -34,11 +34,16 @@ class OverrideError(ScenarioError):
 
 
 def parse_value(text: str) -> OverrideValue:
-    """``1.2`` -> 1.2; a text that is not a number stays text (a String variable may take it)."""
+    """``1.2`` -> 1.2; a text that is not a number stays text (a String variable may take it), and so does an
+    integer beyond 2**53 in magnitude (a 64-bit integer variable takes it exactly; a double would round it)."""
     try:
-        return float(text)
+        value = float(text)
     except ValueError:
         return text
+    digits = text.strip().lstrip("+-")
+    if digits.isdigit() and abs(value) > 2.0 ** 53:
+        return text.strip()
+    return value
 
 
 def parse_override(text: str, where: str = "--set") -> tuple[str, OverrideValue]:

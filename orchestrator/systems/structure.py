@@ -66,7 +66,8 @@ def spec_from_scenario(sc: Any) -> SystemSpec:
     cosim, info = build_cosimulation(sc)
     try:
         comps = {n: Path(info["paths"][n]).resolve() for n in cosim.order}
-        return SystemSpec(comps, list(cosim.connections), {k: dict(v) for k, v in info["parameters"].items()},
+        # the values under the FMUs' own names and units (a mapping's our names are not in the FMU)
+        return SystemSpec(comps, list(cosim.connections), {k: dict(v) for k, v in cosim.parameters.items()},
                           sc.h, 0.0, sc.final_time)
     finally:
         cosim.close()

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import zipfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -46,9 +45,9 @@ END = "<!-- end of the generated tables -->"
 
 def reference_folder() -> Path | None:
     """``$IQV_REFERENCE_FMUS`` or ``../shared/third_party/reference-fmus`` beside the repository (None if absent)."""
-    env = os.environ.get("IQV_REFERENCE_FMUS")
-    folder = Path(env) if env else REPO.parent / "shared" / "third_party" / "reference-fmus"
-    return folder if (folder / "fmi2").is_dir() or (folder / "fmi3").is_dir() else None
+    from helpers import reference_fmus
+
+    return reference_fmus()
 
 
 class Case(NamedTuple):

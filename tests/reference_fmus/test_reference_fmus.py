@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import pytest
 import refsuite
+from helpers import NO_REFERENCE_FMUS
 
 FOLDER = refsuite.reference_folder()
-pytestmark = pytest.mark.skipif(FOLDER is None, reason="the Reference FMUs are not in "
-                                "../shared/third_party/reference-fmus beside the repository (or $IQV_REFERENCE_FMUS)")
+pytestmark = pytest.mark.skipif(FOLDER is None, reason=NO_REFERENCE_FMUS)
 
 #: the largest scaled difference allowed from the known answer, by model and interface (cs, cvode, rk4)
 ANSWER = {("Dahlquist", "cs"): 1e-15, ("Dahlquist", "cvode"): 1e-7, ("BouncingBall", "cvode"): 2e-6,
