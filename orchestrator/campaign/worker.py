@@ -145,6 +145,8 @@ def outcome_row(row: dict[str, Any], outcome: Any) -> dict[str, Any]:
     row["step_s"] = outcome.result.wall_time
     if outcome.complete:
         row["status"] = "ok"
+        if outcome.result.stop_reason is not StopReason.COMPLETED:  # e.g. an FMU ended the case itself
+            row["reason"] = outcome.result.stop_reason.value
     else:
         row["error"] = outcome.result.error
         row["reason"] = outcome.result.stop_reason.value

@@ -14,11 +14,11 @@ Two ways in:
 
 Parameter values: ecos applies an SSD's ``ParameterBindings`` only as a *named* parameter set
 (``init(parameter_set=NAME)``, ``ecos simulate --parameterSet NAME``), and then only the sets with
-that name.  A file whose components' ``ParameterSet`` elements all carry one name is therefore
-applied whole (:func:`unify_parameter_sets` renames them so); ``iqv-cosim --write-system`` names
-them per component (``plant-parameters``, ...), and for such a file :func:`run_ecos` sets the values
-through ecospy before initialisation instead (measured: without either, ecos silently runs the FMUs'
-start values).
+that name.  ``iqv-cosim --write-system`` gives every component's ``ParameterSet`` the one name
+``iqv-cosim`` (:data:`orchestrator.systems.structure.PARAMETER_SET`), so its files are applied whole; a
+file from elsewhere whose sets carry several names can be renamed to one (:func:`unify_parameter_sets`),
+and for such a file :func:`run_ecos` sets the values through ecospy before initialisation instead
+(measured: without either, ecos silently runs the FMUs' start values).
 
 ecospy's binaries need Intel TBB (Debian: ``apt-get install libtbb12``); without it the import fails
 and :class:`~orchestrator.errors.FmuError` says so.
