@@ -144,6 +144,9 @@ def parser() -> argparse.ArgumentParser:
                    help=f"gain preset vehicle, one of {', '.join(vehicle_names())} "
                         "(default: recognised from the plant's parameters)")
     g.add_argument("--ordering", choices=ORDERINGS, help="master algorithm [gauss-seidel]")
+    g.add_argument("--stop-on", dest="stop_on", metavar="COMP.VAR[OP VALUE]",
+                   help="end the run cleanly (exit 0, the row kept) after the first step at whose end the output "
+                        "COMP.VAR is true, or COMP.VAR OP VALUE holds (OP: < <= > >= == !=), e.g. 'plant.x>10'")
     g.add_argument("--solver", type=solver_argument, metavar="[COMP=]METHOD[,...]",
                    help=f"integrate Model Exchange FMUs with this solver ({', '.join(METHODS)}; an FMU with both "
                         "interfaces then runs as ME; default: co-simulation where the FMU has it, else cvode); with "
@@ -204,6 +207,18 @@ def solver_choice(args: argparse.Namespace) -> SolverOptions | dict[str, SolverO
             raise ScenarioError(f"{flag} applies to {'cvode' if flag != '--substeps' else 'rk4 and euler'}, and "
                                 f"--solver {text} names no component with it")
     return out
+
+
+def stop_condition(args: argparse.Namespace, single: str | None = None):  # noqa: ANN201  (StopCondition | None)
+    """``--stop-on`` read (one line if malformed); for run-fmu a bare ``VAR...`` names the FMU's output."""
+    from ..model.stop import parse_stop_condition
+
+    if args.stop_on is None:
+        return None
+    text = args.stop_on
+    if single is not None and not text.startswith(f"{single}."):
+        text = f"{single}.{text}"
+    return parse_stop_condition(text)
 
 
 def scenario_from_args(args: argparse.Namespace) -> Scenario:
@@ -392,7 +407,7 @@ def _run_system(args: argparse.Namespace, command: list[str], progress: Progress
     notes: list[str] = []
     outcome = run_system(args.system, out, t_final=args.t_final, h=args.h, ordering=args.ordering or "gauss-seidel",
                          plots=figure_options(args), overwrite=args.overwrite, progress=progress, command=command,
-                         solver=solver_choice(args), notes=notes.append)
+                         solver=solver_choice(args), notes=notes.append, stop_on=stop_condition(args))
     progress.close()
     if not args.quiet:
         for line in notes:
@@ -425,7 +440,7 @@ def _run_fmu(args: argparse.Namespace, command: list[str], progress: Progress) -
     notes: list[str] = []
     outcome = run_fmu(args.fmu, out, args.input_file, t_final=args.t_final, h=args.h, parameters=parameters,
                       plots=figure_options(args), overwrite=args.overwrite, progress=progress, command=command,
-                      solver=solver, notes=notes.append)
+                      solver=solver, notes=notes.append, stop_on=stop_condition(args, "fmu"))
     progress.close()
     if not args.quiet:
         for line in notes:
@@ -454,7 +469,8 @@ def _run_scenario(args: argparse.Namespace, command: list[str], progress: Progre
                 print(p)
         return 0
     out = args.out or default_out(f"{Path(sc.plant).stem}-{Path(sc.controller).stem}-{sc.trajectory}")
-    outcome = run_scenario(sc, out, plots=plots, overwrite=args.overwrite, progress=progress, command=command)
+    outcome = run_scenario(sc, out, plots=plots, overwrite=args.overwrite, progress=progress, command=command,
+                           stop_on=stop_condition(args))
     progress.close()
     if not args.quiet:
         print(f"{_fmu_name(sc.plant)} + {_fmu_name(sc.controller)}, {sc.trajectory} path, "

@@ -31,6 +31,7 @@ from . import guarded
 #: iqv-cosim options that iqv-sweep refuses (one line) instead of ignoring: they act on one run's folder
 #: or are iqv-cosim's own commands
 NOT_TAKEN = {"system": "--system", "write_system": "--write-system", "fmu": "--fmu", "input_file": "--input",
+             "stop_on": "--stop-on",
              "fmt": "--format", "panels": "--panels", "animate": "--animate", "list_params": "--list-params",
              "explain": "--explain"}
 

@@ -69,6 +69,7 @@ from ..fmu.values import coerce, enumeration_value, fmi_type, shape_of
 from ..model.connections import Connection, check_connections, match_by_name
 from ..model.mapping import ComponentView
 from ..model.scenario import ORDERINGS
+from ..model.stop import StopCondition
 from .channels import TypedChannels, convert_value, on_real_bus
 
 __all__ = ["ORDERINGS", "Connection", "CoSimulation", "RecorderLimitError", "SimulationResult", "StopReason"]
@@ -89,6 +90,7 @@ class StopReason(str, enum.Enum):
     DIVERGED = "diverged"        #: a recorded value became non-finite, or an FMU said it diverged
     FMU_ERROR = "fmu-error"      #: an FMU returned an error status while stepping
     ENDED_BY_FMU = "ended-by-fmu"  #: an FMU ended the simulation itself (``ended`` says which and when)
+    STOP_CONDITION = "stop-condition"  #: the user's stop condition held (``--stop-on``; ``ended`` says when)
 
 
 @dataclasses.dataclass
@@ -411,8 +413,12 @@ class CoSimulation:
 
     def run(self, t_final: float, h: float = 0.05, t0: float = 0.0, ordering: str = "gauss-seidel",
             record: Mapping[str, Sequence[str]] | None = None,
-            progress: Callable[[float, float], None] | None = None) -> SimulationResult:
+            progress: Callable[[float, float], None] | None = None,
+            stop_on: StopCondition | None = None) -> SimulationResult:
         """Initialise and step to ``t_final``; always returns a result (``complete`` says if it got there).
+
+        ``stop_on`` ends the run cleanly after the first step at whose end its condition holds
+        (:mod:`orchestrator.model.stop`; that row kept, :attr:`StopReason.STOP_CONDITION`).
 
         ``record`` maps component -> variables to record (default: all outputs, of every type).
         Setup errors (bad step size, unknown variables, a recorder beyond :data:`MAX_RECORD_BYTES`,
@@ -422,6 +428,8 @@ class CoSimulation:
         """
         n_steps = self._check_run(t_final, h, t0, ordering)
         plan, typed_plan = self._record_plans(record)
+        if stop_on is not None:
+            plan, typed_plan = self._with_stop_variable(stop_on, plan, typed_plan)
         columns = [f"{n}.{v}" for n, vs in plan.items() for v in vs]
         n_typed = sum(self._n_typed_columns(typed_plan).values())
         need = (n_steps + 1) * (len(columns) + n_typed + 1) * 8
@@ -446,8 +454,11 @@ class CoSimulation:
         rows = np.empty((n_steps + 1, len(columns)))
         times = t0 + h * np.arange(n_steps + 1)
         wall0 = _time.perf_counter()
+        stop = self._stop_check(stop_on, bus, typed) if stop_on is not None else None
         k, error, signum, reason, ended = self._step_loop(bus, typed, rows, times, n_steps, t0, h,
-                                                          ordering == "gauss-seidel", progress)
+                                                          ordering == "gauss-seidel", progress, stop)
+        if reason is StopReason.STOP_CONDITION and ended is not None:
+            ended = {**ended, "how": f"--stop-on {stop_on}"}
         wall = _time.perf_counter() - wall0
         values = rows[:k]
         bad = ~np.isfinite(values)
@@ -461,6 +472,40 @@ class CoSimulation:
         order = self._column_order(columns, typed_columns) if typed_columns else []
         return SimulationResult(times[:k], columns, values, error is None, error, list(self.connections),
                                 list(self.unconnected), settings, wall, signum, reason, typed_columns, order, ended)
+
+    def _with_stop_variable(self, cond: StopCondition, plan: dict[str, list[str]], typed: dict[str, list[str]]
+                            ) -> tuple[dict[str, list[str]], dict[str, list[str]]]:
+        """The plans with the stop condition's output recorded (its value is read where it is recorded)."""
+        if cond.component not in self.fmus:
+            raise PlanError(f"--stop-on {cond}: no component named '{cond.component}' "
+                            f"(components: {', '.join(self.fmus)})")
+        f = self.fmus[cond.component]
+        real = self.views[cond.component].real(cond.variable)
+        v = f.variable(real)
+        if v.causality != "output" or f.value_shape(real):
+            raise PlanError(f"--stop-on {cond}: {cond.component}.{real} is {_a(v.causality)}; the condition "
+                            "reads a scalar output")
+        if cond.op is not None and f.value_type(real).kind not in ("float64", "float32", "int64", "uint64"):
+            raise PlanError(f"--stop-on {cond}: {cond.component}.{real} is not a number; give it alone (true stops)")
+        comp = cond.component
+        if on_real_bus(f, real):
+            if real not in plan.get(comp, []):
+                plan = {**plan, comp: [*plan.get(comp, []), real]}
+        elif real not in typed.get(comp, []):
+            typed = {**typed, comp: [*typed.get(comp, []), real]}
+        return plan, typed
+
+    def _stop_check(self, cond: StopCondition, bus: _Bus, typed: TypedChannels | None) -> Callable[[], bool]:
+        f = self.fmus[cond.component]
+        real = self.views[cond.component].real(cond.variable)
+        factor, offset = self.views[cond.component].transform(real)
+        if on_real_bus(f, real):
+            i, values = bus.index[(cond.component, real)], bus.values
+            return lambda: cond.holds(factor * values[i] + offset)
+        assert typed is not None
+        slot = typed.slots[(cond.component, real)]
+        arr = typed.values[slot.kind]
+        return lambda: cond.holds(arr[slot.start])
 
     def _split_connections(self) -> tuple[list[Connection], list[Connection]]:
         """(Real -> Real connections, the others): the first go through :class:`_Bus` as ever."""
@@ -485,7 +530,8 @@ class CoSimulation:
         return out
 
     def _step_loop(self, bus: _Bus, typed: TypedChannels | None, rows: np.ndarray, times: np.ndarray, n_steps: int,
-                   t0: float, h: float, gauss_seidel: bool, progress: Callable[[float, float], None] | None
+                   t0: float, h: float, gauss_seidel: bool, progress: Callable[[float, float], None] | None,
+                   stop: Callable[[], bool] | None = None
                    ) -> tuple[int, str | None, int | None, StopReason, dict[str, Any] | None]:
         """Step ``n_steps`` times, recording rows; returns (rows recorded, error, signal, why it stopped, end).
 
@@ -531,6 +577,14 @@ class CoSimulation:
                         read()
                 if not finite(rows[k]).all():
                     return recorded, None, None, StopReason.DIVERGED, None
+                if stop is not None and stop():  # the user's condition: end at t_(k+1) as an interruption does
+                    if not gauss_seidel:
+                        for write, _, _ in steps:
+                            write()
+                    np.take(values, index, out=rows[k + 1])
+                    if record_typed is not None:
+                        record_typed(k + 1)
+                    return k + 2, None, None, StopReason.STOP_CONDITION, {"by": "--stop-on", "t": float(times[k + 1])}
                 if pending:  # end at t_(k+1) as a run ends at t_final: the last row closes the step
                     if not gauss_seidel:
                         for write, _, _ in steps:

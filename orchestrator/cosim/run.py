@@ -15,6 +15,7 @@ import numpy as np
 
 from ..model.context import RunContext
 from ..model.scenario import Scenario
+from ..model.stop import StopCondition
 from ..results.metrics import tracking_metrics
 from ..results.signals import has_vessel, signal_statistics
 from ..results.summary import assess
@@ -70,8 +71,10 @@ def scenario_stepping(sc: Scenario) -> Stepping:
 
 def run_scenario(sc: Scenario, out_dir: Path | None = None, plots: bool | FigureOptions = True, overwrite: bool = False,
                  progress: Callable[[float, float], None] | None = None,
-                 echo: Callable[[str], None] | None = None, command: list[str] | None = None) -> RunOutcome:
-    """Build, run and (if ``out_dir``) write one scenario; see the module docstring."""
+                 echo: Callable[[str], None] | None = None, command: list[str] | None = None,
+                 stop_on: StopCondition | None = None) -> RunOutcome:
+    """Build, run and (if ``out_dir``) write one scenario; see the module docstring.  ``stop_on`` ends it
+    cleanly where its condition holds (:mod:`orchestrator.model.stop`)."""
     folder = RunFolder(out_dir, overwrite).claim() if out_dir is not None else None
     try:
         plan = plan_scenario(sc)
@@ -82,7 +85,8 @@ def run_scenario(sc: Scenario, out_dir: Path | None = None, plots: bool | Figure
         raise
     info = _plan_info(plan)
     info["title"] = f"{fmu_label(plan, 'plant')} / {fmu_label(plan, 'controller')} / {sc.trajectory}"
-    return run_cosimulation(cosim, plan.context(), info, scenario_stepping(sc), folder, plots, progress, command)
+    return run_cosimulation(cosim, plan.context(), info, scenario_stepping(sc), folder, plots, progress, command,
+                            stop_on)
 
 
 def _plan_info(plan: Plan) -> dict[str, Any]:
@@ -100,10 +104,11 @@ def fmu_label(plan: Plan, role: str) -> str:
 
 def run_cosimulation(cosim: CoSimulation, run: RunContext, info: dict[str, Any], stepping: Stepping,
                      folder: RunFolder | None, plots: bool | FigureOptions,
-                     progress: Callable[[float, float], None] | None, command: list[str] | None) -> RunOutcome:
+                     progress: Callable[[float, float], None] | None, command: list[str] | None,
+                     stop_on: StopCondition | None = None) -> RunOutcome:
     """Run ``cosim`` once, close it, and write the run folder (when ``folder``); the outcome."""
     try:
-        outcome = simulate(cosim, run, info, stepping, progress)
+        outcome = simulate(cosim, run, info, stepping, progress, stop_on)
     except BaseException:
         if folder is not None:
             folder.abandon()
@@ -120,7 +125,8 @@ def run_cosimulation(cosim: CoSimulation, run: RunContext, info: dict[str, Any],
 
 
 def simulate(cosim: CoSimulation, run: RunContext, info: dict[str, Any], stepping: Stepping,
-             progress: Callable[[float, float], None] | None = None) -> RunOutcome:
+             progress: Callable[[float, float], None] | None = None, stop_on: StopCondition | None = None
+             ) -> RunOutcome:
     """Run ``cosim`` once (it stays open: a warm worker runs it again) and compute the metrics.
 
     ``run`` says what the run is (the summary and the paper comparison read it); ``info`` is what the
@@ -128,7 +134,8 @@ def simulate(cosim: CoSimulation, run: RunContext, info: dict[str, Any], steppin
     """
     started = datetime.datetime.now(datetime.timezone.utc)
     parts = roles(cosim)
-    result = cosim.run(stepping.t_final, stepping.h, t0=stepping.t0, ordering=stepping.ordering, progress=progress)
+    result = cosim.run(stepping.t_final, stepping.h, t0=stepping.t0, ordering=stepping.ordering, progress=progress,
+                       stop_on=stop_on)
     data = plant_view(result, parts)
     info = dict(info, roles=parts, participants={
         n: {"fmi_version": f.description.fmi_version, "interface": f.interface, "integration": f.integration,
@@ -136,7 +143,7 @@ def simulate(cosim: CoSimulation, run: RunContext, info: dict[str, Any], steppin
         for n, f in cosim.fmus.items()})
     metrics: dict[str, Any] = {"complete": result.complete, "error": result.error,
                                "t_end": float(result.time[-1]) if len(result.time) else None}
-    if result.ended is not None:  # an FMU ended the run: which, when, how (a clean end, not an error)
+    if result.ended is not None:  # an FMU (or --stop-on) ended the run: which, when, how (a clean end)
         metrics.update(stop_reason=result.stop_reason.value, ended_by=result.ended["by"],
                        ended_how=result.ended["how"])
     if len(result.time) >= 2 and has_vessel(data):

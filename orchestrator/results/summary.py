@@ -271,7 +271,7 @@ def _vehicle_warnings(run: RunContext) -> list[RunWarning]:
 
 def assess(data: Mapping[str, np.ndarray], metrics: Mapping[str, Any], run: RunContext) -> Assessment:
     """The :class:`Assessment` of a run (``metrics`` from :func:`~orchestrator.results.metrics.tracking_metrics`)."""
-    complete = bool(metrics.get("complete", True))
+    complete = bool(metrics.get("complete", True)) and not metrics.get("ended_by")  # ended early: not the paper's
     paper = compare_with_paper(run, complete)
     t = np.asarray(data.get("time", ()), dtype=float)
     warnings: list[RunWarning] = _vehicle_warnings(run)
@@ -347,6 +347,8 @@ def end_line(metrics: Mapping[str, Any]) -> str | None:
     if not metrics.get("ended_by"):
         return None
     t = metrics.get("t_end")
+    if metrics["ended_by"] == "--stop-on":
+        return f"stopped at t = {t:.10g} s: {metrics.get('ended_how', '--stop-on')} held"
     return (f"ended by {metrics['ended_by']} at t = {t:.10g} s: the FMU ended the simulation "
             f"({metrics.get('ended_how', 'its own request')})")
 

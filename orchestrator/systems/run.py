@@ -9,6 +9,7 @@ does.  What a file or an FMU leaves open is taken from the FMUs' ``DefaultExperi
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -22,6 +23,7 @@ from ..errors import ScenarioError
 from ..fmu import describe_fmu
 from ..fmu.solvers import SolverOptions
 from ..model.context import RunContext
+from ..model.stop import StopCondition
 from .structure import SystemSpec, read_system
 
 if TYPE_CHECKING:
@@ -112,7 +114,7 @@ def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | N
                h: float | None = None, ordering: str = "gauss-seidel", plots: bool | FigureOptions = True,
                overwrite: bool = False, progress: Callable[[float, float], None] | None = None,
                command: list[str] | None = None, solver: Solvers = None,
-               notes: Callable[[str], None] | None = None) -> RunOutcome:
+               notes: Callable[[str], None] | None = None, stop_on: StopCondition | None = None) -> RunOutcome:
     """Run an ``OspSystemStructure.xml`` or ``SystemStructure.ssd`` as written (connections, values, step).
 
     ``solver`` integrates the Model Exchange FMUs among the components (:mod:`orchestrator.fmu.solvers`):
@@ -132,7 +134,7 @@ def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | N
         tmp = tempfile.mkdtemp(prefix="iqv_ssp_")
         try:
             return run_system(unpack_ssp(path, tmp), out_dir, t_final, h, ordering, plots, overwrite, progress,
-                              command, solver, notes)
+                              command, solver, notes, stop_on)
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
 
@@ -160,14 +162,15 @@ def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | N
                        for n, f in cosim.fmus.items()}}
     run = RunContext(None, paths, limits=limits, system_file=str(path))
     stepping = Stepping(timing.t0, timing.t_final, timing.h, ordering)
-    return run_cosimulation(cosim, run, info, stepping, folder, plots, progress, command)
+    return run_cosimulation(cosim, run, info, stepping, folder, plots, progress, command, stop_on)
 
 
 def run_fmu(path: str | Path, out_dir: Path | None = None, input_file: str | Path | None = None,
             t_final: float | None = None, h: float | None = None, parameters: Mapping[str, Any] | None = None,
             plots: bool | FigureOptions = True, overwrite: bool = False,
             progress: Callable[[float, float], None] | None = None, command: list[str] | None = None,
-            solver: SolverOptions | None = None, notes: Callable[[str], None] | None = None) -> RunOutcome:
+            solver: SolverOptions | None = None, notes: Callable[[str], None] | None = None,
+            stop_on: StopCondition | None = None) -> RunOutcome:
     """Run one FMU alone: its DefaultExperiment (start, stop, step; :func:`system_timing`) unless given, the
     ``parameters`` (variable -> value, any type) set before initialisation, and its inputs from the CSV
     ``input_file`` (:class:`orchestrator.cosim.signals.InputTable`; without one they keep their start values).
@@ -188,6 +191,8 @@ def run_fmu(path: str | Path, out_dir: Path | None = None, input_file: str | Pat
     for line in timing.notes:
         if notes is not None:
             notes(f"{fmu.name}: {line.replace(' in the file', '').replace(' or its FMUs', '')}")
+    if stop_on is not None and stop_on.component == "fmu":  # run-fmu's name for its one FMU
+        stop_on = dataclasses.replace(stop_on, component=name)
     components: dict[str, Any] = {name: fmu}
     if input_file is not None:
         inputs = {n: v for n, v in desc.variables.items() if v.causality == "input"}
@@ -214,4 +219,4 @@ def run_fmu(path: str | Path, out_dir: Path | None = None, input_file: str | Pat
                        for n, f in cosim.fmus.items()}}
     run = RunContext(None, paths, system_file=str(fmu))
     stepping = Stepping(timing.t0, timing.t_final, timing.h, "gauss-seidel")
-    return run_cosimulation(cosim, run, info, stepping, folder, plots, progress, command)
+    return run_cosimulation(cosim, run, info, stepping, folder, plots, progress, command, stop_on)
