@@ -136,3 +136,18 @@ def test_list_params_shows_every_type_and_an_array_shape():
     assert any(line.split()[:2] == ["A", "Float64[3,3]"] for line in res.stdout.splitlines())
     res = cli("list-params", str(REF / "fmi3" / "Feedthrough.fmu"))
     assert res.returncode == 0 and " Binary " in res.stdout and " UInt64 " in res.stdout and " Enumeration " in res.stdout
+
+
+def test_a_stop_the_user_asks_for_ends_the_run_cleanly(tmp_path):
+    out = tmp_path / "ball"
+    res = cli("run-fmu", str(REF / "fmi3" / "BouncingBall.fmu"), "--solver", "rk4", "--stop-on", "v>3", "--out",
+              str(out), "--no-plots")
+    assert res.returncode == 0 and "stopped at t = 0.46 s: --stop-on BouncingBall.v > 3 held" in res.stdout, res
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["stop"] == {"reason": "stop-condition", "by": "--stop-on", "t": 0.46,
+                                "how": "--stop-on BouncingBall.v > 3"}
+    last = (out / "timeseries.csv").read_text().splitlines()[-1].split(",")
+    assert last[0] == "0.46" and float(last[2]) > 3 and not (out / "INCOMPLETE").exists()   # the row kept
+    res = cli("run-fmu", str(REF / "fmi3" / "BouncingBall.fmu"), "--stop-on", "v>>3", "--out", str(tmp_path / "x"))
+    assert res.returncode == 1 and "--stop-on 'fmu.v>>3': '>3' is not a number" in res.stderr
+    assert not (tmp_path / "x").exists()
