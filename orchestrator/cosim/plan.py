@@ -39,7 +39,7 @@ from ..errors import FmuError, ModelValueError, ScenarioError
 from ..fmu import FmuDescription, describe_fmu
 from ..model.context import RunContext
 from ..model.mapping import Aliases, ComponentView, load_mapping, merge_aliases, parse_mapping
-from ..model.overrides import OverrideError, OverrideValue, format_override
+from ..model.overrides import OverrideError, OverrideValue, format_override, format_value
 from ..model.roles import PLANT_INPUTS, PLANT_OUTPUTS, ROLES, STATE0_NAMES
 from ..model.scenario import Scenario
 from ..paper.start import resolve_x0
@@ -127,14 +127,13 @@ def resolve_overrides(overrides: Mapping[str, OverrideValue],
     """``{"comp.var" or "var": value}`` -> ``{component: {var: value}}`` (our names); one line if one cannot be.
 
     A bare ``var`` goes to the one component with a parameter or input of that name.  A value that is
-    text (not a number) is refused here: only numbers reach the FMUs.  The error is an
+    text (not a number) goes only to a variable that takes text (String, Boolean, Enumeration, Binary, an
+    array), and is refused for a number.  The error is an
     :class:`~orchestrator.model.overrides.OverrideError` naming the entry.
     """
     out: dict[str, dict[str, float]] = {}
     for key, value in overrides.items():
         item = format_override(key, value)
-        if isinstance(value, str):
-            raise OverrideError(key, item, f"value {value!r} is not a number")
         if "." in key and key.split(".", 1)[0] in views:
             comp, var = key.split(".", 1)
             if var not in views[comp].variables:
@@ -143,14 +142,26 @@ def resolve_overrides(overrides: Mapping[str, OverrideValue],
                 raise OverrideError(key, item, f"component '{comp}' has no variable '{var}'{hint}")
         else:
             comp, var = _owner(key, item, value, views), key
+        v = views[comp].variables[var]
+        if isinstance(value, str) and _takes_numbers(v):
+            if not value.strip().lstrip("+-").isdigit():
+                raise OverrideError(key, item, f"value {value!r} is not a number")
+            if v.type not in ("Int64", "UInt64"):  # only a 64-bit integer keeps the digits (parse_value)
+                value = float(value)
         if var in out.get(comp, {}) and out[comp][var] != value:
-            raise OverrideError(key, item, f"{comp}.{var} is set twice (to {out[comp][var]:g} and {value:g}); "
-                                "give it once")
+            raise OverrideError(key, item, f"{comp}.{var} is set twice (to {format_value(out[comp][var])} and "
+                                f"{format_value(value)}); give it once")
         out.setdefault(comp, {})[var] = value
     return out
 
 
-def _owner(key: str, item: str, value: float, views: dict[str, ComponentView]) -> str:
+def _takes_numbers(v: Any) -> bool:
+    """A scalar Real or integer variable (text is no value for it; a 64-bit integer's digits are)."""
+    return v.type in ("Real", "Integer", "Float32", "Int8", "Int16", "Int32", "Int64", "UInt8", "UInt16", "UInt32",
+                      "UInt64") and not getattr(v, "shape", ())
+
+
+def _owner(key: str, item: str, value: float | str, views: dict[str, ComponentView]) -> str:
     """The one component with a parameter or input ``key`` (a bare ``--set`` name)."""
     owners = [c for c, view in views.items() if key in view.variables
               and view.variables[key].causality in ("parameter", "input")]
