@@ -10,7 +10,7 @@ docs/paper/results.json) and fail when
 * a cited section, ambiguity (An) or trap (Fn) has no heading in docs/design.md, or a citation
   uses a kind of anchor the record does not have (e.g. "D2");
 * a file refers to the background notes that are not part of the repository (the ``shared``
-  folder or the names of its files);
+  folder or the names of its files; its Reference FMUs, which the test suite reads, excepted);
 * docs/design.md itself refers to one of its own anchors that does not exist, or its
   numbering or the parts of an entry are incomplete.
 
@@ -41,7 +41,8 @@ BINARY_SUFFIXES = frozenset({".png", ".jpg", ".jpeg", ".gif", ".pdf", ".fmu", ".
 
 CITE = re.compile(r"docs/design\.md")
 # written in pieces so that this file does not match itself
-OUTSIDE = re.compile("|".join([r"(?<![\w-])shared" + "/"]
+# (the one exception: the Reference FMUs, a third-party test fixture that tests/reference_fmus reads where it is)
+OUTSIDE = re.compile("|".join([r"(?<![\w-])shared" + "/(?!third_party/reference-fmus)"]
                               + [re.escape(stem + ".md") for stem in
                                  ("control_laws", "fmi_hands_on", "fmi_ecosystem", "style_anchors")]))
 NUMBER = r"\d+(?:\.\d+)*"
