@@ -67,7 +67,8 @@ def test_run_fmu_sets_every_type_and_feeds_inputs_from_a_csv(tmp_path):
 @pytest.mark.parametrize("args, words", [
     (["--input", "x.csv"], "--input feeds the inputs of one FMU run alone"),
     (["run-fmu", "{ref}/fmi3/Feedthrough.fmu", "--set", "Int8_input=300"], "Int8_input is Int8; 300 is outside"),
-    (["run-fmu", "{ref}/fmi3/Feedthrough.fmu", "--set", "Boolean_input=maybe"], "Boolean_input is Boolean; the value given is a text ('maybe')"),
+    (["run-fmu", "{ref}/fmi3/Feedthrough.fmu", "--set", "Boolean_input=maybe"],
+     "Boolean_input is Boolean; the value given is a text ('maybe')"),
     (["run-fmu", "{ref}/fmi2/Stair.fmu", "--plant", "cranger.fmu"], "run-fmu runs"),
 ])
 def test_run_fmu_refusals_are_one_line(tmp_path, args, words):
@@ -135,7 +136,8 @@ def test_list_params_shows_every_type_and_an_array_shape():
     assert "FMI 3.0, CS, ME" in res.stdout.splitlines()[0]
     assert any(line.split()[:2] == ["A", "Float64[3,3]"] for line in res.stdout.splitlines())
     res = cli("list-params", str(REF / "fmi3" / "Feedthrough.fmu"))
-    assert res.returncode == 0 and " Binary " in res.stdout and " UInt64 " in res.stdout and " Enumeration " in res.stdout
+    assert res.returncode == 0
+    assert " Binary " in res.stdout and " UInt64 " in res.stdout and " Enumeration " in res.stdout
 
 
 def test_a_stop_the_user_asks_for_ends_the_run_cleanly(tmp_path):
