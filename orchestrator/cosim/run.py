@@ -15,7 +15,9 @@ import numpy as np
 
 from ..model.context import RunContext
 from ..model.scenario import Scenario
+from ..model.stop import StopCondition
 from ..results.metrics import tracking_metrics
+from ..results.signals import has_vessel, signal_statistics
 from ..results.summary import assess
 from .master import CoSimulation, SimulationResult
 from .outcome import RunOutcome
@@ -69,7 +71,8 @@ def scenario_stepping(sc: Scenario) -> Stepping:
 
 def run_scenario(sc: Scenario, out_dir: Path | None = None, plots: bool | FigureOptions = True, overwrite: bool = False,
                  progress: Callable[[float, float], None] | None = None,
-                 echo: Callable[[str], None] | None = None, command: list[str] | None = None) -> RunOutcome:
+                 echo: Callable[[str], None] | None = None, command: list[str] | None = None,
+                 stop_on: StopCondition | None = None) -> RunOutcome:
     """Build, run and (if ``out_dir``) write one scenario; see the module docstring.
 
     Parameters
@@ -88,6 +91,8 @@ def run_scenario(sc: Scenario, out_dir: Path | None = None, plots: bool | Figure
         Receives every FMU log line.
     command : list of str, optional
         The command line the manifest records (default: ``sys.argv``).
+    stop_on : StopCondition, optional
+        End the run cleanly where its condition holds (:mod:`orchestrator.model.stop`; ``--stop-on``).
 
     Returns
     -------
@@ -104,7 +109,8 @@ def run_scenario(sc: Scenario, out_dir: Path | None = None, plots: bool | Figure
         raise
     info = _plan_info(plan)
     info["title"] = f"{fmu_label(plan, 'plant')} / {fmu_label(plan, 'controller')} / {sc.trajectory}"
-    return run_cosimulation(cosim, plan.context(), info, scenario_stepping(sc), folder, plots, progress, command)
+    return run_cosimulation(cosim, plan.context(), info, scenario_stepping(sc), folder, plots, progress, command,
+                            stop_on)
 
 
 def _plan_info(plan: Plan) -> dict[str, Any]:
@@ -122,10 +128,11 @@ def fmu_label(plan: Plan, role: str) -> str:
 
 def run_cosimulation(cosim: CoSimulation, run: RunContext, info: dict[str, Any], stepping: Stepping,
                      folder: RunFolder | None, plots: bool | FigureOptions,
-                     progress: Callable[[float, float], None] | None, command: list[str] | None) -> RunOutcome:
+                     progress: Callable[[float, float], None] | None, command: list[str] | None,
+                     stop_on: StopCondition | None = None) -> RunOutcome:
     """Run ``cosim`` once, close it, and write the run folder (when ``folder``); the outcome."""
     try:
-        outcome = simulate(cosim, run, info, stepping, progress)
+        outcome = simulate(cosim, run, info, stepping, progress, stop_on)
     except BaseException:
         if folder is not None:
             folder.abandon()
@@ -142,7 +149,8 @@ def run_cosimulation(cosim: CoSimulation, run: RunContext, info: dict[str, Any],
 
 
 def simulate(cosim: CoSimulation, run: RunContext, info: dict[str, Any], stepping: Stepping,
-             progress: Callable[[float, float], None] | None = None) -> RunOutcome:
+             progress: Callable[[float, float], None] | None = None, stop_on: StopCondition | None = None
+             ) -> RunOutcome:
     """Run ``cosim`` once (it stays open: a warm worker runs it again) and compute the metrics.
 
     ``run`` says what the run is (the summary and the paper comparison read it); ``info`` is what the
@@ -150,17 +158,26 @@ def simulate(cosim: CoSimulation, run: RunContext, info: dict[str, Any], steppin
     """
     started = datetime.datetime.now(datetime.timezone.utc)
     parts = roles(cosim)
-    result = cosim.run(stepping.t_final, stepping.h, t0=stepping.t0, ordering=stepping.ordering, progress=progress)
+    result = cosim.run(stepping.t_final, stepping.h, t0=stepping.t0, ordering=stepping.ordering, progress=progress,
+                       stop_on=stop_on)
     data = plant_view(result, parts)
     info = dict(info, roles=parts, participants={
-        n: {"fmi_version": f.description.fmi_version, "interface": f.interface, "integration": f.integration}
+        n: {"fmi_version": f.description.fmi_version, "interface": f.interface, "integration": f.integration,
+            **({"events": f.event_count} if hasattr(f, "event_count") else {})}
         for n, f in cosim.fmus.items()})
     metrics: dict[str, Any] = {"complete": result.complete, "error": result.error,
                                "t_end": float(result.time[-1]) if len(result.time) else None}
-    if len(result.time) >= 2 and all(k in data for k in ("x", "y", "psi", "x_d", "y_d", "tau_u_applied",
-                                                          "tau_r_applied")):
+    if result.ended is not None:  # an FMU (or --stop-on) ended the run: which, when, how (a clean end)
+        metrics.update(stop_reason=result.stop_reason.value, ended_by=result.ended["by"],
+                       ended_how=result.ended["how"])
+    if len(result.time) >= 2 and has_vessel(data):
         metrics.update(tracking_metrics(data, run.limits["tau_u_max"], run.limits["tau_r_max"]).as_dict())
+    elif len(result.time):  # no vessel: each signal's first, last, min and max instead of tracking indices
+        metrics["signals"] = signal_statistics({c: result[c] for c in result.all_columns})
     metrics.update(assess(data, metrics, run).as_metrics(metrics))  # warnings, heading, paper comparison
+    if "signals" in metrics:  # the vessel's settling band and units do not describe these signals
+        metrics.pop("settling_band", None)
+        metrics.pop("units", None)
     info.update(started=started.isoformat(timespec="seconds"),
                 finished=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                 wall_time_s=result.wall_time)
