@@ -110,8 +110,8 @@ class TypedChannels:
         self.write = {n: self._writer(n, [c for c in connections if c.dst == n]) for n in fmus}
         self.columns: list[str] = []
         self._kind_of_column: list[tuple[str, int]] = []
-        for comp, vars_ in record.items():
-            for var in vars_:
+        for comp, recorded in record.items():
+            for var in recorded:
                 slot = self.slots[(comp, var)]
                 for j, col in enumerate(element_names(var, fmus[comp].value_shape(var))):
                     self.columns.append(f"{comp}.{col}")

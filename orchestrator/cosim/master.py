@@ -300,7 +300,8 @@ class CoSimulation:
                                                limits=limits)
                 else:
                     self.fmus[name] = open_fmu(path, name=name, echo=echo, description=descriptions.get(name),
-                                               solver=solver, limits=limits)
+                                               solver=solver if isinstance(solver, SolverOptions) else None,
+                                               limits=limits)
             self.order = list(order or components)
             if sorted(self.order) != sorted(self.fmus):
                 raise PlanError(f"order {self.order} must list each component once: {list(self.fmus)}")
@@ -509,7 +510,8 @@ class CoSimulation:
 
     def _split_connections(self) -> tuple[list[Connection], list[Connection]]:
         """(Real -> Real connections, the others): the first go through :class:`_Bus` as ever."""
-        real, typed = [], []
+        real: list[Connection] = []
+        typed: list[Connection] = []
         for c in self.connections:
             both = on_real_bus(self.fmus[c.src], c.src_var) and on_real_bus(self.fmus[c.dst], c.dst_var)
             (real if both else typed).append(c)
@@ -616,8 +618,9 @@ class CoSimulation:
             return recorded, str(exc), None, StopReason.DIVERGED if exc.diverged else StopReason.FMU_ERROR, None
         return n_steps + 1, None, None, StopReason.COMPLETED, None
 
-    def _finish_ended(self, end: SimulationEnded, steps: list[tuple[Callable[[], None], Callable[[float, float], None],
-                                                                      Callable[[], None]]],
+    def _finish_ended(self, end: SimulationEnded, steps: Sequence[tuple[Callable[[], None],
+                                                                          Callable[[float, float], None],
+                                                                          Callable[[], None]]],
                       bus: _Bus, record_typed: Callable[[int], None] | None, rows: np.ndarray, times: np.ndarray,
                       k: int, t0: float, h: float, gauss_seidel: bool, recorded: int) -> int:
         """An FMU ended the run inside step ``k`` at ``end.time``: finish the step there and record the last row.

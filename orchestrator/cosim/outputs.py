@@ -195,8 +195,8 @@ class RunFolder:
 
     def write_parquet(self, name: str, time: np.ndarray, columns: list[tuple[str, np.ndarray]]) -> Path:
         """The same table as Parquet, every column in its own type (strings as string, bytes as binary)."""
-        import pyarrow as pa
-        import pyarrow.parquet as pq
+        import pyarrow as pa  # type: ignore[import-untyped]
+        import pyarrow.parquet as pq  # type: ignore[import-untyped]
 
         table = pa.table({"time": pa.array(time), **{n: _arrow(v) for n, v in columns}})
         final = self.path / name
@@ -334,7 +334,7 @@ def format_column(values: np.ndarray) -> list[str]:
 
 
 def _arrow(values: np.ndarray) -> Any:
-    import pyarrow as pa
+    import pyarrow as pa  # type: ignore[import-untyped]
 
     if values.dtype == object:
         sample = next((x for x in values.tolist() if x is not None), "")

@@ -123,7 +123,7 @@ def resolve_fmu(name: str, build_missing: bool = True) -> Path:
 
 
 def resolve_overrides(overrides: Mapping[str, OverrideValue],
-                      views: dict[str, ComponentView]) -> dict[str, dict[str, float]]:
+                      views: dict[str, ComponentView]) -> dict[str, dict[str, Any]]:
     """``{"comp.var" or "var": value}`` -> ``{component: {var: value}}`` (our names); one line if one cannot be.
 
     A bare ``var`` goes to the one component with a parameter or input of that name.  A value that is
@@ -131,7 +131,7 @@ def resolve_overrides(overrides: Mapping[str, OverrideValue],
     array), and is refused for a number.  The error is an
     :class:`~orchestrator.model.overrides.OverrideError` naming the entry.
     """
-    out: dict[str, dict[str, float]] = {}
+    out: dict[str, dict[str, Any]] = {}
     for key, value in overrides.items():
         item = format_override(key, value)
         if "." in key and key.split(".", 1)[0] in views:

@@ -90,7 +90,7 @@ def read_input_table(path: str | Path, inputs: Mapping[str, Any], fmi_version: s
         if missing:
             raise ScenarioError(f"{path}: the array input {name} needs every element's column; missing "
                                 f"{', '.join(missing)}")
-    time = []
+    time: list[float] = []
     cols: dict[str, list[Any]] = {n: [] for n in given}
     for i, row in enumerate(rows[1:], start=2):
         if len(row) != len(header):

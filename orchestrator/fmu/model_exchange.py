@@ -34,7 +34,7 @@ import ctypes
 import dataclasses
 import math
 import struct
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -140,7 +140,7 @@ class ModelExchangeParticipant(FmuParticipant):
     def _model_access(self) -> ModelAccess:
         raise NotImplementedError
 
-    def _raw_set(self, values: dict[str, float]) -> None:
+    def _raw_set(self, values: Mapping[str, Any]) -> None:
         raise NotImplementedError
 
     def _raw_real_setter(self, names: Sequence[str]) -> tuple[Callable[[], None], ctypes.Array]:
@@ -248,7 +248,7 @@ class ModelExchangeParticipant(FmuParticipant):
         self._time = t_end
 
     # -- inputs ----------------------------------------------------------------------
-    def set(self, values: dict[str, float]) -> None:
+    def set(self, values: Mapping[str, Any]) -> None:
         """Set variables by name; in Continuous-Time Mode a discrete or tunable one goes through Event Mode."""
         if not self._continuous:
             self._raw_set(values)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -58,7 +59,7 @@ def write_signal_figure(time: np.ndarray, columns: Mapping[str, np.ndarray], pat
     """Write :func:`signal_figure` to ``path`` (its suffix is the format)."""
     path = Path(path)
     fig = signal_figure(time, columns, title)
-    kwargs = {"format": path.suffix.lstrip(".")}
+    kwargs: dict[str, Any] = {"format": path.suffix.lstrip(".")}
     if path.suffix == ".png":
         kwargs["dpi"] = dpi
     fig.savefig(path, **kwargs)

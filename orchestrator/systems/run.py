@@ -85,7 +85,7 @@ def system_timing(spec: SystemSpec, t_final: float | None = None, h: float | Non
     if stop is None:
         stops = {n: float(de.stopTime) for n, (de, _) in experiments.items() if de is not None and de.stopTime}
         if stops:
-            who = max(stops, key=stops.get)
+            who = max(stops, key=lambda n: stops[n])
             stop = stops[who]
             notes.append(f"no stop time in the file: {stop:g} s, from {who}'s DefaultExperiment"
                          + (f" (the FMUs state {', '.join(f'{n} {v:g} s' for n, v in stops.items())})"
@@ -99,7 +99,7 @@ def system_timing(spec: SystemSpec, t_final: float | None = None, h: float | Non
         steps.update({n: float(fixed) for n, (de, fixed) in experiments.items()
                       if n not in steps and fixed})
         if steps:
-            who = min(steps, key=steps.get)
+            who = min(steps, key=lambda n: steps[n])
             step = steps[who]
             notes.append(f"no step size in the file: h = {step:g} s, from {who}'s DefaultExperiment")
         elif stop > t0:

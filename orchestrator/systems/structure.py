@@ -287,7 +287,7 @@ def read_system(path: str | Path) -> SystemSpec:
 def _read_osp(root: ET.Element, base: Path, path: Path) -> SystemSpec:
     h_el, t0_el = _child(root, "BaseStepSize"), _child(root, "StartTime")
     comps: dict[str, Path] = {}
-    params: dict[str, dict[str, float]] = {}
+    params: dict[str, dict[str, Any]] = {}
     for sim in _grandchildren(root, "Simulators", "Simulator"):
         name = _attr(sim, "name", str(path))
         comps[name] = (base / _attr(sim, "source", f"{path}: simulator {name}")).resolve()
@@ -352,7 +352,7 @@ def _read_ssd(root: ET.Element, base: Path, path: Path) -> SystemSpec:
     if system is None:
         raise ScenarioError(f"{path}: no <ssd:System>")
     comps: dict[str, Path] = {}
-    params: dict[str, dict[str, float]] = {}
+    params: dict[str, dict[str, Any]] = {}
     for comp in _grandchildren(system, "Elements", "Component"):
         name = _attr(comp, "name", str(path))
         comps[name] = (base / _attr(comp, "source", f"{path}: component {name}")).resolve()
