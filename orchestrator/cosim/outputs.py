@@ -334,7 +334,7 @@ def format_column(values: np.ndarray) -> list[str]:
 
 
 def _arrow(values: np.ndarray) -> Any:
-    import pyarrow as pa  # type: ignore[import-untyped]
+    import pyarrow as pa
 
     if values.dtype == object:
         sample = next((x for x in values.tolist() if x is not None), "")
