@@ -64,6 +64,7 @@ _PUBLIC = {
     "run_plan": "orchestrator.cosim.run",
     "simulate_inprocess": "orchestrator.cosim.inprocess",
     "run_system": "orchestrator.systems.run",
+    "run_fmu": "orchestrator.systems.run",
     "read_system": "orchestrator.systems.structure",
     "Campaign": "orchestrator.campaign",
     "run_campaign": "orchestrator.campaign",

@@ -117,13 +117,43 @@ def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | N
                notes: Callable[[str], None] | None = None, stop_on: StopCondition | None = None) -> RunOutcome:
     """Run an ``OspSystemStructure.xml`` or ``SystemStructure.ssd`` as written (connections, values, step).
 
-    ``solver`` integrates the Model Exchange FMUs among the components (:mod:`orchestrator.fmu.solvers`):
-    one ``SolverOptions`` for every FMU that has Model Exchange, or a mapping component -> options for
-    those it names only.  ``notes`` receives one line for each value the file leaves to the FMUs.
-
     The Gauss-Seidel order puts the controller(s) first, then the plant, then the
     rest, as for a scenario; components are recognised by their variable names.  An ``.ssp`` archive
     is unpacked into a temporary folder for the run (size and path checks: :func:`orchestrator.systems.ssp.unpack_ssp`).
+    What the file leaves open comes from the FMUs' DefaultExperiment (:func:`system_timing`).
+
+    Parameters
+    ----------
+    path : str or Path
+        The system file, its folder, or an ``.ssp`` archive.
+    out_dir : Path, optional
+        The run folder (None: write nothing).
+    t_final : float, optional
+        Final time [s] (default: the file's stop time, else the largest the FMUs state, else t0 + 80 s).
+    h : float, optional
+        Communication step [s] (default: the file's, else the smallest the FMUs state).
+    ordering : {"gauss-seidel", "jacobi"}
+        The master's algorithm.
+    plots : bool or FigureOptions, optional
+        Draw the figures into ``out_dir`` (default True), or how.
+    overwrite : bool, optional
+        Replace an earlier run's files in ``out_dir`` (otherwise refused).
+    progress : callable, optional
+        ``progress(t, t_final)`` [s, s], every 64 steps and at the end.
+    command : list of str, optional
+        The command line the manifest records (default: ``sys.argv``).
+    solver : SolverOptions or mapping of str to SolverOptions, optional
+        How the Model Exchange FMUs are integrated (:mod:`orchestrator.fmu.solvers`; default: CVode): one
+        ``SolverOptions`` for every FMU that has Model Exchange, or component -> options for those it names.
+    notes : callable, optional
+        Receives one line for each value the file leaves to the FMUs (``note:`` lines of ``iqv-cosim``).
+    stop_on : StopCondition, optional
+        End the run cleanly where its condition holds (:mod:`orchestrator.model.stop`; ``--stop-on``).
+
+    Returns
+    -------
+    RunOutcome
+        The result, data, metrics and (with ``out_dir``) where they were written.
     """
     if Path(path).suffix == ".ssp":
         import shutil
@@ -171,13 +201,47 @@ def run_fmu(path: str | Path, out_dir: Path | None = None, input_file: str | Pat
             progress: Callable[[float, float], None] | None = None, command: list[str] | None = None,
             solver: SolverOptions | None = None, notes: Callable[[str], None] | None = None,
             stop_on: StopCondition | None = None) -> RunOutcome:
-    """Run one FMU alone: its DefaultExperiment (start, stop, step; :func:`system_timing`) unless given, the
-    ``parameters`` (variable -> value, any type) set before initialisation, and its inputs from the CSV
-    ``input_file`` (:class:`orchestrator.cosim.signals.InputTable`; without one they keep their start values).
+    """Run one FMU alone, as ``fmpy simulate`` does: its DefaultExperiment, its inputs from a CSV table.
 
-    ``solver`` runs it as Model Exchange (it must have that interface); without, co-simulation where it has it.
     The run folder is a scenario's: ``timeseries.csv`` (the FMU's outputs and the inputs fed, ``input.*``),
     ``metrics.json`` (each signal's first, last, min and max), ``manifest.json``, ``overview.png``.
+
+    Parameters
+    ----------
+    path : str or Path
+        The FMU (FMI 2.0 or 3.0, co-simulation or Model Exchange).
+    out_dir : Path, optional
+        The run folder (None: write nothing).
+    input_file : str or Path, optional
+        The inputs over time, FMPy's CSV format (:class:`orchestrator.cosim.signals.InputTable`); without
+        one they keep their start values.
+    t_final : float, optional
+        Final time [s] (default: the DefaultExperiment's stop time, else start + 1 s).
+    h : float, optional
+        Communication step [s] (default: the DefaultExperiment's step, else the co-simulation's fixed
+        internal step, else a round step of 500-1000 per run; :func:`system_timing`).
+    parameters : mapping of str to value, optional
+        Values set before initialisation (any type: numbers, Booleans, text, hexadecimal bytes, arrays).
+    plots : bool or FigureOptions, optional
+        Draw the figure into ``out_dir`` (default True), or how.
+    overwrite : bool, optional
+        Replace an earlier run's files in ``out_dir`` (otherwise refused).
+    progress : callable, optional
+        ``progress(t, t_final)`` [s, s], every 64 steps and at the end.
+    command : list of str, optional
+        The command line the manifest records (default: ``sys.argv``).
+    solver : SolverOptions, optional
+        Run it as Model Exchange with this integrator (it must have that interface); without, co-simulation
+        where it has it.
+    notes : callable, optional
+        Receives one line for each value taken from the DefaultExperiment.
+    stop_on : StopCondition, optional
+        End the run cleanly where its condition holds (its component ``fmu`` names this FMU).
+
+    Returns
+    -------
+    RunOutcome
+        The result, data, metrics and (with ``out_dir``) where they were written.
     """
     from ..cosim.signals import InputTable
 
