@@ -29,6 +29,8 @@ INDICES = TABLE_INDICES  # the six indices of Tables 2-4 (results.metrics is the
 ENERGIES = ("mean_K", "mean_K1", "mean_K2", "mean_K3")
 #: the share of the horizon at its end over which "steady" quantities are averaged
 LATE = 0.25
+#: a run tracks when its late mean position error is below this [m] (Table 5's a(v), the calibration's constraint)
+SETTLED_POSITION_ERROR = 0.10
 #: the initial state of the "pi4" evidence runs: the former default for every controller (psi0 = pi/4)
 PSI0_PI_4 = tuple(PAPER_INITIAL_STATE)
 

@@ -30,11 +30,10 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..cases import CONTROLLERS, TRAJECTORIES, VEHICLES
+from ..cases import CONTROLLERS, SETTLED_POSITION_ERROR, TRAJECTORIES, VEHICLES
 from .common import run_of
 
-#: thresholds of the Table 5 verdicts (m); see the module docstring
-SETTLED_POSITION_ERROR = 0.10
+#: thresholds of the Table 5 verdicts (m; SETTLED_POSITION_ERROR from orchestrator.suite.cases); see the docstring
 SETTLED_LATERAL_ERROR = 0.05
 MCSR_FACTOR, MCSR_MARGIN = 1.5, 0.02
 CIV_FACTOR = 0.9
