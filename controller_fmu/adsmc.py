@@ -318,7 +318,7 @@ def step_kernel(c: Any, meas: tuple[float, ...], ref: tuple[float, ...], state: 
     x, y, psi, u, v, r = meas
     t = evaluate(c, meas, ref, state)
     tau_u, tau_r, w1_hat, w2_hat, z_u, z_v, z_r, latched = state
-    monitors = (t.x_e, t.y_e, t.psi_e, t.u_d, t.r_d, t.sigma1, t.sigma2, w1_hat, w2_hat)
+    monitors = (t.x_e, t.y_e, t.psi_e, t.u_d, t.r_d, t.sigma1, t.sigma2, w1_hat, w2_hat, tau_u, tau_r)
     if h:
         tu = tau_u + h * t.tau_u_dot
         tr = tau_r + h * t.tau_r_dot
@@ -391,10 +391,10 @@ class Law(LawBase):
                           "and bound it (default); 0: integrate freely"),
     }
     STATES = ("tau_u", "tau_r", "w1_hat", "w2_hat", "z_u", "z_v", "z_r", "latched")
-    MONITORS = ("x_e", "y_e", "psi_e", "u_d", "r_d", "S1", "S2", "w1_hat", "w2_hat")
+    MONITORS = ("x_e", "y_e", "psi_e", "u_d", "r_d", "S1", "S2", "w1_hat", "w2_hat", "tau_u_demand", "tau_r_demand")
     MONITOR_UNITS = {
         "x_e": "m", "y_e": "m", "psi_e": "rad", "u_d": "m/s", "r_d": "rad/s", "S1": "m/s2", "S2": "rad/s2",
-        "w1_hat": "1", "w2_hat": "1",
+        "w1_hat": "1", "w2_hat": "1", "tau_u_demand": "N", "tau_r_demand": "N.m",
     }
     MONITOR_DOC = {
         "x_e": "body-frame position error along x, [x_e, y_e] = J1^T(psi)(eta1 - eta1d)",
@@ -406,6 +406,8 @@ class Law(LawBase):
         "S2": "dynamic sliding function of yaw, sigma2 = r_e_dot + c2 r_e",
         "w1_hat": "adaptive switching gain of the surge reaching law [m/s3]",
         "w2_hat": "adaptive switching gain of the yaw reaching law [rad/s3]",
+        "tau_u_demand": "the integrated surge force before the command's saturation (clamped itself with antiwindup)",
+        "tau_r_demand": "the integrated yaw moment before the command's saturation (clamped itself with antiwindup)",
     }
 
     POSITIVE = ("k1", "k2", "k3", "c1", "c2")

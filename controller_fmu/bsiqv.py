@@ -346,7 +346,7 @@ def step_kernel(c: Any, meas: tuple[float, ...], ref: tuple[float, ...], state: 
      tau_u_max, tau_r_max, inv_mu1, inv_mu2, anti_windup) = c
     t = evaluate(c, meas, ref, state)
     int_zeta1e, int_zeta3e, w1_hat, w2c_hat = state
-    monitors = (t.x_e, t.y_e, t.S1, t.S2, t.zeta1_d, t.zeta3_d, w1_hat, w2c_hat)
+    monitors = (t.x_e, t.y_e, t.S1, t.S2, t.zeta1_d, t.zeta3_d, w1_hat, w2c_hat, t.tau_u, t.tau_r)
     if h:
         if not (anti_windup and t.tau_u != t.tau_u_sat):     # tau_u saturated: freeze the surge channel
             int_zeta1e = int_zeta1e + h * t.zeta1e
@@ -412,10 +412,10 @@ class Law(LawBase):
                            "tau_r saturates"),
     }
     STATES = ("int_zeta1e", "int_zeta3e", "w1_hat", "w2c_hat")
-    MONITORS = ("x_e", "y_e", "S1", "S2", "zeta1_d", "zeta3_d", "w1_hat", "w2_hat")
+    MONITORS = ("x_e", "y_e", "S1", "S2", "zeta1_d", "zeta3_d", "w1_hat", "w2_hat", "tau_u_demand", "tau_r_demand")
     MONITOR_UNITS = {
         "x_e": "m", "y_e": "m", "S1": "m/s", "S2": "rad/s", "zeta1_d": "m/s", "zeta3_d": "rad/s",
-        "w1_hat": "N", "w2_hat": "N.m",
+        "w1_hat": "N", "w2_hat": "N.m", "tau_u_demand": "N", "tau_r_demand": "N.m",
     }
     MONITOR_DOC = {
         "x_e": "body-frame position error along x, [x_e, y_e] = J1^T(psi)(eta1 - eta1d) (eq. 27)",
@@ -426,6 +426,8 @@ class Law(LawBase):
         "zeta3_d": "desired quasi-velocity zeta3_d = r_d (eq. 33)",
         "w1_hat": "adaptive estimate w1_hat of the surge channel (eq. 46)",
         "w2_hat": "adaptive estimate w2c_hat of the zeta3 channel (eq. 46)",
+        "tau_u_demand": "the law's surge force before its saturation (eq. 48); tau_u is it clipped to tau_u_max",
+        "tau_r_demand": "the law's yaw moment before its saturation (Remark 2, with the saturated tau_u)",
     }
 
     POSITIVE = ("k", "delta", "mu1", "mu2")

@@ -8,7 +8,8 @@ Variables (units in the model description):
 * inputs: the measurement ``x, y, psi, u, v, r`` and the reference
   ``x_d, y_d, xd_dot, yd_dot, xd_ddot, yd_ddot``;
 * outputs: ``tau_u`` [N], ``tau_r`` [N.m] and the law's monitors
-  (``x_e``, ``y_e``, sliding surfaces, desired velocities, adaptive estimates);
+  (``x_e``, ``y_e``, sliding surfaces, desired velocities, adaptive estimates, and the paper laws'
+  ``tau_u_demand``, ``tau_r_demand``: the command before the law's own saturation, so windup shows);
 * parameters: the law's gains (default: the paper's preset for C-Ranger and
   the linear path), its integer options, ``W`` (relative model inaccuracy
   bound), ``s23``, and the *nominal* model the controller believes: the same

@@ -252,7 +252,7 @@ def step_kernel(c: Any, meas: tuple[float, ...], ref: tuple[float, ...], state: 
      use_sgn, antiwindup, tau_u_max, tau_r_max) = c
     t = evaluate(c, meas, ref, state)
     int_ue, int_re, u_e0, r_e0, latched, w1_hat, w2_hat = state
-    monitors = (t.x_e, t.y_e, t.psi_e, t.u_d, t.r_d, t.S1, t.S2, w1_hat, w2_hat)
+    monitors = (t.x_e, t.y_e, t.psi_e, t.u_d, t.r_d, t.S1, t.S2, w1_hat, w2_hat, t.tau_u, t.tau_r)
     if h:
         w1_new = w1_hat + h * beta1 * abs(t.S1)
         w2_new = w2_hat + h * beta2 * abs(t.S2)
@@ -311,10 +311,10 @@ class Law(LawBase):
                           "thrust limit (default); 0: plain law"),
     }
     STATES = ("int_ue", "int_re", "u_e0", "r_e0", "latched", "w1_hat", "w2_hat")
-    MONITORS = ("x_e", "y_e", "psi_e", "u_d", "r_d", "S1", "S2", "w1_hat", "w2_hat")
+    MONITORS = ("x_e", "y_e", "psi_e", "u_d", "r_d", "S1", "S2", "w1_hat", "w2_hat", "tau_u_demand", "tau_r_demand")
     MONITOR_UNITS = {
         "x_e": "m", "y_e": "m", "psi_e": "rad", "u_d": "m/s", "r_d": "rad/s", "S1": "m/s", "S2": "rad/s",
-        "w1_hat": "N", "w2_hat": "N.m",
+        "w1_hat": "N", "w2_hat": "N.m", "tau_u_demand": "N", "tau_r_demand": "N.m",
     }
     MONITOR_DOC = {
         "x_e": "body-frame position error along x, [x_e, y_e] = J1^T(psi)(eta1 - eta1d)",
@@ -326,6 +326,8 @@ class Law(LawBase):
         "S2": "global integral sliding surface of yaw, S2 = r_e + lambda2 int(r_e) - r_e(0)",
         "w1_hat": "adaptive disturbance-bound estimate of the surge channel",
         "w2_hat": "adaptive disturbance-bound estimate of the yaw channel",
+        "tau_u_demand": "the law's surge force before its saturation; tau_u is it clipped to tau_u_max",
+        "tau_r_demand": "the law's yaw moment before its saturation; tau_r is it clipped to tau_r_max",
     }
 
     POSITIVE = ("kx", "kpsi", "lambda1", "lambda2")

@@ -269,10 +269,12 @@ def plot_campaign(out_dir: str | Path, metrics: list[str] | None = None) -> list
     """Draw the maps of a campaign folder into ``out_dir/plots``; return the files written."""
     import matplotlib.pyplot as plt
 
+    from ..results.stamp import save_figure
+
     written = []
     for name, fig in campaign_figures(out_dir, metrics):
         name.parent.mkdir(exist_ok=True)
-        fig.savefig(name, dpi=90, bbox_inches="tight")
+        save_figure(fig, name, (__name__,), dpi=90, bbox_inches="tight")
         plt.close(fig)
         written.append(name)
     return written

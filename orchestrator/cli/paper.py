@@ -27,7 +27,8 @@ DEFAULT_STUDIES = Path("docs/robustness")
 #: the modes of iqv-paper besides running the suite (the first word; the flags stay aliases)
 SUBCOMMANDS = (
     Subcommand("report", "--report-only", False, "rebuild report.md from results.json (and the studies)"),
-    Subcommand("calibrate", "--calibrate", True, "only calibrate psi0 from the heading study in DIR/heading"),
+    Subcommand("calibrate", "--calibrate", True, "only calibrate psi0 from the heading study in DIR/heading "
+               "(writes DIR/paper_case.json)"),
 )
 
 
@@ -52,10 +53,13 @@ def parser() -> argparse.ArgumentParser:
                     f"[{DEFAULT_STUDIES}]")
     ap.add_argument("--run-studies", type=Path, default=None, metavar="DIR",
                     help="first run the studies into DIR (campaigns/*.toml; finished cases are skipped), calibrate "
-                    "psi0 from DIR/heading (rewrites orchestrator/paper/data/paper_case.json) and write DIR/report.md")
+                    "psi0 from DIR/heading into DIR/paper_case.json, run the rest from it and write DIR/report.md")
     ap.add_argument("--calibrate", type=Path, default=None, metavar="DIR",
-                    help="only calibrate psi0 from the heading study in DIR/heading, rewrite "
-                    "orchestrator/paper/data/paper_case.json and print the result")
+                    help="only calibrate psi0 from the heading study in DIR/heading, write DIR/paper_case.json "
+                    "(never the package's data) and print the result")
+    ap.add_argument("--paper-case", type=Path, default=None, metavar="FILE",
+                    help="the calibration file the runs start from (one written by iqv-paper calibrate) "
+                    "[orchestrator/paper/data/paper_case.json]")
     return ap
 
 
@@ -114,6 +118,10 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
 
     if args.calibrate:
         return calibrate_command(args.calibrate)
+    if args.paper_case is not None:
+        from ..paper.start import use_paper_case
+
+        use_paper_case(args.paper_case)
     store = args.out / "results.json"
     refusal = _refusal(args, store)  # checked before anything is created
     if refusal:
@@ -158,26 +166,29 @@ def _refusal(args: argparse.Namespace, store: Path) -> str | None:
 
 
 def calibrate_command(folder: Path) -> int:
-    """``iqv-paper --calibrate DIR``: psi0 per law from DIR/heading, written to the data file; 0 or 1."""
+    """``iqv-paper calibrate DIR``: psi0 from DIR/heading, written to DIR/paper_case.json; 0 or 1."""
     from ..campaign import read_table
     from ..suite.calibration import calibrate, write_calibration
+    from ..suite.studies import CALIBRATION_FILE, display
 
     if not (folder / "heading" / "results.parquet").is_file():
         print(f"iqv-paper: error: {folder / 'heading' / 'results.parquet'} does not exist; run "
               f"iqv-sweep campaigns/heading.toml --out {folder / 'heading'} first", file=sys.stderr)
         return 1
     try:
-        cals = calibrate(read_table(folder / "heading").to_dict("records"))
+        cal = calibrate(read_table(folder / "heading").to_dict("records"))
     except ValueError as exc:
         print(f"iqv-paper: error: {exc}", file=sys.stderr)
         return 1
-    from ..suite.studies import display
-
-    path = write_calibration(cals, "campaigns/heading.toml", f"{display(folder)}/heading/results.parquet")
-    for law, c in cals.items():
-        print(f"{law}: psi0 = {c.psi0:.6g} rad ({math.degrees(c.psi0):.2f} deg), D = {c.distance:.4f} "
-              f"(neighbours {c.neighbours[0]:.4f}, {c.neighbours[1]:.4f}; at pi/4 {c.at(math.pi / 4):.4f})")
-    print(f"written: {path}")
+    path = write_calibration(cal, "campaigns/heading.toml", f"{display(folder)}/heading/results.parquet",
+                             folder / CALIBRATION_FILE)
+    s = cal.shared
+    print(f"every controller: psi0 = {s.psi0:.6g} rad ({math.degrees(s.psi0):.2f} deg), D = {s.distance:.4f}, "
+          f"{s.n_fit} of {s.n_cells} cells within x1.5 (worst D within +-5 deg {s.window_max:.4f})")
+    for law, f in cal.per_law.items():
+        print(f"  sensitivity, {law} alone: psi0 = {math.degrees(f.psi0):.2f} deg, D = {f.distance:.4f}, "
+              f"{f.n_fit} of {f.n_cells}")
+    print(f"written: {path} (runs use it with --paper-case {path})")
     return 0
 
 

@@ -146,7 +146,28 @@ def tracking_metrics(data: Mapping[str, np.ndarray], tau_u_max: float | None = N
 
 #: the names :func:`late_window_statistics` returns
 LATE_WINDOW_NAMES = ("late_mean_abs_ye", "late_mean_abs_xe", "late_mean_position_error", "late_ye_trend", "late_mean_u",
-                     "late_heading_offset", "max_abs_S2", "final_S1", "final_w1_hat", "final_w2_hat")
+                     "late_heading_offset", "max_abs_S2", "final_S1", "final_w1_hat", "final_w2_hat",
+                     "start_share_MIA_xe", "start_share_MIA_ye", "start_share_RMS_e")
+#: the start transient: the first this many seconds of a run [s] (how much of a whole-run index they hold)
+START_WINDOW = 20.0
+
+
+def start_shares(data: Mapping[str, np.ndarray], t_cut: float = START_WINDOW) -> dict[str, float]:
+    """The share of each whole-run error integral (MIA_xe, MIA_ye, RMS_e²) accrued over [t_0, t_0 + t_cut].
+
+    The same integrands and rule as :func:`tracking_metrics` (the paper's whole-run window): 0.98 for MIA_ye
+    means that 98 % of the index comes from the first ``t_cut`` seconds (NaN for a run shorter than that or an
+    integral of 0).
+    """
+    t = np.asarray(data["time"], dtype=float)
+    x_e, y_e = body_frame_errors(data["x"], data["y"], data["psi"], data["x_d"], data["y_d"])
+    early = t <= t[0] + t_cut + 1e-9
+    out = {}
+    for name, f in (("MIA_xe", np.abs(x_e)), ("MIA_ye", np.abs(y_e)), ("RMS_e", x_e ** 2 + y_e ** 2)):
+        total = float(np.trapezoid(f, t))
+        ok = t[-1] > t[0] + t_cut and total > 0
+        out[f"start_share_{name}"] = float(np.trapezoid(f[early], t[early]) / total) if ok else math.nan
+    return out
 
 
 def late_window(t: np.ndarray, share: float = 0.25) -> np.ndarray:
@@ -168,7 +189,8 @@ def late_window_statistics(data: Mapping[str, np.ndarray], share: float = 0.25) 
     ``late_mean_position_error`` ‖eta1 - eta1d‖ [m]; ``late_ye_trend``, the slope of a straight line
     fitted to |y_e| [m/s]; ``late_mean_u`` [m/s]; ``late_heading_offset`` (:func:`heading_offset`) [rad];
     from the controller's monitors when present: ``max_abs_S2`` and the final ``S1``, ``w1_hat``,
-    ``w2_hat`` (NaN otherwise).  Needs ``time, x, y, psi, u, x_d, y_d, xd_dot, yd_dot``.
+    ``w2_hat`` (NaN otherwise); and how much of each whole-run error index the start holds
+    (:func:`start_shares`).  Needs ``time, x, y, psi, u, x_d, y_d, xd_dot, yd_dot``.
     """
     t = np.asarray(data["time"], dtype=float)
     late = late_window(t, share)
@@ -186,4 +208,5 @@ def late_window_statistics(data: Mapping[str, np.ndarray], share: float = 0.25) 
     }
     for name in ("S1", "w1_hat", "w2_hat"):
         out[f"final_{name}"] = float(data[name][-1]) if name in data else math.nan
+    out.update(start_shares(data))
     return out

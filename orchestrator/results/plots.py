@@ -351,13 +351,15 @@ def write_figures(data: Mapping[str, np.ndarray], out_dir: str | Path, note: Ann
     if options.panels:
         figures = [*figures, *((PANELS[k].stem, (lambda k=k: panel_figure(k, data, note)))
                                for k in available_panels(data))]
+    from .stamp import save_figure
+
     for stem, make in figures:
         path = out / f"{stem}.{options.fmt}"
         fig = make()
         kwargs: dict[str, Any] = {"format": options.fmt}
         if options.fmt == "png":
             kwargs["dpi"] = options.dpi
-        fig.savefig(path, **kwargs)
+        save_figure(fig, path, (__name__, "orchestrator.results.metrics"), **kwargs)
         files.append(path)
     return files
 

@@ -1,10 +1,11 @@
 """The runs of the paper suite (``iqv-paper``): which cases, their names and their scenarios.
 
 3 controllers x {C-Ranger, ROPOS Case 1, ROPOS Case 2} x {linear 80 s, complex 120 s}, with the
-paper's gains, limits, disturbance and W = 0.2 (Herman 2025, §5-§7), each controller started from its
+paper's gains, limits, disturbance and W = 0.2 (Herman 2025, §5-§7), every controller started from the
 calibrated ψ0 (:mod:`orchestrator.paper.start`; a case gives no x0), plus the runs the report needs as
 evidence: the symmetric twins, the whole set again at a 0.005 s communication step, anti-windup, the
-Δ/Π22 alternative, and the main cases and twins from the former default ψ0 = π/4.
+Δ/Π22 alternative, BS-IQV's option (b) and literal Λ2, and the main cases and twins from the former default
+ψ0 = π/4 and from the per-controller fit (the calibration's sensitivity).
 
 A run's name is ``<tag>/<vehicle>-<controller>-<trajectory>`` (e.g. ``main/cranger-bsiqv-linear``); the
 report finds its runs by these names.
@@ -18,6 +19,7 @@ from controller_fmu.laws import law_names, law_title
 from plant_fmu.initial_state import PAPER_INITIAL_STATE
 
 from ..model.scenario import Scenario
+from ..paper.start import sensitivity_psi0
 from ..results.metrics import TABLE_INDICES
 
 CONTROLLERS = law_names()
@@ -82,4 +84,19 @@ def evidence_cases() -> list[Case]:
     # the former default start psi0 = pi/4 for every controller (what the report compared before the calibration)
     cases += [dataclasses.replace(c, x0=PSI0_PI_4, tag="pi4") for c in main_cases()]
     cases += [dataclasses.replace(c, x0=PSI0_PI_4, tag="sym_pi4") for c in cases if c.tag == "sym"]
+    # BS-IQV's readings of eq. (51)/A12 the calibrated result depends on: option (b), the literal Lambda2
+    cases += [Case(v, "bsiqv", t, overrides=((name, 1.0),), tag=tag) for tag, name in
+              (("zetadot_b", "controller.zeta_dot_method"), ("lambda2_literal", "controller.lambda2_literal"))
+              for t in TRAJECTORIES for v in VEHICLES]
+    # the per-controller fit (the calibration's sensitivity): each controller from its own psi0
+    own = {c: sensitivity_psi0(c) for c in CONTROLLERS}
+    for tag, base in (("perlaw", main_cases()), ("sym_perlaw", [c for c in cases if c.tag == "sym"])):
+        cases += [dataclasses.replace(c, x0=_start(own[c.controller]), tag=tag) for c in base
+                  if own[c.controller] is not None]
     return cases
+
+
+def _start(psi0: float | None) -> tuple[float, ...]:
+    x0 = list(PAPER_INITIAL_STATE)
+    x0[2] = float(psi0) if psi0 is not None else x0[2]
+    return tuple(x0)

@@ -11,9 +11,11 @@ study               campaign file               what the report takes from it
 ==================  ==========================  ===================================================
 
 The heading study gives every x0 explicitly, so it does not depend on the calibration; the calibration
-(:mod:`orchestrator.suite.calibration`) is written before the others run, which start each controller
-from its calibrated psi0.  Results go to ``<dir>/<study>/`` (``results.parquet``, ``campaign.json``,
-``plots/``), finished cases are skipped on a re-run, and :func:`load_studies` reads them back.
+(:mod:`orchestrator.suite.calibration`) is written to ``<dir>/paper_case.json`` (a user file: the package's
+``orchestrator/paper/data/paper_case.json`` is never rewritten) and this process is pointed at it before the
+others run, which start every controller from the calibrated psi0.  Results go to ``<dir>/<study>/``
+(``results.parquet``, ``campaign.json``, ``plots/``), finished cases are skipped on a re-run, and
+:func:`load_studies` reads them back.
 """
 
 from __future__ import annotations
@@ -28,6 +30,8 @@ from ..errors import IqvError
 #: the studies in the order they run
 STUDIES = ("heading", "windup_heading", "com_shift", "model_error")
 CAMPAIGN_DIR = Path(__file__).resolve().parents[2] / "campaigns"
+#: the calibration file a study folder gets (iqv-paper calibrate DIR, iqv-paper --run-studies DIR)
+CALIBRATION_FILE = "paper_case.json"
 
 
 class StudyError(IqvError):
@@ -66,11 +70,12 @@ def run_studies(folder: Path, client: Any = None, workers: int = 2, progress: bo
                 log: Callable[[str], None] = print) -> dict[str, float]:
     """Run the four studies into ``folder`` (heading, calibration, the rest); return the wall time of each [s].
 
-    Writes ``orchestrator/paper/data/paper_case.json`` from the heading study before the others are expanded.
+    Writes ``folder/paper_case.json`` from the heading study and points this process at it
+    (:func:`orchestrator.paper.start.use_paper_case`) before the others are expanded.
     """
     from ..campaign import run_campaign
     from ..campaign.plot import plot_campaign
-    from ..paper.start import paper_case_data
+    from ..paper.start import use_paper_case
     from .calibration import calibrate, write_calibration
 
     times: dict[str, float] = {}
@@ -80,11 +85,12 @@ def run_studies(folder: Path, client: Any = None, workers: int = 2, progress: bo
         table = run_campaign(campaign_file(name), out, workers=workers, client=client, progress=progress)
         plot_campaign(out)
         if name == "heading":
-            cals = calibrate(table.to_dict("records"))
-            path = write_calibration(cals, f"campaigns/{name}.toml", f"{display(folder)}/{name}/results.parquet")
-            paper_case_data.cache_clear()
-            log("calibrated psi0: " + ", ".join(f"{law} {c.psi0:.6g} rad (D = {c.distance:.3f})"
-                                                for law, c in cals.items()) + f" -> {path}")
+            cal = calibrate(table.to_dict("records"))
+            path = write_calibration(cal, f"campaigns/{name}.toml", f"{display(folder)}/{name}/results.parquet",
+                                     folder / CALIBRATION_FILE)
+            use_paper_case(path)
+            log(f"calibrated psi0 = {cal.shared.psi0:.6g} rad for every controller (D = {cal.shared.distance:.3f}, "
+                f"{cal.shared.n_fit} of {cal.shared.n_cells} cells within x1.5) -> {path}")
         times[name] = time.perf_counter() - t0
         log(f"study {name}: {len(table)} runs in {times[name]:.1f} s -> {out}")
     return times

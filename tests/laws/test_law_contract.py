@@ -36,15 +36,15 @@ FMU_NAMES = {
     "bsiqv": (("g1", "g2", "k", "delta", "mu1", "mu2", "beta1", "beta2", "rho1", "rho2"),
               ("delta_sign", "lambda2_literal", "zeta_dot_method", "anti_windup"),
               ("int_zeta1e", "int_zeta3e", "w1_hat", "w2c_hat"),
-              ("x_e", "y_e", "S1", "S2", "zeta1_d", "zeta3_d", "w1_hat", "w2_hat")),
+              ("x_e", "y_e", "S1", "S2", "zeta1_d", "zeta3_d", "w1_hat", "w2_hat", "tau_u_demand", "tau_r_demand")),
     "gismc": (("kx", "kpsi", "lambda1", "lambda2", "Gamma1", "Gamma2", "beta1", "beta2"),
               ("switching", "antiwindup"),
               ("int_ue", "int_re", "u_e0", "r_e0", "latched", "w1_hat", "w2_hat"),
-              ("x_e", "y_e", "psi_e", "u_d", "r_d", "S1", "S2", "w1_hat", "w2_hat")),
+              ("x_e", "y_e", "psi_e", "u_d", "r_d", "S1", "S2", "w1_hat", "w2_hat", "tau_u_demand", "tau_r_demand")),
     "adsmc": (("k1", "k2", "k3", "c1", "c2", "ks1", "ks2", "ws1", "ws2"),
               ("guidance", "accel_filter_ms", "switching", "antiwindup"),
               ("tau_u", "tau_r", "w1_hat", "w2_hat", "z_u", "z_v", "z_r", "latched"),
-              ("x_e", "y_e", "psi_e", "u_d", "r_d", "S1", "S2", "w1_hat", "w2_hat")),
+              ("x_e", "y_e", "psi_e", "u_d", "r_d", "S1", "S2", "w1_hat", "w2_hat", "tau_u_demand", "tau_r_demand")),
 }
 
 
