@@ -63,6 +63,25 @@ def heading_series(data: Mapping[str, np.ndarray]) -> HeadingSeries:
     return HeadingSeries(psi, unwrap(psi_d), wrap(np.asarray(data["psi"], dtype=float) - psi_d))
 
 
+def continuous_offset(t: np.ndarray, series: HeadingSeries) -> np.ndarray:
+    """psi - psi_d without jumps [rad]: the wrapped offset unwrapped in time, centred on the branch travelled.
+
+    The branch is the late offset's (:data:`LATE_SHARE`): a run that ends bow first is shifted by a multiple
+    of 2 pi so that its late mean lies in (-pi, pi], one that ends stern first so that it lies in (0, 2 pi]
+    (centred on pi).  ``psi_d + continuous_offset`` is then psi drawn on psi_d's branch: the two curves never
+    part by a spurious 360 deg.
+    """
+    t = np.asarray(t, dtype=float)
+    off = unwrap(series.offset)
+    late = (t >= t[-1] - LATE_SHARE * (t[-1] - t[0])) & np.isfinite(off)
+    if not late.any():
+        return off
+    m = float(np.mean(off[late]))
+    stern = abs(math.remainder(m, 2 * math.pi)) > math.pi / 2
+    centre = math.pi if stern else 0.0
+    return off - 2 * math.pi * round((m - centre) / (2 * math.pi))
+
+
 class HeadingFigures(NamedTuple):
     """What the heading did over a run (SI: rad)."""
 

@@ -9,17 +9,19 @@ deg/s; the data stay SI.
 Panels (``PANELS``; the letters are the paper's panels (a)-(f) of Figures 2-16):
 
 * ``path`` (a): desired and actual path, start and end, hull outlines;
-* ``heading``: psi and the path tangent psi_d (unwrapped), and the offset psi - psi_d;
+* ``heading``: psi and the path tangent psi_d unwrapped together, and the offset psi - psi_d without jumps,
+  centred on the branch travelled (bow first: 0 deg, stern first: 180 deg);
 * ``errors`` (b): body-frame errors x_e, y_e and ||e|| with the settling band;
 * ``velocities`` (c): u, v [m/s] on one axis, r [deg/s] on another;
-* ``inputs`` (d): commanded and applied tau_u [N] and tau_r [N m], each on its own axis, with the
-  saturation limits drawn and named;
+* ``inputs`` (d): the law's unsaturated demand, the command and the applied tau_u [N] and tau_r [N m], each
+  on its own axis scaled to the data, with the saturation limits drawn (named at the edge when off scale)
+  and the disturbance f_u, f_v [N], f_r [N m];
 * ``energy`` (e): K, K1..K3 [J];  ``quasi`` (f): Delta zeta1, Delta zeta2 [m/s].
 
 :func:`write_figures` writes ``overview.<fmt>`` (every panel on one page, with the run's title,
 what differs from the paper's case and the warnings) and, on request, each panel on its own.
-The figure functions return :class:`matplotlib.figure.Figure` objects (no pyplot state), so
-tests can read the axes back.
+Legends stand above their axes, never over the data.  The figure functions return
+:class:`matplotlib.figure.Figure` objects (no pyplot state), so tests can read the axes back.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .heading import heading_series
+from .heading import continuous_offset, heading_series
 from .metrics import body_frame_errors
 
 FORMATS = ("png", "svg", "pdf")
@@ -93,8 +95,26 @@ def _style():
     return matplotlib.rc_context(STYLE)
 
 
-def _legend(ax, loc: str = "best", ncol: int = 1) -> None:
-    ax.legend(loc=loc, ncol=ncol)
+#: at most this many legend entries in one row above an axes
+LEGEND_COLUMNS = 3
+
+
+def _legend(ax, loc: str = "best", ncol: int = 1, title: str | None = None) -> None:
+    """The legend of ``ax`` above it (outside the data area), in rows of up to LEGEND_COLUMNS entries."""
+    handles, labels = ax.get_legend_handles_labels()
+    if not handles:
+        return
+    ax.legend(handles, labels, loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=min(len(handles), LEGEND_COLUMNS),
+              frameon=False, borderaxespad=0.15, handlelength=1.8, columnspacing=1.1, title=title,
+              alignment="left", title_fontproperties={"weight": "bold", "size": STYLE["axes.titlesize"]})
+
+
+def _title(ax, title: str) -> None:
+    """The panel's title: as the title of the legend above the axes (or the axes title without a legend)."""
+    if ax.get_legend() is not None:
+        _legend(ax, title=title)
+    else:
+        ax.set_title(title, loc="left")
 
 
 # -- the path ---------------------------------------------------------------------------------------
@@ -148,25 +168,37 @@ def draw_path(ax, data: Mapping[str, np.ndarray], note: Annotation) -> None:
 # -- time series ------------------------------------------------------------------------------------
 
 def draw_heading(ax_psi, ax_off, data: Mapping[str, np.ndarray], note: Annotation) -> None:
-    """psi and psi_d unwrapped [deg]; the offset psi - psi_d in (-180, 180] [deg]."""
-    t = data["time"]
+    """psi and psi_d unwrapped together [deg]; the offset psi - psi_d without jumps, on the branch travelled [deg]."""
+    t = np.asarray(data["time"], dtype=float)
     s = heading_series(data)
-    ax_psi.plot(t, s.psi * DEG, color="C0", label=r"$\psi$ (heading)")
+    offset = continuous_offset(t, s)
+    psi = np.where(np.isfinite(s.psi_d), s.psi_d + offset, s.psi)
+    ax_psi.plot(t, psi * DEG, color="C0", label=r"$\psi$ (heading)")
     ax_psi.plot(t, s.psi_d * DEG, "k--", lw=1.0, label=r"$\psi_d$ (path tangent)")
     ax_psi.set_ylabel("heading [deg]")
     _legend(ax_psi)
-    offset = s.offset * DEG
-    jumps = np.nonzero(np.abs(np.diff(offset)) > 180.0)[0] + 1   # break the line where it wraps at +-180 deg
-    ax_off.plot(np.insert(np.asarray(t, dtype=float), jumps, np.nan), np.insert(offset, jumps, np.nan), color="C3",
-                label=r"$\psi-\psi_d$ (wrapped to $\pm 180°$)")
-    for sign in (1, -1):
-        ax_off.axhline(sign * 90.0, color="0.4", ls=":", lw=1.0,
-                       label=r"$\pm 90°$: beyond it the vessel goes stern first" if sign > 0 else None)
-    ax_off.set_ylim(-190.0, 190.0)
-    ax_off.set_yticks([-180, -90, 0, 90, 180])
+    off = offset * DEG
+    late = np.nanmean(off[t >= t[-1] - 0.25 * (t[-1] - t[0])]) if np.isfinite(off).any() else 0.0
+    stern = abs(math.remainder(late, 360.0)) > 90.0
+    centre = 180.0 if stern else 0.0
+    ax_off.plot(t, off, color="C3", label=r"$\psi-\psi_d$")
+    ax_off.axhline(centre, color="0.4", ls=":", lw=1.0,
+                   label="180°: stern first" if stern else "0°: bow first")
+    for edge in (centre - 90.0, centre + 90.0):
+        ax_off.axhline(edge, color="0.6", ls=":", lw=0.8,
+                       label="±90° from it: the other branch" if edge < centre else None)
+    lo, hi = float(np.nanmin(off)), float(np.nanmax(off))
+    ax_off.set_ylim(min(lo, centre - 100.0) - 10.0, max(hi, centre + 100.0) + 10.0)
+    ax_off.yaxis.set_major_locator(_multiple(90.0))
     ax_off.set_ylabel("offset [deg]")
     ax_off.set_xlabel("t [s]")
     _legend(ax_off)
+
+
+def _multiple(step: float):
+    from matplotlib.ticker import MultipleLocator
+
+    return MultipleLocator(step)
 
 
 def draw_errors(ax, data: Mapping[str, np.ndarray], note: Annotation) -> None:
@@ -196,27 +228,62 @@ def draw_velocities(ax_uv, ax_r, data: Mapping[str, np.ndarray], note: Annotatio
     _legend(ax_r)
 
 
+#: the demand may widen an input axis up to this multiple of the limit; beyond it the axis is clipped (noted)
+DEMAND_SPAN = 1.6
+
+
+def input_limits(values: Sequence[np.ndarray], limit: float | None, demand: np.ndarray | None) -> tuple[float, float]:
+    """The y range of an input axis: the applied and commanded data (and the demand up to DEMAND_SPAN x the
+    limit), +-10 %; the limit itself only widens it when it is within 1.5 x of the data."""
+    finite = [np.asarray(v, dtype=float)[np.isfinite(v)] for v in values if v is not None]
+    top = max([float(np.max(np.abs(v))) for v in finite if v.size] + [1e-9])
+    if demand is not None and np.isfinite(demand).any():
+        d = float(np.nanmax(np.abs(demand)))
+        top = max(top, min(d, DEMAND_SPAN * limit) if limit else d)
+    if limit is not None and limit <= 1.5 * top:
+        top = max(top, limit)
+    return -1.1 * top, 1.1 * top
+
+
 def _input(ax, t: np.ndarray, commanded: np.ndarray | None, applied: np.ndarray, limit: float | None,
-           symbol: str, unit: str, color: str) -> None:
-    # row k of a command is computed at t_k and held over [t_k, t_(k+1)] (the last row repeats it);
-    # row k of the applied force is what acted over [t_(k-1), t_k]
+           symbol: str, unit: str, color: str, demand: np.ndarray | None = None,
+           disturbance: Sequence[tuple[str, np.ndarray]] = ()) -> None:
+    # row k of a command (and of the demand) is computed at t_k and held over [t_k, t_(k+1)] (the last row
+    # repeats it); row k of the applied force is what acted over [t_(k-1), t_k]
+    lo, hi = input_limits([applied, commanded] + [f for _, f in disturbance], limit, demand)
+    if demand is not None:
+        peak = float(np.nanmax(np.abs(demand))) if np.isfinite(demand).any() else 0.0
+        ax.step(t[:-1], demand[:-1], where="post", color="C4", lw=0.9, ls=(0, (3, 1.5)),
+                label="demand (unsaturated)" + (f", peak {peak:.3g} off scale" if peak > hi else ""))
     ax.step(t[1:], applied[1:], where="pre", color=color, lw=1.4, label="applied")
     if commanded is not None:
         ax.step(t[:-1], commanded[:-1], where="post", color="k", lw=0.7, alpha=0.75, label="commanded")
+    for label, f in disturbance:
+        ax.plot(t, f, color="0.45", lw=0.8, ls="-.", label=label)
+    ax.set_ylim(lo, hi)
     if limit is not None:
-        ax.axhline(limit, color="C3", ls="--", lw=0.9, label=f"limit ±{limit:g} {unit}")
+        inside = limit <= hi
+        ax.axhline(limit, color="C3", ls="--", lw=0.9, label=f"limit ±{limit:g}" + ("" if inside else " (off scale)"))
         ax.axhline(-limit, color="C3", ls="--", lw=0.9)
-        lo, hi = ax.get_ylim()
-        ax.set_ylim(min(lo, -1.1 * limit), max(hi, 1.1 * limit))
+        ax.set_ylim(lo, hi)  # a limit off scale keeps its legend entry, not the axis range
     ax.set_ylabel(f"{symbol} [{unit}]")
     _legend(ax, ncol=3)
 
 
 def draw_inputs(ax_u, ax_r, data: Mapping[str, np.ndarray], note: Annotation) -> None:
-    """(d) commanded and applied tau_u [N] and tau_r [N m], each with its saturation limits."""
-    t = data["time"]
-    _input(ax_u, t, data.get("tau_u"), np.asarray(data["tau_u_applied"]), note.tau_u_max, r"$\tau_u$", "N", "C0")
-    _input(ax_r, t, data.get("tau_r"), np.asarray(data["tau_r_applied"]), note.tau_r_max, r"$\tau_r$", "N·m", "C1")
+    """(d) the law's demand, commanded and applied tau_u [N] and tau_r [N m], the limits, the disturbance."""
+    t = np.asarray(data["time"], dtype=float)
+
+    def col(name: str) -> np.ndarray | None:
+        return np.asarray(data[name], dtype=float) if name in data else None
+
+    dist_u = [(lbl, col(n)) for n, lbl in (("f_u", "$f_u$ (disturbance)"), ("f_v", "$f_v$ (dist., sway)"))
+              if n in data]
+    dist_r = [("$f_r$ (disturbance)", col("f_r"))] if "f_r" in data else []
+    _input(ax_u, t, col("tau_u"), np.asarray(data["tau_u_applied"]), note.tau_u_max, r"$\tau_u$", "N", "C0",
+           col("tau_u_demand"), dist_u)
+    _input(ax_r, t, col("tau_r"), np.asarray(data["tau_r_applied"]), note.tau_r_max, r"$\tau_r$", "N·m", "C1",
+           col("tau_r_demand"), dist_r)
     ax_r.set_xlabel("t [s]")
 
 
@@ -289,7 +356,7 @@ def overview_figure(data: Mapping[str, np.ndarray], note: Annotation | None = No
         fig = Figure(figsize=(16.0, 10.5))
         n_warn = min(len(note.warnings), 6)
         bottom = 0.056 + 0.019 * n_warn
-        gs = fig.add_gridspec(4, 3, left=0.045, right=0.99, top=0.895, bottom=bottom, hspace=0.42, wspace=0.2,
+        gs = fig.add_gridspec(4, 3, left=0.045, right=0.99, top=0.88, bottom=bottom, hspace=0.62, wspace=0.2,
                               width_ratios=(1.15, 1.0, 1.0))
         slots = {"path": [gs[0:3, 0]], "errors": [gs[3, 0]], "heading": [gs[0, 1], gs[1, 1]],
                  "inputs": [gs[2, 1], gs[3, 1]], "velocities": [gs[0, 2], gs[1, 2]], "energy": [gs[2, 2]],
@@ -304,7 +371,7 @@ def overview_figure(data: Mapping[str, np.ndarray], note: Annotation | None = No
             if len(axes) == 2:
                 axes[0].sharex(axes[1])
             PANELS[key].draw(*axes, data, note)
-            axes[0].set_title(PANELS[key].title)
+            _title(axes[0], PANELS[key].title)
             _thin(axes)
         _header(fig, note, 0.985)
         for i, w in enumerate(note.warnings[:n_warn]):
@@ -326,13 +393,13 @@ def panel_figure(key: str, data: Mapping[str, np.ndarray], note: Annotation | No
         fig = Figure(figsize=(7.0, 7.0 if tall else 3.4 + 1.9 * p.n_axes))
         head = 0.7 if (note.title or note.caption) else 0.3
         top = 1.0 - head / fig.get_figheight()
-        gs = fig.add_gridspec(p.n_axes, 1, left=0.12, right=0.97, top=top - 0.04,
-                              bottom=0.5 / fig.get_figheight() + 0.03, hspace=0.25)
+        gs = fig.add_gridspec(p.n_axes, 1, left=0.12, right=0.97, top=top - 0.09,
+                              bottom=0.5 / fig.get_figheight() + 0.03, hspace=0.45)
         axes = [fig.add_subplot(gs[i, 0]) for i in range(p.n_axes)]
         if p.n_axes == 2:
             axes[0].sharex(axes[1])
         p.draw(*axes, data, note)
-        axes[0].set_title(p.title)
+        _title(axes[0], p.title)
         _thin(axes)
         _header(fig, note, 0.99)
     return fig
