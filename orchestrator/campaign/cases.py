@@ -21,7 +21,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import math
 from collections.abc import Callable, Mapping, Sequence
 from functools import lru_cache
 from pathlib import Path
@@ -32,7 +31,7 @@ from plant_fmu.vehicles import DRAG_NAMES, INERTIA_NAMES
 from ..model.overrides import format_override
 from ..model.scenario import Scenario
 from .design import DesignPoint
-from .factors import STATE_COMPONENTS, Factor
+from .factors import STATE_COMPONENTS, CampaignError, Factor
 
 SCALED_BY_MODEL_ERROR = INERTIA_NAMES + DRAG_NAMES
 
@@ -127,7 +126,8 @@ def apply_factors(base: Scenario, factors: Sequence[Factor], values: Mapping[str
         elif f.kind == "scale":
             for target in f.targets:
                 var = target.split(".", 1)[1]
-                overrides[target] = starts[var] * float(value) if var in starts else math.nan
+                _has_parameter(f.name, var, starts, sc.plant)
+                overrides[target] = starts[var] * float(value)
         changed += [p for p in f.plant_parameters if p not in changed]
     scale = 1.0 + sc.model_error
     if nominal_model == "keeps":
@@ -139,10 +139,22 @@ def apply_factors(base: Scenario, factors: Sequence[Factor], values: Mapping[str
         f = by_name[name]
         if f.kind == "error":
             p = f.targets[0]
+            _has_parameter(f.name, p, starts, sc.plant)
             used = starts[p] if (nominal_model == "keeps" and p in changed) else plant_now.get(p, float("nan"))
             nominal = used * scale if p in SCALED_BY_MODEL_ERROR else used
             overrides[f"controller.{p}"] = nominal * (1.0 + float(value))
     return dataclasses.replace(sc, overrides=overrides)
+
+
+def _has_parameter(factor: str, var: str, starts: Mapping[str, float], plant: str) -> None:
+    """A scale or error factor needs the plant parameter it scales; one line naming it (and near names) if not."""
+    if var in starts:
+        return
+    from ..suggest import near_names
+
+    near = near_names(var, starts)
+    hint = f" (did you mean {', '.join(near)}?)" if near else ""
+    raise CampaignError(f"factor {factor!r}: the plant {plant} has no parameter {var!r} with a start value{hint}")
 
 
 @lru_cache(maxsize=64)

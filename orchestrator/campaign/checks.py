@@ -10,7 +10,9 @@
 * :func:`check_values` -- a case's scenario values (:meth:`~orchestrator.model.scenario.Scenario.check`: types,
   h > 0, t_final > 0, model_error > -1, the ordering and the path by name), for every case;
 * :func:`check_set_values` -- every override (``--set``) a case sets fits the variable's type (an
-  Integer parameter takes an integral value, a Boolean 0 or 1) and its declared min/max.
+  Integer parameter takes an integral value, a Boolean 0 or 1) and its declared min/max;
+* :func:`value_warnings` -- the values ``iqv-cosim`` warns about (a heading in degrees, a model error of 1
+  or more: :mod:`orchestrator.model.value_warnings`), one line per factor (or the base) that writes them.
 """
 
 from __future__ import annotations
@@ -134,6 +136,37 @@ def check_set_values(overrides: Mapping[str, OverrideValue], views: Any) -> None
                     if math.isfinite(value) and (value < b if side == "min" else value > b):
                         raise OverrideError(name, text, f"{comp}.{var} = {value!r}: outside the FMU's declared "
                                             f"range ({side} = {b:g})")
+
+
+def value_warnings(cases: Sequence[Any]) -> list[str]:
+    """The single-run value warnings over a campaign's cases, one line per factor (or the base) that causes them.
+
+    ``cases``: :class:`~orchestrator.campaign.cases.CampaignCase` objects (their final scenario and the factor
+    values that made it).
+    """
+    from ..model.value_warnings import model_error_warning, psi0_warning
+
+    found: dict[str, list[float]] = {}
+    for case in cases:
+        sc = case.scenario
+        psi0 = float(sc["x0"][2]) if sc.get("x0") is not None else 0.0
+        if psi0_warning(psi0) is not None:
+            found.setdefault("x0.psi" if "x0.psi" in case.factors else "", []).append(psi0)
+        if model_error_warning(float(sc.get("model_error", 0.0))) is not None:
+            found.setdefault("model_error" if "model_error" in case.factors else " base-model-error", []).append(
+                float(sc["model_error"]))
+    out = []
+    for source, vals in found.items():
+        worst = max(vals, key=abs)
+        share = f"{len(vals)} of {len(cases)} cases"
+        if source in ("x0.psi", ""):
+            where = f"factor 'x0.psi' ({share})" if source else f"base x0 ({share})"
+            out.append(psi0_warning(worst, where) or "")
+        else:
+            where = (f"factor 'model_error' ({share}), e.g." if source == "model_error"
+                     else f"base model error ({share})")
+            out.append(model_error_warning(worst, where) or "")
+    return [w for w in out if w]
 
 
 def check_batch(batch: Any) -> None:

@@ -8,7 +8,8 @@ component does not have is one line here, not a thousand failed cases.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+import sys
+from collections.abc import Callable, Iterable, Mapping
 from functools import lru_cache
 from typing import Any
 
@@ -18,7 +19,7 @@ from ..model.overrides import OverrideError
 from ..model.roles import ROLES
 from ..model.scenario import Scenario
 from .cases import CampaignCase, apply_factors, build_identity, flatten, make_case
-from .checks import check_case_count, check_inprocess, check_set_values, check_values
+from .checks import check_case_count, check_inprocess, check_set_values, check_values, value_warnings
 from .design import design_points
 from .factors import DEFAULT_MAX_CASES, CampaignError, Factor
 from .spec import Campaign
@@ -98,10 +99,16 @@ def _describe(values: Mapping[str, Any]) -> str:
     return ", ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}" for k, v in values.items()) or "base"
 
 
-def expand(camp: Campaign, max_cases: int = DEFAULT_MAX_CASES) -> list[CampaignCase]:
+def _stderr(line: str) -> None:
+    print(f"warning: {line}", file=sys.stderr)
+
+
+def expand(camp: Campaign, max_cases: int = DEFAULT_MAX_CASES,
+           warn: Callable[[str], None] | None = _stderr) -> list[CampaignCase]:
     """Every case of the campaign, in design order, checked (see the module docstring).
 
-    More than ``max_cases`` cases are refused before any is made.
+    More than ``max_cases`` cases are refused before any is made.  ``warn`` receives the value warnings a
+    single run would give (:func:`~orchestrator.campaign.checks.value_warnings`; None: say nothing).
     """
     camp.check()
     check_case_count(camp.factors, camp.samples, max_cases)
@@ -126,6 +133,9 @@ def expand(camp: Campaign, max_cases: int = DEFAULT_MAX_CASES) -> list[CampaignC
         raise CampaignError(f"two cases are the same scenario (e.g. case {dup.index}: {_describe(dup.factors)}); "
                             "remove the repeated levels")
     check_cases(cases, camp.engine, set_origins(camp.factors))
+    if warn is not None:
+        for line in value_warnings(cases):
+            warn(line)
     return cases
 
 

@@ -181,16 +181,10 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
 
 
 def input_warnings(sc: Scenario) -> list[str]:
-    """Values that are allowed but most likely a mistake (one line each)."""
-    out = []
-    psi0 = sc.x0[2] if sc.x0 is not None else 0.0
-    if abs(psi0) > 2 * math.pi:
-        out.append(f"x0: |psi0| = {abs(psi0):g} rad is more than 2 pi; psi0 is in radians (pi/4 or 0.785 for "
-                   f"45 deg; {psi0:g} deg would be {math.radians(psi0):.4g} rad)")
-    if sc.model_error >= 1.0:  # (<= -1 is an error of the plan)
-        out.append(f"model error {sc.model_error:g}: the controller's nominal inertia and drag are "
-                   f"{1 + sc.model_error:g} x the plant's; the option takes a fraction (0.2 for +20 %)")
-    return out
+    """Values that are allowed but most likely a mistake (one line each; :mod:`orchestrator.model.value_warnings`)."""
+    from ..model.value_warnings import scenario_warnings
+
+    return scenario_warnings(sc.x0, sc.model_error)
 
 
 def ignored_by_system(args: argparse.Namespace) -> list[str]:

@@ -160,7 +160,7 @@ def _run(args: argparse.Namespace) -> int:
     camp = campaign_from_args(args)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", CampaignWarning)
-        cases = expand(camp, args.max_cases)
+        cases = expand(camp, args.max_cases, lambda line: print(f"iqv-sweep: warning: {line}", file=sys.stderr))
     for w in caught:  # ours as one line each; any other warning as Python would have shown it
         if issubclass(w.category, CampaignWarning):
             print(f"iqv-sweep: warning: {w.message}", file=sys.stderr)

@@ -22,6 +22,7 @@ from .common import paper_rows
 from .explain import (
     explain_delta_sign,
     explain_heading,
+    explain_lambda2,
     explain_other,
     explain_sampling,
     explain_windup,
@@ -53,7 +54,7 @@ def write_report(payload: Mapping[str, Any], out: Path, studies: Studies | None 
     section_constants(w, pdata)
     heading = studies.heading if studies is not None else None
     source = f"{display(studies.folder)}/heading/results.parquet" if studies is not None else "no studies folder given"
-    section_calibration(w, heading, fig_dir, source)
+    section_calibration(w, heading, fig_dir, source, results)
     big = section_tables_2_4(w, results, paper)
     section_energies(w, results, paper)
     t5, pv = section_table5(w, results, pdata, studies)
@@ -64,6 +65,7 @@ def write_report(payload: Mapping[str, Any], out: Path, studies: Studies | None 
     explain_sampling(w, results, paper)
     explain_heading(w, results, paper)
     explain_delta_sign(w, results)
+    explain_lambda2(w, results, paper)
     explain_windup(w, results, paper, studies.windup_heading if studies is not None else None)
     explain_other(w)
     section_figures(w, results, out, fig_dir)

@@ -34,8 +34,9 @@ from .table5 import agreement, table5_single_runs
 
 Writer = Callable[[str], None]
 TWIN_TITLES = {"cranger_sym": "C-Ranger twin", "ropos_c1_sym": "ROPOS Case 1 twin"}
-#: the rows of the sensitivity table: every this many degrees
+#: the rows of the sensitivity table and the characters of the travel strips: every this many degrees
 TABLE_STEP_DEG = 5
+STRIP_STEP_DEG = 5
 
 
 def deg(v: float) -> str:
@@ -261,11 +262,13 @@ def section_travel(w: Writer, heading: Any) -> None:
         return
     w("## Stern-first or bow-first, for every case and start heading")
     w("")
+    n_h = heading["x0.psi"].nunique()
+    every = max(1, int(round(STRIP_STEP_DEG * n_h / 360)))
     w("From the heading study, over the last 25 % of each run: ū = mean surge speed, θ = mean |ψ − ψ_d| (the "
       "heading's offset from the path tangent). **S** = stern-first (ū < 0 and θ > 90°), **B** = bow-first (ū > 0 "
       "and θ < 90°), **x** = neither (the two signs disagree: a vehicle that circles or crabs), · = the run "
-      "failed. The strip has one character per heading from −180° in steps of "
-      f"{360 / heading['x0.psi'].nunique():.4g}°.")
+      f"failed. The counts are over all {n_h} headings; the strip has one character per heading from −180° in "
+      f"steps of {360 * every / n_h:.4g}°.")
     w("")
     w("| case | at the calibrated ψ0: ū [m/s], θ | stern-first headings | θ min … max | per heading (−180° → 180°) |")
     w("|---|---|---|---|---|")
@@ -280,6 +283,7 @@ def section_travel(w: Writer, heading: Any) -> None:
             ok = [r for r in sel if r["status"] == "ok"]
             chars = "".join(_char(r["late_mean_u"], r["late_heading_offset"]) if r["status"] == "ok" else "·"
                             for r in sel)
+            strip = chars[::every]
             psi0 = calibrated_psi0(c)
             at = min(sel, key=lambda r: abs(math.remainder(r["x0.psi"] - psi0, 2 * math.pi))) if psi0 is not None \
                 else None
@@ -288,6 +292,6 @@ def section_travel(w: Writer, heading: Any) -> None:
             offs = [math.degrees(r["late_heading_offset"]) for r in ok]
             title = VEHICLE_TITLES.get(v) or TWIN_TITLES[v]
             w(f"| {title} {traj} {TITLES[c]} | {here} | {chars.count('S')} of {len(sel)} | "
-              f"{min(offs):.0f}° … {max(offs):.0f}° | `{chars}` |" if offs else
-              f"| {title} {traj} {TITLES[c]} | {here} | – | – | `{chars}` |")
+              f"{min(offs):.0f}° … {max(offs):.0f}° | `{strip}` |" if offs else
+              f"| {title} {traj} {TITLES[c]} | {here} | – | – | `{strip}` |")
     w("")

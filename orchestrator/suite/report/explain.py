@@ -101,14 +101,16 @@ def explain_heading(w: Callable[[str], None], results: Mapping[str, Any], paper:
     """### 2. The unstated initial heading: the calibrated psi0 against the former default pi/4."""
     w("### 2. The initial heading the paper does not state")
     w("")
-    w("Each controller now starts at its calibrated ψ0 (section \"The initial heading ψ0\" above); every main case "
-      "was also run from the former default ψ0 = π/4 (the linear path's direction, one start for all three "
-      "controllers). Distance from the paper = mean over the six indices of |log(ours/paper)|:")
+    w("Every controller now starts at the shared calibrated ψ0 (section \"The initial heading ψ0\" above); every "
+      "main case was also run from the former default ψ0 = π/4 (the linear path's direction) and from the "
+      "controller's own fit (the sensitivity). Distance from the paper = mean over the six indices of "
+      "|log(ours/paper)|:")
     w("")
-    w("| run | ψ0_c used | distance at π/4 | distance at ψ0_c | RMS π/4 → ψ0_c | MIAC τ_u π/4 → ψ0_c | "
-      "MIAC τ_r π/4 → ψ0_c |")
+    w("| run | ψ0 used | distance at π/4 | distance at ψ0 | RMS π/4 → ψ0 | MIAC τ_u π/4 → ψ0 | "
+      "MIAC τ_r π/4 → ψ0 |")
     w("|---|---|---|---|---|---|---|")
     per_ctrl: dict[str, list[tuple[float, float]]] = {c: [] for c in CONTROLLERS}
+    own: dict[str, list[float]] = {c: [] for c in CONTROLLERS}
     for traj in TRAJECTORIES:
         for v in VEHICLES:
             for c in CONTROLLERS:
@@ -118,6 +120,9 @@ def explain_heading(w: Callable[[str], None], results: Mapping[str, Any], paper:
                     continue
                 d1, d2 = distance(a["metrics"], pr), distance(b["metrics"], pr)
                 per_ctrl[c].append((d1, d2))
+                fitted = run_of(results, "perlaw", v, c, traj)
+                if fitted:
+                    own[c].append(distance(fitted["metrics"], pr))
                 x0 = a["extra"].get("x0")
                 used = f"{math.degrees(x0[2]):.1f}°" if x0 else "–"
                 w(f"| {VEHICLE_TITLES[v]} {traj} {TITLES[c]} | {used} | {d2:.3f} | {d1:.3f} | "
@@ -129,7 +134,8 @@ def explain_heading(w: Callable[[str], None], results: Mapping[str, Any], paper:
         if pairs:
             d1 = float(np.mean([p[0] for p in pairs]))
             d2 = float(np.mean([p[1] for p in pairs]))
-            w(f"* {TITLES[c]}: mean distance {d1:.3f} at its calibrated ψ0, {d2:.3f} at π/4.")
+            w(f"* {TITLES[c]}: mean distance {d1:.3f} at the shared ψ0, {d2:.3f} at π/4"
+              + (f", {float(np.mean(own[c])):.3f} from its own fit" if own[c] else "") + ".")
     w("")
 
 
@@ -201,7 +207,7 @@ def explain_windup(w: Callable[[str], None], results: Mapping[str, Any], paper: 
               f"({int(bad[near].sum())} of {int(near.sum())}), {int(bad[~near].sum())} of {int((~near).sum())} "
               "that need a larger turn under torque saturation do. Neither the start nor the law alone explains "
               "the failure; anti-windup removes it from every start."
-              + (f" The calibrated ψ0 of BS-IQV tracks; the nearest failing start is {math.degrees(gap):.1f}° "
+              + (f" The calibrated ψ0 tracks; the nearest failing start is {math.degrees(gap):.1f}° "
                  "away." if gap is not None else ""))
             w("")
     rows = [(v, traj, run_of(results, "main", v, "bsiqv", traj), run_of(results, "antiwindup", v, "bsiqv", traj))
@@ -253,6 +259,48 @@ def explain_delta_sign(w: Callable[[str], None], results: Mapping[str, Any]) -> 
     w("")
     w("ROPOS travels forward under the alternative reading (m23/δ < m22); C-Ranger cannot (24/0.05 = 480 > "
       "273.8, docs/design.md §4.4).")
+    w("")
+
+
+#: BS-IQV's readings of eq. (51) and A12 that the calibrated result depends on: (tag of the runs, what they change)
+LAMBDA2_VARIANTS = (("main", "option (a), Λ2 with the exact |ζ̇3d| (the default)"),
+                    ("lambda2_literal", "option (a), Λ2 as printed (`lambda2_literal=1`: m̄22 − m̄11, signed Φ̂)"),
+                    ("zetadot_b", "option (b), ζ̇_d from v̇ = Ĥ2/N̂2 (`zeta_dot_method=1`)"))
+
+
+def explain_lambda2(w: Callable[[str], None], results: Mapping[str, Any], paper: Mapping) -> None:
+    """### The readings of Λ2 and ζ̇_d that BS-IQV's agreement rests on (A10, A12), at the calibrated start."""
+    from ..calibration import FIT_FACTOR
+
+    rows = []
+    for tag, what in LAMBDA2_VARIANTS:
+        n = ok = 0
+        ds = []
+        for traj in TRAJECTORIES:
+            for v in VEHICLES:
+                r, pr = run_of(results, tag, v, "bsiqv", traj), paper.get((v, "bsiqv", traj))
+                if not (r and pr):
+                    continue
+                ds.append(distance(r["metrics"], pr))
+                for k in INDICES:
+                    n += 1
+                    ok += 1 / FIT_FACTOR <= r["metrics"][k] / pr[k] <= FIT_FACTOR
+        if n:
+            rows.append((what, ok, n, float(np.mean(ds))))
+    if len(rows) < 2:
+        return
+    w("### 3b. What BS-IQV's agreement rests on: the readings of Λ2 and of ζ̇_d")
+    w("")
+    w("The spec leaves two choices open that change BS-IQV's numbers (docs/design.md A10, A12). At the same start "
+      "(the shared calibrated ψ0), the six BS-IQV cases under each reading:")
+    w("")
+    w("| reading | cells within ×1.5 (of 36) | mean distance |")
+    w("|---|---|---|")
+    for what, ok, n, d in rows:
+        w(f"| {what} | {ok} of {n} | {d:.3f} |")
+    w("")
+    w("The default is the one that is principled (a valid bound, the loop solved exactly), not the one that fits "
+      "best; the figures above say how much of the agreement depends on it.")
     w("")
 
 

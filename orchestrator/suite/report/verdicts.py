@@ -6,17 +6,18 @@ import math
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from ...paper.data import paper_row
 from ...paper.start import calibrated_psi0
+from ...results.metrics import START_WINDOW
+from ..calibration import FIT_FACTOR
 from ..cases import CONTROLLERS, INDICES, TITLES, TRAJECTORIES, VEHICLE_TITLES, VEHICLES
 from .common import fmt, ratio_of, run_of
 from .table5 import CRITERIA_TEXT, SETTLED_POSITION_ERROR, Verdicts, agreement, table5, table5_single_runs
 
 Writer = Callable[[str], None]
-#: the report of the previous pass (psi0 = pi/4 for every controller, MCSR from one twin run, no spread)
+#: the report of the first pass (psi0 = pi/4 for every controller, MCSR from one twin run, no spread)
 PREVIOUS_AGREEMENT = (19, 30)
-#: a cell "fits" when ours / paper is within this factor either way
-FIT_FACTOR = 1.5
+#: the second pass (one psi0 per controller, 112.5 / 5.6 / -16.9 deg, fitted on the 64-heading grid)
+PER_LAW_PASS_AGREEMENT = (18, 30)
 ROWS = (("P.Error", "P.Error"), ("Error y_e", "Error_ye"), ("MCSR", "MCSR"), ("CIV", "CIV"), ("CEBV", "CEBV"))
 
 
@@ -51,9 +52,13 @@ def section_table5(w: Writer, results: Mapping[str, Any], pdata: Mapping[str, An
     n_same, n_all = agreement(t5, pv)
     unsure = [(k, c, i) for k in t5 for c in t5[k] for i, v in enumerate(t5[k][c]) if v.uncertain]
     unsure_same = sum(t5[k][c][i].value == pv[k][c][i] for k, c, i in unsure)
+    by = sum(a.value == b for a, b in zip(t5["CIV"]["bsiqv"], pv["CIV"]["bsiqv"]))
     w(f"**{n_same} of {n_all} verdicts agree with the paper's** ({len(unsure)} of ours are uncertain, {unsure_same} "
-      f"of those agree). The previous pass of this report (every controller from ψ0 = π/4, MCSR from one "
-      f"symmetric-twin run, no spread) had {PREVIOUS_AGREEMENT[0]} of {PREVIOUS_AGREEMENT[1]}.")
+      f"of those agree; {by} agree by construction: BS-IQV is the CIV reference, `+` by definition in both). Table 5 "
+      "is the one comparison no calibration is fitted to. The first pass of this report (every controller from "
+      f"ψ0 = π/4, MCSR from one symmetric-twin run, no spread) had {PREVIOUS_AGREEMENT[0]} of "
+      f"{PREVIOUS_AGREEMENT[1]}; the second (one ψ0 per controller fitted to Tables 2–4) "
+      f"{PER_LAW_PASS_AGREEMENT[0]} of {PER_LAW_PASS_AGREEMENT[1]}.")
     w("")
     single = table5_single_runs(results)
     s_same, _ = agreement(single, pv)
@@ -92,13 +97,14 @@ def section_targets(w: Writer, results: Mapping[str, Any], paper: Mapping, t5: V
                 if not fits(ratio):
                     missed.append((v, traj, k, ratio, pr.get(k)))
     w(f"**BS-IQV, every index within ×{FIT_FACTOR} of the paper in all six cases, or the measured reason**: "
-      f"{n - len(missed)} of {n} cells within ×{FIT_FACTOR} at the calibrated ψ0 = "
+      f"{n - len(missed)} of {n} cells within ×{FIT_FACTOR} at the shared calibrated ψ0 = "
       f"{math.degrees(calibrated_psi0('bsiqv') or math.nan):.1f}°. "
       + ("Every case tracks (late mean ‖e‖ < 0.1 m)." if not fail_track else
          f"**Cases that do not track: {', '.join(fail_track)}.**"))
     w("")
     if missed:
-        w("| case | index | ours / paper | over the 64 headings | at h = 0.005 s | with anti_windup | reason |")
+        n_h = heading["x0.psi"].nunique() if heading is not None else 0
+        w(f"| case | index | ours / paper | over the {n_h} headings | at h = 0.005 s | with anti_windup | reason |")
         w("|---|---|---|---|---|---|---|")
         for v, traj, k, ratio, pval in missed:
             lo, hi = _heading_ratio_range(heading, v, "bsiqv", traj, k, pval) if heading is not None else (None, None)
@@ -114,12 +120,16 @@ def section_targets(w: Writer, results: Mapping[str, Any], paper: Mapping, t5: V
         if c == "bsiqv":
             continue
         now, before = _fit_count(results, "main", c, paper), _fit_count(results, "pi4", c, paper)
-        w(f"* **{TITLES[c]} at its calibrated ψ0 = {math.degrees(calibrated_psi0(c) or math.nan):.1f}°**: "
+        own = _fit_count(results, "perlaw", c, paper)
+        w(f"* **{TITLES[c]} at the shared ψ0 = {math.degrees(calibrated_psi0(c) or math.nan):.1f}°**: "
           f"{now[0]} of {now[1]} cells within ×{FIT_FACTOR}" +
-          (f" (from the former ψ0 = π/4: {before[0]} of {before[1]})" if before[1] else "") + ".")
-    w("* **The baselines' ROPOS complex-path limit cycles** (late ‖e‖ ≈ 1–2.6 m from π/4 in the previous pass). "
-      "Main run at the calibrated ψ0, and over the 64 starts of the heading study the ones that end ≥ 0.1 m off the "
-      "path (the path runs at 0.2 m/s):")
+          (f" (from the former ψ0 = π/4: {before[0]} of {before[1]}" if before[1] else "") +
+          (f"; from its own fit, the sensitivity: {own[0]} of {own[1]})" if own[1] else (")" if before[1] else ""))
+          + ".")
+    n_h = heading["x0.psi"].nunique() if heading is not None else 0
+    w("* **The baselines' ROPOS complex-path limit cycles** (late ‖e‖ ≈ 1–2.6 m from π/4 in the first pass). "
+      f"Main run at the calibrated ψ0, and over the {n_h} starts of the heading study the ones that end ≥ 0.1 m off "
+      "the path (the path runs at 0.2 m/s):")
     w("")
     w("| case | late ‖e‖ at ψ0_c [m] | late ū, θ at ψ0_c | MIAC τ_r ours / paper | τ_r chattering [s] | "
       "starts ending off the path | their median late ū, θ |")
@@ -154,8 +164,9 @@ def section_targets(w: Writer, results: Mapping[str, Any], paper: Mapping, t5: V
       "large, slow torque of the controller; for ADSMC that is our reconstruction (section 5 below).")
     w("")
     n_same, n_all = agreement(t5, pv)
-    w(f"* **Table 5**: {n_same} of {n_all} verdicts agree with the paper's (the previous pass: "
-      f"{PREVIOUS_AGREEMENT[0]} of {PREVIOUS_AGREEMENT[1]}).")
+    w(f"* **Table 5** (out of fit): {n_same} of {n_all} verdicts agree with the paper's (the first pass: "
+      f"{PREVIOUS_AGREEMENT[0]} of {PREVIOUS_AGREEMENT[1]}, the second: {PER_LAW_PASS_AGREEMENT[0]} of "
+      f"{PER_LAW_PASS_AGREEMENT[1]}).")
     w("")
 
 
@@ -186,11 +197,12 @@ def _reason(results: Mapping[str, Any], v: str, traj: str, k: str, ratio: float 
     if r_aw is not None and not fits(r_aw):
         parts.append("not windup")
     r = run_of(results, "main", v, "bsiqv", traj)
-    pr = paper_row(v, "bsiqv", traj) or {}
-    if r is not None and ratio is not None and ratio < 1 and k in ("MIA_xe", "RMS_e", "MIA_ye"):
-        e = r["extra"]
-        late = e["late_mean_abs_ye"] if k == "MIA_ye" else e["late_mean_abs_xe"]
-        what = "|y_e|" if k == "MIA_ye" else "|x_e| (→ δ by design: σ → 0 leaves e → Δ = [δ, 0])"
-        parts.append(f"ours tracks tighter: late {what} = {fmt(late, 2)} m against the paper's whole-run "
-                     f"{k} of {fmt(pr.get(k), 3)} m")
+    if r is not None and ratio is not None and k in ("MIA_xe", "RMS_e", "MIA_ye"):
+        share = r["extra"].get(f"start_share_{k}")
+        if share is not None and math.isfinite(share):
+            # like for like: the same index over the paper's window (the whole run), split at the start window
+            parts.append(f"same whole-run window as the paper: {100 * share:.0f} % of our {k} accrues in the first "
+                         f"{START_WINDOW:g} s" + (" (a start transient, not the steady tracking)" if share > 0.5 else
+                                                  " (the steady part dominates)")
+                         + ("; at δ by design: σ → 0 leaves e → Δ = [δ, 0]" if k == "MIA_xe" else ""))
     return "; ".join(parts)
