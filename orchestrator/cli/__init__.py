@@ -50,6 +50,7 @@ COMMANDS = {
     "build": Command("iqv-build", "orchestrator.cli.build", "build the FMUs into fmus/"),
     "paper": Command("iqv-paper", "orchestrator.cli.paper", "the paper suite and its report"),
     "sweep": Command("iqv-sweep", "orchestrator.cli.sweep", "campaigns: sweeps and Monte-Carlo studies on Dask"),
+    "compare": Command("iqv-compare", "orchestrator.cli.compare", "several runs in one figure"),
 }
 
 #: the environment variable that turns on tracebacks for unexpected errors (as ``--debug`` does)
@@ -140,3 +141,8 @@ def iqv_paper() -> None:
 def iqv_sweep() -> None:
     """``iqv-sweep``: campaigns (:mod:`orchestrator.cli.sweep`)."""
     launch("sweep")
+
+
+def iqv_compare() -> None:
+    """``iqv-compare``: several runs in one figure (:mod:`orchestrator.cli.compare`)."""
+    launch("compare")

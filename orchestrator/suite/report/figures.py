@@ -12,37 +12,30 @@ from .common import run_of
 
 
 def comparison_figures(results: Mapping[str, Any], fig_dir: Path) -> list[str]:
-    """One figure per vehicle: desired and actual paths of every controller, both trajectories."""
+    """One figure per vehicle: desired and actual paths of every controller, both trajectories (North up)."""
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
+
+    from ...results.compare import draw_paths
+    from ...results.plots import _style, _title
+    from ...results.stamp import save_figure
 
     names = []
     for v in VEHICLES:
-        fig, axes = plt.subplots(1, 2, figsize=(13, 5))
-        for ax, traj in zip(axes, TRAJECTORIES):
-            first = True
-            for i, c in enumerate(CONTROLLERS):
-                r = run_of(results, "main", v, c, traj)
-                if r is None or "path" not in r["extra"]:
-                    continue
-                p = r["extra"]["path"]
-                if first:
-                    ax.plot(p["x_d"], p["y_d"], "k--", lw=1.2, label="desired")
-                    first = False
-                ax.plot(p["x"], p["y"], f"C{i}", lw=1.2, label=TITLES[c])
-            ax.set_title(f"{VEHICLE_TITLES[v]}, {traj} path")
-            ax.set_xlabel("x [m]")
-            ax.set_ylabel("y [m]")
-            ax.set_aspect("equal", adjustable="datalim")
-            ax.grid(alpha=0.3)
-            if ax.get_legend_handles_labels()[0]:
-                ax.legend(fontsize=8)
-        fig.tight_layout()
+        with _style():
+            fig = Figure(figsize=(13, 6.2))
+            axes = fig.subplots(1, 2)
+            for ax, traj in zip(axes, TRAJECTORIES):
+                runs = [(TITLES[c], r["extra"]["path"]) for c in CONTROLLERS
+                        if (r := run_of(results, "main", v, c, traj)) is not None and "path" in r["extra"]]
+                if runs:
+                    draw_paths(ax, runs)
+                _title(ax, f"{VEHICLE_TITLES[v]}, {traj} path (o start, ■ end)")
+            fig.subplots_adjust(left=0.06, right=0.98, bottom=0.09, top=0.86, wspace=0.18)
         name = f"compare-{v}.png"
-        fig.savefig(fig_dir / name, dpi=90)
-        plt.close(fig)
+        save_figure(fig, fig_dir / name, (__name__, "orchestrator.results.compare"), dpi=90)
         names.append(name)
     return names
 
