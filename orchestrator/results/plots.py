@@ -434,12 +434,18 @@ def write_figures(data: Mapping[str, np.ndarray], out_dir: str | Path, note: Ann
 def figure_annotation(outcome: Any) -> Annotation:
     """The :class:`Annotation` of a run (a :class:`~orchestrator.cosim.run.RunOutcome`): title with the run's
     settings, a caption saying what differs from the paper's case, the warnings and the limits."""
-    info, metrics, settings = outcome.info, outcome.metrics, outcome.result.settings
-    title = info.get("title", "")
+    info = outcome.info
+    return annotation_of(info.get("title", ""), outcome.result.settings, outcome.complete, outcome.metrics,
+                         info.get("limits", {}))
+
+
+def annotation_of(title: str, settings: Mapping[str, Any] | None, complete: bool, metrics: Mapping[str, Any],
+                  limits: Mapping[str, float]) -> Annotation:
+    """:func:`figure_annotation` from its parts (a run's title, settings, completeness, metrics and limits)."""
     if settings:
         title += f": {settings.get('t_final', 0) - settings.get('t0', 0):g} s, h = {settings.get('h'):g} s, " \
                  f"{settings.get('ordering')}"
-    if not outcome.complete:
+    if not complete:
         title += f" (INCOMPLETE, stopped at t = {metrics.get('t_end') or 0:.10g} s)"
     paper = metrics.get("paper") or {}
     if paper.get("is_paper_case"):
@@ -448,6 +454,5 @@ def figure_annotation(outcome: Any) -> Annotation:
         caption = "differs from the paper's case: " + "; ".join(paper["differences"])
     else:
         caption = ""
-    limits = info.get("limits", {})
     return Annotation(title, caption, tuple(w["message"] for w in metrics.get("warnings", [])),
                       limits.get("tau_u_max"), limits.get("tau_r_max"), metrics.get("settling_band"))
