@@ -29,6 +29,9 @@ SUBCOMMANDS = (
     Subcommand("report", "--report-only", False, "rebuild report.md from results.json (and the studies)"),
     Subcommand("calibrate", "--calibrate", True, "only calibrate psi0 from the heading study in DIR/heading "
                "(writes DIR/paper_case.json)"),
+    Subcommand("regenerate", "--regenerate", False, "every committed figure and report: the studies into "
+               "docs/robustness, the suite into docs/paper, docs/overview.png, README's default-run paragraph "
+               "(with --report-only: from the stored results, redrawing every figure)"),
 )
 
 
@@ -57,6 +60,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--calibrate", type=Path, default=None, metavar="DIR",
                     help="only calibrate psi0 from the heading study in DIR/heading, write DIR/paper_case.json "
                     "(never the package's data) and print the result")
+    ap.add_argument("--regenerate", action="store_true", help="every committed figure and report (see above)")
     ap.add_argument("--paper-case", type=Path, default=None, metavar="FILE",
                     help="the calibration file the runs start from (one written by iqv-paper calibrate) "
                     "[orchestrator/paper/data/paper_case.json]")
@@ -118,6 +122,13 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
 
     if args.calibrate:
         return calibrate_command(args.calibrate)
+    if args.regenerate:
+        from ..suite.regenerate import DOCS
+
+        args.docs = DOCS / "paper"
+        args.studies = DOCS / "robustness"
+        if not args.report_only:
+            args.run_studies, args.studies = args.studies, None
     if args.paper_case is not None:
         from ..paper.start import use_paper_case
 
@@ -127,6 +138,11 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
     if refusal:
         print(f"iqv-paper: error: {refusal}", file=sys.stderr)
         return 1
+    if args.regenerate and args.report_only:
+        from ..suite.regenerate import redraw_studies, redraw_suite
+
+        redraw_suite(args.out)
+        redraw_studies(args.studies)
     try:
         if args.report_only:
             payload = json.loads(store.read_text())
@@ -145,6 +161,10 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
     if args.docs:
         copy_report(args.out, args.docs)
         print(f"copied to {args.docs}")
+    if args.regenerate:
+        from ..suite.regenerate import regenerate_tail
+
+        regenerate_tail()
     failed = [n for n, r in payload["results"].items() if not r["complete"]]
     if failed:
         print(f"iqv-paper: error: {len(failed)} run(s) incomplete: {', '.join(failed)}", file=sys.stderr)
