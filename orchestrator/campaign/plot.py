@@ -154,7 +154,7 @@ def _line(ax: Any, frame: Any, factor: str, metric: str, kinds: dict[str, str]) 
     ax.set_xlabel(axis_label(factor, frame, kinds.get(factor)))
     ax.set_ylabel(axis_label(metric, frame) + " (worst case over the other factors)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # beside the data
 
 
 def _heatmaps(fig: Any, frame: Any, fx: str, fy: str, metric: str, kinds: dict[str, str]) -> None:
@@ -189,9 +189,18 @@ def _heatmaps(fig: Any, frame: Any, fx: str, fy: str, metric: str, kinds: dict[s
                 setter(mark, color="k", ls=":", lw=1, label=None if label in shown else label)
                 shown.add(label)
         ax.set_title(ctrl)
-        ax.set_xlabel(axis_label(fx, frame, kinds.get(fx)))
-        ax.set_ylabel(axis_label(fy, frame, kinds.get(fy)))
-        ax.legend(fontsize=7, loc="upper right")
+    axes[0].set_ylabel(axis_label(fy, frame, kinds.get(fy)), fontsize=8)
+    for ax in axes[1:]:
+        ax.sharey(axes[0])
+        ax.tick_params(labelleft=False)
+    fig.supxlabel(axis_label(fx, frame, kinds.get(fx)), fontsize=8, y=0.1)
+    handles: dict[str, Any] = {}
+    for ax in axes:  # one legend for the row, below it: never over a cell
+        for h, lbl in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(lbl, h)
+    fig.subplots_adjust(bottom=0.25, wspace=0.08)
+    fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=min(len(handles), 4), fontsize=7,
+               frameon=False, bbox_to_anchor=(0.45, -0.04))
     fig.colorbar(im, ax=list(axes), label=axis_label(metric, frame))
 
 
