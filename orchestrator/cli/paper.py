@@ -85,7 +85,7 @@ def _run(args: argparse.Namespace, argv: list[str] | None) -> dict:
             from ..suite.robustness import write as write_studies_report
             from ..suite.studies import run_studies
 
-            studies_s = sum(run_studies(args.run_studies, client=client).values())
+            studies_s = sum(run_studies(args.run_studies, client=client, replace=args.regenerate).values())
             print(f"studies report: {write_studies_report(args.run_studies)}")
         cases = main_cases() + ([] if args.main_only else evidence_cases())
         # the report links the main runs' panels; drawing them costs several times a run's stepping

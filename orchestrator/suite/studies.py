@@ -67,12 +67,14 @@ def load_studies(folder: Path) -> Studies:
 
 
 def run_studies(folder: Path, client: Any = None, workers: int = 2, progress: bool = True,
-                log: Callable[[str], None] = print) -> dict[str, float]:
+                log: Callable[[str], None] = print, replace: bool = False) -> dict[str, float]:
     """Run the four studies into ``folder`` (heading, calibration, the rest); return the wall time of each [s].
 
     Writes ``folder/paper_case.json`` from the heading study and points this process at it
-    (:func:`orchestrator.paper.start.use_paper_case`) before the others are expanded.
+    (:func:`orchestrator.paper.start.use_paper_case`) before the others are expanded.  ``replace``: a study
+    folder that holds another campaign (an older campaign file) is replaced instead of refused.
     """
+    from ..campaign.factors import CampaignError
     from ..campaign import run_campaign
     from ..campaign.plot import plot_campaign
     from ..paper.start import use_paper_case
@@ -82,7 +84,14 @@ def run_studies(folder: Path, client: Any = None, workers: int = 2, progress: bo
     for name in STUDIES:
         t0 = time.perf_counter()
         out = folder / name
-        table = run_campaign(campaign_file(name), out, workers=workers, client=client, progress=progress)
+        try:
+            table = run_campaign(campaign_file(name), out, workers=workers, client=client, progress=progress)
+        except CampaignError as exc:
+            if not (replace and "holds another campaign" in str(exc)):
+                raise
+            log(f"study {name}: {out} holds an older campaign; replacing it")
+            table = run_campaign(campaign_file(name), out, workers=workers, client=client, progress=progress,
+                                 overwrite=True)
         plot_campaign(out)
         if name == "heading":
             cal = calibrate(table.to_dict("records"))
