@@ -129,6 +129,9 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--step", type=float, dest="h", help="communication step h [s] [0.05]")
     g.add_argument("--x0", help="initial state x,y,psi,u,v,r [m,m,rad,m/s,m/s,rad/s] [0.7,0.7,psi0,0,0,0 with the "
                    "controller's calibrated psi0; pi/4 for a third-party controller]")
+    g.add_argument("--paper-case", type=path_argument, dest="paper_case", metavar="FILE",
+                   help="the calibration file of the paper's start (one written by iqv-paper calibrate DIR) "
+                        "[orchestrator/paper/data/paper_case.json]")
     g.add_argument("--no-disturbance", action="store_true", help="switch the paper's disturbance off")
     g.add_argument("--model-error", type=float, dest="model_error",
                    help="controller's nominal inertia and drag = plant's x (1 + value) [0]")
@@ -309,6 +312,10 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
     progress = Progress(not args.quiet)
     try:
         check_paths(args)
+        if args.paper_case is not None:
+            from ..paper.start import use_paper_case
+
+            use_paper_case(args.paper_case)
         if args.explain:
             print(GLOSSARY, end="")
             return 0

@@ -157,6 +157,10 @@ def _run(args: argparse.Namespace) -> int:
     check_workers(args.workers, args.scheduler)
     check_batch(args.batch)
     apply_limits(args)
+    if args.paper_case is not None:
+        from ..paper.start import use_paper_case
+
+        use_paper_case(args.paper_case)
     camp = campaign_from_args(args)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", CampaignWarning)

@@ -74,8 +74,8 @@ def run_studies(folder: Path, client: Any = None, workers: int = 2, progress: bo
     (:func:`orchestrator.paper.start.use_paper_case`) before the others are expanded.  ``replace``: a study
     folder that holds another campaign (an older campaign file) is replaced instead of refused.
     """
-    from ..campaign.factors import CampaignError
     from ..campaign import run_campaign
+    from ..campaign.factors import CampaignError
     from ..campaign.plot import plot_campaign
     from ..paper.start import use_paper_case
     from .calibration import calibrate, write_calibration
