@@ -109,6 +109,13 @@ def _legend(ax, loc: str = "best", ncol: int = 1, title: str | None = None) -> N
               alignment="left", title_fontproperties={"weight": "bold", "size": STYLE["axes.titlesize"]})
 
 
+def panel_title(ax) -> str:
+    """The title :func:`_title` gave ``ax`` (its legend's title, or its own)."""
+    leg = ax.get_legend()
+    text = leg.get_title().get_text() if leg is not None else ""
+    return text or ax.get_title(loc="left") or ax.get_title()
+
+
 def _title(ax, title: str) -> None:
     """The panel's title: as the title of the legend above the axes (or the axes title without a legend)."""
     if ax.get_legend() is not None:

@@ -10,6 +10,8 @@ import math
 
 import numpy as np
 import pytest
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import to_hex
 
 from orchestrator.errors import ScenarioError
 from orchestrator.results import plots
@@ -71,7 +73,7 @@ def test_the_hull_bow_points_along_the_heading_from_north(psi, bow):
 def test_path_panel_is_north_up_east_right_with_equal_axes_and_hulls():
     d = stern_first()
     fig = overview_figure(d, Annotation("title", "caption", (), **LIMITS))
-    ax = next(a for a in fig.axes if a.get_title() == PANELS["path"].title)
+    ax = next(a for a in fig.axes if plots.panel_title(a) == PANELS["path"].title)
     assert (ax.get_xlabel(), ax.get_ylabel()) == ("E [m]", "N [m]")
     assert ax.get_aspect() == 1.0 and not ax.xaxis_inverted() and not ax.yaxis_inverted()
     actual, desired = line(ax, "actual"), line(ax, "desired")
@@ -95,38 +97,81 @@ def test_path_panel_is_north_up_east_right_with_equal_axes_and_hulls():
     assert x0 <= d["y"].min() and x1 >= d["y"].max() and y0 <= d["x"].min() and y1 >= d["x"].max()
 
 
-def test_heading_panel_psi_and_tangent_in_degrees_unwrapped_and_their_offset():
+def test_heading_panel_psi_and_tangent_unwrapped_together_and_the_offset_continuous_on_the_stern_branch():
     d = stern_first()
     fig = overview_figure(d, Annotation(**LIMITS))
     axes = by_ylabel(fig)
     ax, off = axes["heading [deg]"], axes["offset [deg]"]
     psi = line(ax, r"$\psi$ (heading)").get_ydata()
-    assert psi == pytest.approx(np.degrees(d["psi"]))                    # unwrapped: runs past 180 deg
-    assert psi.max() > 180.0
-    assert line(ax, r"$\psi_d$ (path tangent)").get_ydata() == pytest.approx(math.degrees(math.atan2(0.1, 0.2)))
-    o = line(off, r"$\psi-\psi_d$ (wrapped to $\pm 180°$)")
-    finite = np.isfinite(o.get_ydata())
-    assert np.all(np.abs(o.get_ydata()[finite]) <= 180.0)
-    assert np.abs(o.get_ydata()[finite][-1]) == pytest.approx(180.0)      # stern first at the end
-    assert off.get_ylim() == (-190.0, 190.0) and off.get_xlabel() == "t [s]"
+    psi_d = line(ax, r"$\psi_d$ (path tangent)").get_ydata()
+    assert psi_d == pytest.approx(math.degrees(math.atan2(0.1, 0.2)))
+    o = line(off, r"$\psi-\psi_d$").get_ydata()
+    assert np.isfinite(o).all() and np.max(np.abs(np.diff(o))) < 5.0   # continuous: no break, no wrap
+    assert psi - psi_d == pytest.approx(o)                               # the two curves part by the offset only
+    assert o[-1] == pytest.approx(180.0) and o[0] == pytest.approx(0.0)  # on the stern-first branch, 0 -> 180
+    lo, hi = off.get_ylim()
+    assert lo < 0.0 and hi > 270.0 and off.get_xlabel() == "t [s]"
     assert any("stern first" in t for t in legend_texts(off))
 
 
-def test_inputs_commanded_and_applied_each_on_its_own_axis_with_named_limits():
+def test_the_offset_of_a_run_that_turns_through_the_wrap_stays_continuous():
+    # psi - psi_d runs from 170 deg through 180 to 200 (= -160 wrapped): one line, centred on 180
     d = stern_first()
+    t = d["time"]
+    d["psi"] = math.atan2(0.1, 0.2) + np.radians(170.0 + 30.0 * t / t[-1])
+    fig = overview_figure(d, Annotation(**LIMITS))
+    o = line(by_ylabel(fig)["offset [deg]"], r"$\psi-\psi_d$").get_ydata()
+    assert o[0] == pytest.approx(170.0) and o[-1] == pytest.approx(200.0) and np.max(np.abs(np.diff(o))) < 1.0
+
+
+def test_inputs_demand_commanded_and_applied_each_on_its_own_axis_with_named_limits():
+    d = stern_first()
+    d["tau_u_demand"], d["tau_r_demand"] = 1.5 * d["tau_u"], 10.0 * d["tau_r"]
+    d["f_u"], d["f_v"], d["f_r"] = (np.full_like(d["time"], v) for v in (15.0, 3.0, 1.0))
     fig = overview_figure(d, Annotation(**LIMITS))
     axes = by_ylabel(fig)
     ax_u, ax_r = axes[r"$\tau_u$ [N]"], axes[r"$\tau_r$ [N·m]"]
-    for ax, name, lim, unit in ((ax_u, "tau_u", 120.0, "N"), (ax_r, "tau_r", 32.0, "N·m")):
+    for ax, name, lim in ((ax_u, "tau_u", 120.0), (ax_r, "tau_r", 32.0)):
         assert line(ax, "commanded").get_ydata() == pytest.approx(d[name][:-1])
         assert line(ax, "applied").get_ydata() == pytest.approx(d[f"{name}_applied"][1:])
-        assert f"limit ±{lim:g} {unit}" in legend_texts(ax)
+        demand = next(ln for ln in ax.get_lines() if ln.get_label().startswith("demand (unsaturated)"))
+        assert demand.get_ydata() == pytest.approx(d[f"{name}_demand"][:-1])
+        assert f"limit ±{lim:g}" in legend_texts(ax)
         lo, hi = ax.get_ylim()
         assert lo <= -lim and hi >= lim
-        limits = [ln for ln in ax.get_lines() if ln.get_linestyle() == "--"]
+        limits = [ln for ln in ax.get_lines() if to_hex(ln.get_color()) == to_hex("C3")]
         assert sorted(ln.get_ydata()[0] for ln in limits) == [-lim, lim]
+    # a demand far beyond the limit does not flatten the applied torque: the axis stops at 1.6 x the limit, said so
+    assert ax_r.get_ylim()[1] == pytest.approx(1.1 * 1.6 * 32.0)
+    assert any("off scale" in t for t in legend_texts(ax_r))
+    # the disturbance is drawn, in the units of its axis
+    assert line(ax_u, "$f_u$ (disturbance)") and line(ax_r, "$f_r$ (disturbance)")
     # N and N m never share an axis
     assert [a for a in fig.axes if "[N]" in a.get_ylabel() and "N·m" in a.get_ylabel()] == []
+
+
+def test_an_input_axis_is_scaled_to_the_data_and_names_a_limit_off_scale():
+    # ROPOS-like: limits of 1600 and a torque of +-50 N m: the axis follows the data, the limit stays named
+    d = stern_first()
+    d["tau_r"] = 50.0 * np.sin(d["time"])
+    d["tau_r_applied"] = np.concatenate([[0.0], d["tau_r"][:-1]])
+    fig = overview_figure(d, Annotation(tau_u_max=1600.0, tau_r_max=1600.0, settling_band=0.1))
+    ax_r = by_ylabel(fig)[r"$\tau_r$ [N·m]"]
+    assert ax_r.get_ylim()[1] == pytest.approx(55.0, rel=1e-3)
+    assert "limit ±1600 (off scale)" in legend_texts(ax_r)
+
+
+def test_no_legend_covers_the_data_area_of_its_axes():
+    d = stern_first()
+    d["f_u"], d["f_v"], d["f_r"] = (np.full_like(d["time"], v) for v in (15.0, 3.0, 1.0))
+    for fig in [overview_figure(d, Annotation("t", "c", (), **LIMITS))] + [panel_figure(k, d) for k in PANELS]:
+        renderer = FigureCanvasAgg(fig).get_renderer()
+        for ax in fig.axes:
+            leg = ax.get_legend()
+            if leg is None or not ax.axison:
+                continue
+            box, area = leg.get_window_extent(renderer), ax.get_window_extent(renderer)
+            assert box.y0 >= area.y1 - 1.0, (plots.panel_title(ax), ax.get_ylabel())
 
 
 def test_every_axis_has_units_and_angles_are_in_degrees():
@@ -163,7 +208,7 @@ def test_panels_without_their_columns_are_left_out():
 def test_each_panel_figure_has_its_title_and_axes(key):
     fig = panel_figure(key, stern_first(), Annotation("run", "caption", **LIMITS))
     assert len(fig.axes) == PANELS[key].n_axes
-    assert fig.axes[0].get_title() == PANELS[key].title
+    assert plots.panel_title(fig.axes[0]) == PANELS[key].title
     assert [t.get_text() for t in fig.texts] == ["run", "caption"]
 
 
@@ -194,7 +239,7 @@ def test_a_real_closed_loop_draws_every_panel():
     d = simulate_inprocess(p, Law(p, gain_preset("bsiqv", "cranger", "linear")), "linear", 20.0)
     fig = overview_figure(d, Annotation(**LIMITS))
     assert sum(a.axison for a in fig.axes) == 10
-    ax = next(a for a in fig.axes if a.get_title() == PANELS["path"].title)
+    ax = next(a for a in fig.axes if plots.panel_title(a) == PANELS["path"].title)
     assert np.array_equal(line(ax, "actual").get_xdata(), d["y"])       # East = our y
     assert len(ax.collections[0].get_paths()) == 11                      # every 2 s over 20 s, both ends
 
