@@ -338,3 +338,27 @@ def test_a_second_sweep_into_a_folder_being_written_is_refused(fmus, tmp_path):
     assert first.returncode == 0, err
     assert len(load_rows(out)) == 8 and len((out / "cases.jsonl").read_text().splitlines()) == 8
     assert not (out / ".iqv-run.lock").exists()             # nothing of the lock stays behind
+
+
+@pytest.mark.parametrize("args, says", [
+    (("--vary", "x0.psi=0:360:3"), "factor 'x0.psi' (2 of 3 cases): |psi0| = 360 rad is more than 2 pi"),
+    (("--vary", "model_error=0:20:3"), "factor 'model_error' (2 of 3 cases), e.g. 20"),
+    (("--x0", "0.7,0.7,112.5,0,0,0", "--vary", "plant.m13=0,1"), "base x0 (2 of 2 cases): |psi0| = 112.5 rad"),
+])
+def test_a_campaign_gives_the_value_warnings_of_a_single_run(fmus, tmp_path, args, says):
+    res = _sweep("--engine", "inprocess", "--t-final", "0.2", *args, "--out", str(tmp_path / "c"), "-q")
+    assert res.returncode == 0, res.stderr
+    warned = [ln for ln in res.stderr.splitlines() if ln.startswith("iqv-sweep: warning:")]
+    assert len(warned) == 1 and says in warned[0], res.stderr
+
+
+@pytest.mark.parametrize("vary, says", [
+    ("error.m99=0,0.1", "factor 'error.m99': the plant cranger.fmu has no parameter 'm99'"),
+    ("scale:plant.m12=1,2", "factor 'scale:plant.m12': the plant cranger.fmu has no parameter 'm12' with a start "
+                            "value (did you mean"),
+])
+def test_a_scale_or_error_factor_on_a_parameter_the_plant_lacks_names_it(fmus, tmp_path, vary, says):
+    out = tmp_path / "c"
+    res = _sweep("--engine", "inprocess", "--t-final", "0.2", "--vary", vary, "--out", str(out), "-q")
+    assert res.returncode == 1 and says in _one_line(res, says)
+    assert not (out / "results.parquet").exists()
