@@ -13,6 +13,7 @@ import numpy as np
 from ...paper.data import paper_results
 from ...paper.start import calibrated_psi0, paper_case_data
 from ..calibration import (
+    CASES,
     CRITERION,
     FIT_FACTOR,
     FLAT_MARGIN,
@@ -87,6 +88,12 @@ def calibration_figure(cal: Calibration, fig_dir: Path) -> str:
     return name
 
 
+def _roughness(curve: tuple[float, ...]) -> float:
+    d = np.asarray(curve, dtype=float)
+    jumps = np.abs(np.diff(np.concatenate([d, d[:1]])))
+    return float(np.nanmax(jumps)) if np.isfinite(jumps).any() else math.nan
+
+
 def _row(w: Writer, name: str, psi: str, n_in: int | None, d_in: float | None, loco: Any, n_cells: int) -> None:
     ins = f"{n_in} ({d_in:.3f})" if n_in is not None and d_in is not None else "–"
     out = f"**{loco.n_fit}** ({loco.distance:.3f})" if loco is not None else "–"
@@ -159,7 +166,8 @@ def section_calibration(w: Writer, heading: Any, fig_dir: Path, source: str,
          sum(f.n_fit for f in arg.values()), float(np.mean([f.distance for f in arg.values()])), arg_loco, 108)
     w(f"| π/4 for all (no fit) | 45.0° | {n_pi4} ({d_pi4:.3f}) | {n_pi4} ({d_pi4:.3f}): nothing fitted | – |")
     w("")
-    w("The per-controller folds are listed BS-IQV, GISMC, ADSMC (six each). The tracking constraint reads Table 5's "
+    w(f"The per-controller folds are listed {', '.join(TITLES[law] for law in laws)} (six each, in the order "
+      + ", ".join(f"{VEHICLE_TITLES[v]} {p}" for v, p in CASES) + "). The tracking constraint reads Table 5's "
       "P.Error, not the left-out Tables 2–4 cells; taking it from the training cases only shows what it is worth: "
       + ("it changes nothing." if loco_train.n_fit == loco.n_fit else
          f"{loco.n_fit - loco_train.n_fit} cells fewer, because a fold without the case that stops tracking next to "
@@ -174,7 +182,10 @@ def section_calibration(w: Writer, heading: Any, fig_dir: Path, source: str,
       + "; ".join(f"{TITLES[law]} D = {d:.3f}, {n} of {m}" for law, (d, n, m) in per_at.items())
       + ". Each controller's own plateau (the sensitivity): "
       + "; ".join(f"{TITLES[law]} {deg(f.psi0)} (D = {f.distance:.3f}, {f.n_fit} of 36; worst within "
-                  f"±{WORST_WITHIN:g}° {f.worst_near:.3f})" for law, f in per.items()) + ".")
+                  f"±{WORST_WITHIN:g}° {f.worst_near:.3f})" for law, f in per.items()) + ". How rough each curve is "
+      f"(the largest change of D from one grid heading to the next): all three {_roughness(s.curve):.3f}; "
+      + "; ".join(f"{TITLES[law]} {_roughness(f.curve):.3f}" for law, f in per.items())
+      + " (an optimum no wider than that is noise).")
     w("")
     section_out_of_fit(w, cal, results, {"shared": s.psi0, "per": {law: f.psi0 for law, f in per.items()}})
     data = paper_case_data()
