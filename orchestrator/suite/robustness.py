@@ -64,7 +64,7 @@ def _angle(v: float) -> str:
 def heading_section(w: Writer, out: Path) -> None:
     """Study 1: distance to the paper and tracking quality against the initial heading; the calibration."""
     from ..paper.start import calibrated_psi0
-    from .calibration import calibrate
+    from .calibration import at_heading, calibrate
 
     t = read_table(out / "heading")
     t["distance"] = [paper_distance(r) for r in t.to_dict("records")]
@@ -92,14 +92,20 @@ def heading_section(w: Writer, out: Path) -> None:
           f"{_f(best['distance']) if best is not None else '–'} | {_f(at['RMS_e'])} | "
           f"{_f(g['RMS_e'].min())} … {_f(g['RMS_e'].max())} | {int(g['acceptable'].sum())} of {len(g)} |")
     w("")
-    cals = calibrate(t.to_dict("records"))
-    w("Per controller, the mean distance D over its six paper cases (the calibration criterion; one ψ0 for all six):")
+    cal = calibrate(t.to_dict("records"))
+    s = cal.shared
+    w(f"The calibration (one ψ0 for all three controllers, the plateau criterion of "
+      f"`orchestrator/suite/calibration.py`): ψ0 = {_angle(s.psi0)} ({math.degrees(s.psi0):.1f}°), D = "
+      f"{_f(s.distance)} over the 108 cells, {s.n_fit} of them within ×1.5; worst D within ±5° {_f(s.window_max)}. "
+      "Per controller, the mean distance D over its six paper cases at that start, and its own fit by the same "
+      "criterion (the sensitivity; docs/paper/report.md has the out-of-sample figures):")
     w("")
-    w("| controller | calibrated ψ0 | D there | D one step either side | D at π/4 | D at 0 |")
+    w("| controller | D at the shared ψ0 | its own ψ0 | D there | D at π/4 | D at 0 |")
     w("|---|---|---|---|---|---|")
-    for ctrl, c in cals.items():
-        w(f"| {TITLES.get(ctrl, ctrl)} | {_angle(c.psi0)} ({math.degrees(c.psi0):.1f}°) | {_f(c.distance)} | "
-          f"{_f(c.neighbours[0])}, {_f(c.neighbours[1])} | {_f(c.at(math.pi / 4))} | {_f(c.at(0.0))} |")
+    for ctrl, f in cal.per_law.items():
+        w(f"| {TITLES.get(ctrl, ctrl)} | {_f(at_heading(cal.table, [ctrl], s.psi0)[0])} | {_angle(f.psi0)} "
+          f"({math.degrees(f.psi0):.1f}°) | {_f(f.distance)} | {_f(at_heading(cal.table, [ctrl], math.pi / 4)[0])} | "
+          f"{_f(at_heading(cal.table, [ctrl], 0.0)[0])} |")
     w("")
     w("Maps: `heading/plots/RMS_e-<vehicle>-<path>.png` (RMS error against ψ0 per controller, the paper's "
       "value dashed, each controller's calibrated ψ0 dotted) and `MIAC_tau-…`.")
@@ -131,7 +137,7 @@ def com_section(w: Writer, out: Path) -> None:
     w("## 2. Centre-of-mass shift (`campaigns/com_shift.toml`)")
     w("")
     w(f"{len(t)} runs: the plant's m13 and m23 each scaled by 0, 0.5, …, 3 × nominal (7 × 7), the three "
-      "vehicles and controllers (each from its calibrated ψ0), both paths; *follows*: the controller's nominal "
+      "vehicles and controllers (from the calibrated ψ0), both paths; *follows*: the controller's nominal "
       "m13, m23 follow the plant (it knows M); "
       "*keeps*: the controller keeps the nominal values (it believes the nominal asymmetry).")
     w("")
@@ -160,7 +166,7 @@ def model_error_section(w: Writer, out: Path) -> None:
     w("")
     w(f"{len(t)} runs: {man.get('samples')} draws (seed {man.get('seed')}) of independent relative errors, "
       "uniform within ±0.2 (the paper's W), on every inertia and drag parameter of the controller's nominal "
-      "model; the same draws for the 18 paper cases, each controller from its calibrated ψ0; engine: "
+      "model; the same draws for the 18 paper cases, from the calibrated ψ0; engine: "
       f"{read_manifest(out / 'model_error').get('engine')} "
       "(`--engine inprocess`, held to the FMU engine within 1e-9 by the tests).")
     w("")
