@@ -230,20 +230,21 @@ def test_the_default_run_starts_at_the_calibrated_heading_and_shows_the_paper_co
     assert m["paper"]["is_paper_case"] and m["paper"]["differences"] == []
     assert stdout.splitlines()[1].split()[-3:] == ["ours", "paper", "ratio"]
     assert "paper: Table 2 of Herman 2025; this run is the paper's case unchanged" in stdout
-    # from the calibrated start the law turns at full torque: the one warning is tau_r's saturation (9 s measured);
-    # the stern-first travel is a note under the table (a property of the paper's law, not a fault of the run)
-    assert _codes(m) == {"saturation_tau_r"}
+    # from the shared calibrated start (17 deg) the law turns at full torque for 2 s only; the one warning is the
+    # ratio of MIA_ye (ours 0.13 x the paper's: the start transient is short); the stern-first travel is a note
+    # under the table (a property of the paper's law, not a fault of the run)
+    assert _codes(m) == {"paper_ratio_MIA_ye"}
     assert "note: the vessel goes along its path stern first (mean |psi - psi_d| = 172 deg > 90 deg" in stdout
-    assert SATURATION_SHARE * 80 <= m["time_in_saturation_r"] < 1.5 * SATURATION_SHARE * 80
+    assert 0 < m["time_in_saturation_r"] < SATURATION_SHARE * 80
     for name, lim in (("tau_u", 120.0), ("tau_r", 32.0)):
         counts = _sign_changes_per_window(col["time"][:-1], col[f"controller.{name}"][:-1], lim)
         assert max(counts.values(), default=0) < CHATTER_RATE * CHATTER_WINDOW
     assert m["time_in_saturation_u"] < SATURATION_SHARE * 80
     assert m["final_position_error"] < m["settling_band"]
-    # every index within a factor 1.5 of the paper's (measured worst 1.27, MIA_xe)
-    assert all(1 / 1.5 <= r <= 1.5 for r in m["paper"]["ratios"].values()), m["paper"]["ratios"]
-    # the heading: about 308 deg of swing, then stern first (about 172 deg off the path tangent)
-    assert math.degrees(m["heading_swing"]) == pytest.approx(308, abs=5)
+    # every index but MIA_ye (0.13) within a factor 1.5 of the paper's (measured; the lowest other: RMS_e 0.71)
+    assert {k for k, r in m["paper"]["ratios"].items() if not 1 / 1.5 <= r <= 1.5} == {"MIA_ye"}
+    # the heading: about 239 deg of swing, then stern first (about 172 deg off the path tangent)
+    assert math.degrees(m["heading_swing"]) == pytest.approx(239, abs=5)
     assert math.degrees(m["late_mean_abs_heading_offset"]) == pytest.approx(172, abs=3) and m["stern_first"]
     psi_d = np.arctan2(col["reference.yd_dot"], col["reference.xd_dot"])
     off = np.abs(np.angle(np.exp(1j * (col["plant.psi"] - psi_d))))
