@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ScenarioError
-from .plots import HULL_SHARE, STYLE, Annotation, hull_outline
+from .plots import HULL_SHARE, STYLE, Annotation, _legend, hull_outline
 
 ANIMATION_FORMATS = ("gif", "mp4")
 #: frames per second of the animation [1/s]
@@ -79,7 +79,7 @@ def write_animation(data: Mapping[str, np.ndarray], path: str | Path, note: Anno
         ax.set_aspect("equal", adjustable="box")
         ax.set_xlabel("E [m]")
         ax.set_ylabel("N [m]")
-        ax.legend(loc="lower right")
+        _legend(ax)  # above the axes, never over the path
         clock = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top")
         if note.title:
             fig.suptitle(note.title, fontsize=10)
