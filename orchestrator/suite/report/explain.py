@@ -263,7 +263,7 @@ def explain_delta_sign(w: Callable[[str], None], results: Mapping[str, Any]) -> 
 
 
 #: BS-IQV's readings of eq. (51) and A12 that the calibrated result depends on: (tag of the runs, what they change)
-LAMBDA2_VARIANTS = (("main", "option (a), Λ2 with the exact |ζ̇3d| (the default)"),
+LAMBDA2_VARIANTS = (("main", "option (a), Λ2 with the exact \\|ζ̇3d\\| (the default)"),
                     ("lambda2_literal", "option (a), Λ2 as printed (`lambda2_literal=1`: m̄22 − m̄11, signed Φ̂)"),
                     ("zetadot_b", "option (b), ζ̇_d from v̇ = Ĥ2/N̂2 (`zeta_dot_method=1`)"))
 
