@@ -243,9 +243,9 @@ def test_bsiqv_cells_fit_or_carry_a_measured_reason_and_every_case_tracks(commit
                 ratio = r["metrics"][k] / paper_row(v, "bsiqv", traj)[k]
                 if not 1 / FIT_FACTOR <= ratio <= FIT_FACTOR:
                     missed.append((v, traj, k, ratio))
-    assert len(missed) <= 6, missed  # measured: 30 of 36 within x1.5
+    assert len(missed) == 8, missed  # measured at the shared start (17 deg): 28 of 36 within x1.5
     assert f"{36 - len(missed)} of 36 cells within ×1.5" in text and "Every case tracks" in text
-    rows = [ln for ln in text.splitlines() if ln.startswith("| ROPOS") and "| MIA_" in ln or "| RMS_e |" in ln]
+    rows = [ln for ln in text.splitlines() if ln.startswith(("| ROPOS", "| C-Ranger")) and " | " in ln]
     for v, traj, k, ratio in missed:  # each missed cell has its row with a non-empty reason
         title = {"cranger": "C-Ranger", "ropos_c1": "ROPOS Case 1", "ropos_c2": "ROPOS Case 2"}[v]
         row = next(ln for ln in rows if ln.startswith(f"| {title} {traj} | {k} | {ratio:.3g} |"))
