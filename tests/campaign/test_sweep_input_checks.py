@@ -267,17 +267,30 @@ def test_run_campaign_is_quiet_by_default(client, tmp_path, capfd):
 # 7. units and legends of the maps
 
 
+def _xlabel(fig, ax):
+    """An axes' x label, or the figure's one x label of a row of heatmaps."""
+    sup = getattr(fig, "_supxlabel", None)
+    return ax.get_xlabel() or (sup.get_text() if sup is not None else "")
+
+
+def _ylabel(ax):
+    """An axes' y label, or that of the axes it shares y with (a row of heatmaps labels the first only)."""
+    return ax.get_ylabel() or next((a.get_ylabel() for a in ax.get_shared_y_axes().get_siblings(ax)
+                                    if a.get_ylabel()), "")
+
+
 def _check_axes(fig):
+    row_legend = {t.get_text() for leg in fig.legends for t in leg.get_texts()}
     for ax in fig.axes:
         if ax.get_label() == "<colorbar>":
             assert "[" in ax.get_ylabel() and ax.get_ylabel().rstrip().endswith("]"), ax.get_ylabel()
             continue
-        for label in (ax.get_xlabel(), ax.get_ylabel()):
+        for label in (_xlabel(fig, ax), _ylabel(ax)):
             assert label and "[" in label and "]" in label, label
         series = [ln for ln in ax.get_lines() if len(ln.get_xdata()) and not ln.get_label().startswith("_")]
         if len(ax.get_lines()) + len(ax.collections) > 1:
-            assert ax.get_legend() is not None, ax.get_title()
-            shown = {t.get_text() for t in ax.get_legend().get_texts()}
+            assert ax.get_legend() is not None or row_legend, ax.get_title()
+            shown = {t.get_text() for t in ax.get_legend().get_texts()} if ax.get_legend() else row_legend
             assert {ln.get_label() for ln in series} <= shown
 
 
@@ -299,7 +312,7 @@ def test_every_map_has_units_on_its_axes_and_a_legend(client, tmp_path):
         assert figs
         for _, fig in figs:
             _check_axes(fig)
-            labels[name] = [a.get_xlabel() for a in fig.axes]
+            labels[name] = [_xlabel(fig, a) for a in fig.axes]
     assert "plant.m13 [kg.m]" in labels["line"]                        # the unit the plant FMU states
     assert "initial heading ψ0 [rad]" in labels["heat"]
     assert labels["ecdf"][0].startswith("MIAC_tau [N+N.m]")
