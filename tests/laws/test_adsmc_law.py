@@ -119,8 +119,8 @@ def test_one_sample_against_hand_derived_values(gains):
     assert new[:4] == pytest.approx((STATE[0] + h * t["tau_u_dot"], STATE[1] + h * t["tau_r_dot"],
                                      STATE[2] + h * g["ws1"] * abs(t["sigma1"]),
                                      STATE[3] + h * g["ws2"] * abs(t["sigma2"])), rel=1e-12)
-    assert mon == pytest.approx((x_e, y_e, psi_e, u_d, r_d, t["sigma1"], t["sigma2"], STATE[2], STATE[3]),
-                                rel=1e-12)
+    assert mon == pytest.approx((x_e, y_e, psi_e, u_d, r_d, t["sigma1"], t["sigma2"], STATE[2], STATE[3],
+                                 STATE[0], STATE[1]), rel=1e-12)   # the demand: the integrated control itself
     # first sample latches the derivative filter so that its first estimate is the design model's
     assert new[4:] == pytest.approx((u, v, r, 1.0), rel=1e-12)     # z = nu after one step with h >= T_f
     est = law.terms(MEAS, REF, (*new[:4], u - 0.05 * 0.1, v, r - 0.05 * 0.02, 1.0))

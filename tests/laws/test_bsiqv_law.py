@@ -118,7 +118,9 @@ def test_kinematic_part_on_a_hand_worked_sample():
     S1, S2 = 10 * 0.01 + zeta1e, 10 * -0.02 + (0.05 - zeta3d)
     assert S2 == pytest.approx(1.85)
     _, _, _, mon = law.step(meas, ref, state, 0.05)
-    assert mon == pytest.approx((1.0, -0.5, S1, S2, zeta1d, zeta3d, 0.0, 0.0), abs=1e-12)
+    assert mon[:8] == pytest.approx((1.0, -0.5, S1, S2, zeta1d, zeta3d, 0.0, 0.0), abs=1e-12)
+    terms = law.terms(meas, ref, state)  # the demand: eq. (48) and Remark 2 before the saturation
+    assert mon[8:] == pytest.approx((terms["tau_u"], terms["tau_r"]), abs=1e-12)
     # alternative sign: Delta = [-delta, 0], Pi22 = +delta
     t2 = law_for("cranger", delta_sign=-1).terms(meas, ref, state)
     zeta3d_alt = (-0.8 * -0.5 - 0.1 + (-0.2)) / 0.05          # = (-k sigma2 - v + w2)/delta = 2.0

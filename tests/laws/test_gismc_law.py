@@ -120,8 +120,10 @@ def test_one_sample_against_hand_derived_values(gains):
     out = law.step(MEAS, REF, STATE, 0.05)
     assert out[0] == pytest.approx(tau_u, rel=1e-12)
     assert out[1] == pytest.approx(tau_r, rel=1e-12)
-    assert out[3] == pytest.approx((hnd["x_e"], hnd["y_e"], hnd["psi_e"], hnd["u_d"], hnd["r_d"],
-                                    hnd["S1"], hnd["S2"], STATE[5], STATE[6]), rel=1e-12)
+    assert out[3][:9] == pytest.approx((hnd["x_e"], hnd["y_e"], hnd["psi_e"], hnd["u_d"], hnd["r_d"],
+                                        hnd["S1"], hnd["S2"], STATE[5], STATE[6]), rel=1e-12)
+    terms = law.terms(MEAS, REF, STATE)  # the demand: the law's tau before its saturation
+    assert out[3][9:] == pytest.approx((terms["tau_u"], terms["tau_r"]), rel=1e-12)
     # explicit Euler of the states
     h = 0.05
     assert out[2] == pytest.approx((STATE[0] + h * hnd["u_e"], STATE[1] + h * hnd["r_e"], STATE[2], STATE[3], 1.0,
