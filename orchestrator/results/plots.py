@@ -261,7 +261,7 @@ def _input(ax, t: np.ndarray, commanded: np.ndarray | None, applied: np.ndarray,
     if demand is not None:
         peak = float(np.nanmax(np.abs(demand))) if np.isfinite(demand).any() else 0.0
         ax.step(t[:-1], demand[:-1], where="post", color="C4", lw=0.9, ls=(0, (3, 1.5)),
-                label="demand (unsaturated)" + (f", peak {peak:.3g} off scale" if peak > hi else ""))
+                label="demand (unsaturated)" + (f", peak {peak:.3g}" if peak > hi else ""))
     ax.step(t[1:], applied[1:], where="pre", color=color, lw=1.4, label="applied")
     if commanded is not None:
         ax.step(t[:-1], commanded[:-1], where="post", color="k", lw=0.7, alpha=0.75, label="commanded")
@@ -284,8 +284,7 @@ def draw_inputs(ax_u, ax_r, data: Mapping[str, np.ndarray], note: Annotation) ->
     def col(name: str) -> np.ndarray | None:
         return np.asarray(data[name], dtype=float) if name in data else None
 
-    dist_u = [(lbl, col(n)) for n, lbl in (("f_u", "$f_u$ (disturbance)"), ("f_v", "$f_v$ (dist., sway)"))
-              if n in data]
+    dist_u = [(lbl, col(n)) for n, lbl in (("f_u", "$f_u$ (disturbance)"), ("f_v", "$f_v$ (sway)")) if n in data]
     dist_r = [("$f_r$ (disturbance)", col("f_r"))] if "f_r" in data else []
     _input(ax_u, t, col("tau_u"), np.asarray(data["tau_u_applied"]), note.tau_u_max, r"$\tau_u$", "N", "C0",
            col("tau_u_demand"), dist_u)

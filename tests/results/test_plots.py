@@ -143,7 +143,7 @@ def test_inputs_demand_commanded_and_applied_each_on_its_own_axis_with_named_lim
         assert sorted(ln.get_ydata()[0] for ln in limits) == [-lim, lim]
     # a demand far beyond the limit does not flatten the applied torque: the axis stops at 1.6 x the limit, said so
     assert ax_r.get_ylim()[1] == pytest.approx(1.1 * 1.6 * 32.0)
-    assert any("off scale" in t for t in legend_texts(ax_r))
+    assert any(t.startswith("demand (unsaturated), peak ") for t in legend_texts(ax_r))  # its peak, off the axis
     # the disturbance is drawn, in the units of its axis
     assert line(ax_u, "$f_u$ (disturbance)") and line(ax_r, "$f_r$ (disturbance)")
     # N and N m never share an axis
