@@ -141,6 +141,9 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--step", type=float, dest="h", help="communication step h [s] [0.05]")
     g.add_argument("--x0", help="initial state x,y,psi,u,v,r [m,m,rad,m/s,m/s,rad/s] [0.7,0.7,psi0,0,0,0 with the "
                    "controller's calibrated psi0; pi/4 for a third-party controller]")
+    g.add_argument("--paper-case", type=path_argument, dest="paper_case", metavar="FILE",
+                   help="the calibration file of the paper's start (one written by iqv-paper calibrate DIR) "
+                        "[orchestrator/paper/data/paper_case.json]")
     g.add_argument("--no-disturbance", action="store_true", help="switch the paper's disturbance off")
     g.add_argument("--model-error", type=float, dest="model_error",
                    help="controller's nominal inertia and drag = plant's x (1 + value) [0]")
@@ -247,16 +250,10 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
 
 
 def input_warnings(sc: Scenario) -> list[str]:
-    """Values that are allowed but most likely a mistake (one line each)."""
-    out = []
-    psi0 = sc.x0[2] if sc.x0 is not None else 0.0
-    if abs(psi0) > 2 * math.pi:
-        out.append(f"x0: |psi0| = {abs(psi0):g} rad is more than 2 pi; psi0 is in radians (pi/4 or 0.785 for "
-                   f"45 deg; {psi0:g} deg would be {math.radians(psi0):.4g} rad)")
-    if sc.model_error >= 1.0:  # (<= -1 is an error of the plan)
-        out.append(f"model error {sc.model_error:g}: the controller's nominal inertia and drag are "
-                   f"{1 + sc.model_error:g} x the plant's; the option takes a fraction (0.2 for +20 %)")
-    return out
+    """Values that are allowed but most likely a mistake (one line each; :mod:`orchestrator.model.value_warnings`)."""
+    from ..model.value_warnings import scenario_warnings
+
+    return scenario_warnings(sc.x0, sc.model_error)
 
 
 def ignored_by_system(args: argparse.Namespace) -> list[str]:
@@ -381,6 +378,10 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
     progress = Progress(not args.quiet)
     try:
         check_paths(args)
+        if args.paper_case is not None:
+            from ..paper.start import use_paper_case
+
+            use_paper_case(args.paper_case)
         if args.explain:
             print(GLOSSARY, end="")
             return 0

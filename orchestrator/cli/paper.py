@@ -27,7 +27,11 @@ DEFAULT_STUDIES = Path("docs/robustness")
 #: the modes of iqv-paper besides running the suite (the first word; the flags stay aliases)
 SUBCOMMANDS = (
     Subcommand("report", "--report-only", False, "rebuild report.md from results.json (and the studies)"),
-    Subcommand("calibrate", "--calibrate", True, "only calibrate psi0 from the heading study in DIR/heading"),
+    Subcommand("calibrate", "--calibrate", True, "only calibrate psi0 from the heading study in DIR/heading "
+               "(writes DIR/paper_case.json)"),
+    Subcommand("regenerate", "--regenerate", False, "every committed figure and report: the studies into "
+               "docs/robustness, the suite into docs/paper, docs/overview.png, README's default-run paragraph "
+               "(with --report-only: from the stored results, redrawing every figure)"),
 )
 
 
@@ -52,10 +56,14 @@ def parser() -> argparse.ArgumentParser:
                     f"[{DEFAULT_STUDIES}]")
     ap.add_argument("--run-studies", type=Path, default=None, metavar="DIR",
                     help="first run the studies into DIR (campaigns/*.toml; finished cases are skipped), calibrate "
-                    "psi0 from DIR/heading (rewrites orchestrator/paper/data/paper_case.json) and write DIR/report.md")
+                    "psi0 from DIR/heading into DIR/paper_case.json, run the rest from it and write DIR/report.md")
     ap.add_argument("--calibrate", type=Path, default=None, metavar="DIR",
-                    help="only calibrate psi0 from the heading study in DIR/heading, rewrite "
-                    "orchestrator/paper/data/paper_case.json and print the result")
+                    help="only calibrate psi0 from the heading study in DIR/heading, write DIR/paper_case.json "
+                    "(never the package's data) and print the result")
+    ap.add_argument("--regenerate", action="store_true", help="every committed figure and report (see above)")
+    ap.add_argument("--paper-case", type=Path, default=None, metavar="FILE",
+                    help="the calibration file the runs start from (one written by iqv-paper calibrate) "
+                    "[orchestrator/paper/data/paper_case.json]")
     return ap
 
 
@@ -77,7 +85,7 @@ def _run(args: argparse.Namespace, argv: list[str] | None) -> dict:
             from ..suite.robustness import write as write_studies_report
             from ..suite.studies import run_studies
 
-            studies_s = sum(run_studies(args.run_studies, client=client).values())
+            studies_s = sum(run_studies(args.run_studies, client=client, replace=args.regenerate).values())
             print(f"studies report: {write_studies_report(args.run_studies)}")
         cases = main_cases() + ([] if args.main_only else evidence_cases())
         # the report links the main runs' panels; drawing them costs several times a run's stepping
@@ -114,11 +122,27 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
 
     if args.calibrate:
         return calibrate_command(args.calibrate)
+    if args.regenerate:
+        from ..suite.regenerate import DOCS
+
+        args.docs = DOCS / "paper"
+        args.studies = DOCS / "robustness"
+        if not args.report_only:
+            args.run_studies, args.studies = args.studies, None
+    if args.paper_case is not None:
+        from ..paper.start import use_paper_case
+
+        use_paper_case(args.paper_case)
     store = args.out / "results.json"
     refusal = _refusal(args, store)  # checked before anything is created
     if refusal:
         print(f"iqv-paper: error: {refusal}", file=sys.stderr)
         return 1
+    if args.regenerate and args.report_only:
+        from ..suite.regenerate import redraw_studies, redraw_suite
+
+        redraw_suite(args.out)
+        redraw_studies(args.studies)
     try:
         if args.report_only:
             payload = json.loads(store.read_text())
@@ -137,6 +161,10 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
     if args.docs:
         copy_report(args.out, args.docs)
         print(f"copied to {args.docs}")
+    if args.regenerate:
+        from ..suite.regenerate import regenerate_tail
+
+        regenerate_tail()
     failed = [n for n, r in payload["results"].items() if not r["complete"]]
     if failed:
         print(f"iqv-paper: error: {len(failed)} run(s) incomplete: {', '.join(failed)}", file=sys.stderr)
@@ -158,26 +186,29 @@ def _refusal(args: argparse.Namespace, store: Path) -> str | None:
 
 
 def calibrate_command(folder: Path) -> int:
-    """``iqv-paper --calibrate DIR``: psi0 per law from DIR/heading, written to the data file; 0 or 1."""
+    """``iqv-paper calibrate DIR``: psi0 from DIR/heading, written to DIR/paper_case.json; 0 or 1."""
     from ..campaign import read_table
     from ..suite.calibration import calibrate, write_calibration
+    from ..suite.studies import CALIBRATION_FILE, display
 
     if not (folder / "heading" / "results.parquet").is_file():
         print(f"iqv-paper: error: {folder / 'heading' / 'results.parquet'} does not exist; run "
               f"iqv-sweep campaigns/heading.toml --out {folder / 'heading'} first", file=sys.stderr)
         return 1
     try:
-        cals = calibrate(read_table(folder / "heading").to_dict("records"))
+        cal = calibrate(read_table(folder / "heading").to_dict("records"))
     except ValueError as exc:
         print(f"iqv-paper: error: {exc}", file=sys.stderr)
         return 1
-    from ..suite.studies import display
-
-    path = write_calibration(cals, "campaigns/heading.toml", f"{display(folder)}/heading/results.parquet")
-    for law, c in cals.items():
-        print(f"{law}: psi0 = {c.psi0:.6g} rad ({math.degrees(c.psi0):.2f} deg), D = {c.distance:.4f} "
-              f"(neighbours {c.neighbours[0]:.4f}, {c.neighbours[1]:.4f}; at pi/4 {c.at(math.pi / 4):.4f})")
-    print(f"written: {path}")
+    path = write_calibration(cal, "campaigns/heading.toml", f"{display(folder)}/heading/results.parquet",
+                             folder / CALIBRATION_FILE)
+    s = cal.shared
+    print(f"every controller: psi0 = {s.psi0:.6g} rad ({math.degrees(s.psi0):.2f} deg), D = {s.distance:.4f}, "
+          f"{s.n_fit} of {s.n_cells} cells within x1.5 (worst D within +-5 deg {s.window_max:.4f})")
+    for law, f in cal.per_law.items():
+        print(f"  sensitivity, {law} alone: psi0 = {math.degrees(f.psi0):.2f} deg, D = {f.distance:.4f}, "
+              f"{f.n_fit} of {f.n_cells}")
+    print(f"written: {path} (runs use it with --paper-case {path})")
     return 0
 
 

@@ -158,10 +158,14 @@ def _run(args: argparse.Namespace) -> int:
     check_workers(args.workers, args.scheduler)
     check_batch(args.batch)
     apply_limits(args)
+    if args.paper_case is not None:
+        from ..paper.start import use_paper_case
+
+        use_paper_case(args.paper_case)
     camp = campaign_from_args(args)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", CampaignWarning)
-        cases = expand(camp, args.max_cases)
+        cases = expand(camp, args.max_cases, lambda line: print(f"iqv-sweep: warning: {line}", file=sys.stderr))
     for w in caught:  # ours as one line each; any other warning as Python would have shown it
         if issubclass(w.category, CampaignWarning):
             print(f"iqv-sweep: warning: {w.message}", file=sys.stderr)

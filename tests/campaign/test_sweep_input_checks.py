@@ -267,17 +267,30 @@ def test_run_campaign_is_quiet_by_default(client, tmp_path, capfd):
 # 7. units and legends of the maps
 
 
+def _xlabel(fig, ax):
+    """An axes' x label, or the figure's one x label of a row of heatmaps."""
+    sup = getattr(fig, "_supxlabel", None)
+    return ax.get_xlabel() or (sup.get_text() if sup is not None else "")
+
+
+def _ylabel(ax):
+    """An axes' y label, or that of the axes it shares y with (a row of heatmaps labels the first only)."""
+    return ax.get_ylabel() or next((a.get_ylabel() for a in ax.get_shared_y_axes().get_siblings(ax)
+                                    if a.get_ylabel()), "")
+
+
 def _check_axes(fig):
+    row_legend = {t.get_text() for leg in fig.legends for t in leg.get_texts()}
     for ax in fig.axes:
         if ax.get_label() == "<colorbar>":
             assert "[" in ax.get_ylabel() and ax.get_ylabel().rstrip().endswith("]"), ax.get_ylabel()
             continue
-        for label in (ax.get_xlabel(), ax.get_ylabel()):
+        for label in (_xlabel(fig, ax), _ylabel(ax)):
             assert label and "[" in label and "]" in label, label
         series = [ln for ln in ax.get_lines() if len(ln.get_xdata()) and not ln.get_label().startswith("_")]
         if len(ax.get_lines()) + len(ax.collections) > 1:
-            assert ax.get_legend() is not None, ax.get_title()
-            shown = {t.get_text() for t in ax.get_legend().get_texts()}
+            assert ax.get_legend() is not None or row_legend, ax.get_title()
+            shown = {t.get_text() for t in ax.get_legend().get_texts()} if ax.get_legend() else row_legend
             assert {ln.get_label() for ln in series} <= shown
 
 
@@ -299,7 +312,7 @@ def test_every_map_has_units_on_its_axes_and_a_legend(client, tmp_path):
         assert figs
         for _, fig in figs:
             _check_axes(fig)
-            labels[name] = [a.get_xlabel() for a in fig.axes]
+            labels[name] = [_xlabel(fig, a) for a in fig.axes]
     assert "plant.m13 [kg.m]" in labels["line"]                        # the unit the plant FMU states
     assert "initial heading ψ0 [rad]" in labels["heat"]
     assert labels["ecdf"][0].startswith("MIAC_tau [N+N.m]")
@@ -338,3 +351,27 @@ def test_a_second_sweep_into_a_folder_being_written_is_refused(fmus, tmp_path):
     assert first.returncode == 0, err
     assert len(load_rows(out)) == 8 and len((out / "cases.jsonl").read_text().splitlines()) == 8
     assert not (out / ".iqv-run.lock").exists()             # nothing of the lock stays behind
+
+
+@pytest.mark.parametrize("args, says", [
+    (("--vary", "x0.psi=0:360:3"), "factor 'x0.psi' (2 of 3 cases): |psi0| = 360 rad is more than 2 pi"),
+    (("--vary", "model_error=0:20:3"), "factor 'model_error' (2 of 3 cases), e.g. 20"),
+    (("--x0", "0.7,0.7,112.5,0,0,0", "--vary", "plant.m13=0,1"), "base x0 (2 of 2 cases): |psi0| = 112.5 rad"),
+])
+def test_a_campaign_gives_the_value_warnings_of_a_single_run(fmus, tmp_path, args, says):
+    res = _sweep("--engine", "inprocess", "--t-final", "0.2", *args, "--out", str(tmp_path / "c"), "-q")
+    assert res.returncode == 0, res.stderr
+    warned = [ln for ln in res.stderr.splitlines() if ln.startswith("iqv-sweep: warning:")]
+    assert len(warned) == 1 and says in warned[0], res.stderr
+
+
+@pytest.mark.parametrize("vary, says", [
+    ("error.m99=0,0.1", "factor 'error.m99': the plant cranger.fmu has no parameter 'm99'"),
+    ("scale:plant.m12=1,2", "factor 'scale:plant.m12': the plant cranger.fmu has no parameter 'm12' with a start "
+                            "value (did you mean"),
+])
+def test_a_scale_or_error_factor_on_a_parameter_the_plant_lacks_names_it(fmus, tmp_path, vary, says):
+    out = tmp_path / "c"
+    res = _sweep("--engine", "inprocess", "--t-final", "0.2", "--vary", vary, "--out", str(out), "-q")
+    assert res.returncode == 1 and says in _one_line(res, says)
+    assert not (out / "results.parquet").exists()
