@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -97,5 +97,6 @@ def compare_figure(runs: Sequence[tuple[str, Mapping[str, np.ndarray]]], title: 
         axes[1].yaxis.set_major_locator(MultipleLocator(90.0))
         axes[-1].set_xlabel("t [s]")
         if title:
-            fig.text(0.5, 0.985, title, ha="center", va="top", fontsize=STYLE["axes.titlesize"] + 2, weight="bold")
+            fig.text(0.5, 0.985, title, ha="center", va="top", fontsize=cast(float, STYLE["axes.titlesize"]) + 2,
+                     weight="bold")
     return fig

@@ -241,7 +241,8 @@ def draw_velocities(ax_uv, ax_r, data: Mapping[str, np.ndarray], note: Annotatio
 DEMAND_SPAN = 1.6
 
 
-def input_limits(values: Sequence[np.ndarray], limit: float | None, demand: np.ndarray | None) -> tuple[float, float]:
+def input_limits(values: Sequence[np.ndarray | None], limit: float | None,
+                 demand: np.ndarray | None) -> tuple[float, float]:
     """The y range of an input axis: the applied and commanded data (and the demand up to DEMAND_SPAN x the
     limit), +-10 %; the limit itself only widens it when it is within 1.5 x of the data."""
     finite = [np.asarray(v, dtype=float)[np.isfinite(v)] for v in values if v is not None]
@@ -256,7 +257,7 @@ def input_limits(values: Sequence[np.ndarray], limit: float | None, demand: np.n
 
 def _input(ax, t: np.ndarray, commanded: np.ndarray | None, applied: np.ndarray, limit: float | None,
            symbol: str, unit: str, color: str, demand: np.ndarray | None = None,
-           disturbance: Sequence[tuple[str, np.ndarray]] = ()) -> None:
+           disturbance: Sequence[tuple[str, np.ndarray | None]] = ()) -> None:
     # row k of a command (and of the demand) is computed at t_k and held over [t_k, t_(k+1)] (the last row
     # repeats it); row k of the applied force is what acted over [t_(k-1), t_k]
     lo, hi = input_limits([applied, commanded] + [f for _, f in disturbance], limit, demand)
@@ -268,7 +269,8 @@ def _input(ax, t: np.ndarray, commanded: np.ndarray | None, applied: np.ndarray,
     if commanded is not None:
         ax.step(t[:-1], commanded[:-1], where="post", color="k", lw=0.7, alpha=0.75, label="commanded")
     for label, f in disturbance:
-        ax.plot(t, f, color="0.45", lw=0.8, ls="-.", label=label)
+        if f is not None:
+            ax.plot(t, f, color="0.45", lw=0.8, ls="-.", label=label)
     ax.set_ylim(lo, hi)
     if limit is not None:
         inside = limit <= hi

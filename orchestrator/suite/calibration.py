@@ -141,7 +141,7 @@ def _log_ratios(row: Mapping[str, Any] | None, pr: Mapping[str, Any], keys: Sequ
         ours, theirs = (row or {}).get(k), pr.get(k)
         ok = (row is not None and row.get("status") == "ok" and isinstance(ours, (int, float)) and math.isfinite(ours)
               and ours > 0 and theirs)
-        out.append(math.log(ours / theirs) if ok else math.nan)
+        out.append(math.log(float(ours) / float(theirs)) if ok and ours is not None and theirs else math.nan)
     return out
 
 
@@ -164,11 +164,11 @@ def cell_table(rows: Iterable[Mapping[str, Any]]) -> CellTable:
         for j, (v, t) in enumerate(CASES):
             pr = paper_row(v, law, t) or {}
             for i, psi in enumerate(headings):
-                row = by.get((law, v, t, float(psi)))
-                a[i, j] = _log_ratios(row, pr, INDICES)
-                en[i, j] = _log_ratios(row, pr, ENERGIES)
-                e = (row or {}).get("late_mean_position_error")
-                tr[i, j] = bool(row is not None and row.get("status") == "ok" and isinstance(e, (int, float))
+                hit = by.get((law, v, t, float(psi)))
+                a[i, j] = _log_ratios(hit, pr, INDICES)
+                en[i, j] = _log_ratios(hit, pr, ENERGIES)
+                e = (hit or {}).get("late_mean_position_error")
+                tr[i, j] = bool(hit is not None and hit.get("status") == "ok" and isinstance(e, (int, float))
                                 and e < SETTLED_POSITION_ERROR)
         log_ratio[law], tracks[law], energy[law] = a, tr, en
     return CellTable(headings, log_ratio, tracks, energy)

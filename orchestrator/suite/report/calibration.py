@@ -189,8 +189,8 @@ def section_calibration(w: Writer, heading: Any, fig_dir: Path, source: str,
     w("")
     section_out_of_fit(w, cal, results, {"shared": s.psi0, "per": {law: f.psi0 for law, f in per.items()}})
     data = paper_case_data()
-    stale = [law for law in laws if calibrated_psi0(law) is None
-             or not math.isclose(calibrated_psi0(law), s.psi0, abs_tol=1e-12)]
+    used = {law: calibrated_psi0(law) for law in laws}
+    stale = [law for law, psi0 in used.items() if psi0 is None or not math.isclose(psi0, s.psi0, abs_tol=1e-12)]
     if stale:
         w(f"**The calibration file in use disagrees with this study for {', '.join(stale)}** (it says "
           + ", ".join(f"{law} {data['psi0'].get(law, {}).get('psi0')}" for law in stale)
