@@ -99,12 +99,12 @@ c1, c2    slopes of the dynamic sliding functions of surge and yaw [1/s]
 ks1, ks2  proportional reaching-law gains [1/s]
 ws1, ws2  adaptation rates of the switching gains w_hat [1/s] (w1_hat in m/s^3, w2_hat in rad/s^3)
 
-Saturation and anti-windup (option ``antiwindup`` = 1, default).  The integrated control is
+Saturation and anti-windup (option ``anti_windup`` = 1, default).  The integrated control is
 clamped to the nominal vehicle's +-tau_u_max, +-tau_r_max (so tau never winds up; the command
 is that state, so it is continuous and inside the limits), the adaptive gain of a channel is
 frozen while its clamp is active, and w1_hat <= tau_u_max/m11, w2_hat <= tau_r_max/m33 in
 numbers (a switching authority of one full-scale command per second).  The filter states
-follow the measured velocities and stay bounded with them.  ``antiwindup`` = 0 integrates
+follow the measured velocities and stay bounded with them.  ``anti_windup`` = 0 integrates
 freely (the command is still saturated).
 
 Sampling: the contract of controller_fmu/contract.py -- command from the sample at t_k (the integrated-control
@@ -116,15 +116,9 @@ from __future__ import annotations
 import math
 from typing import Any, NamedTuple
 
+from ._plant import field_index, jit, saturate
 from .common import reference_kinematics, tracking_errors, wrap_angle
 from .contract import LawBase
-
-try:  # inside an FMU the packages are siblings under a private root package
-    from ..plant_fmu.compiled import jit
-    from ..plant_fmu.kernels import saturate
-except ImportError:  # installed as top-level packages
-    from plant_fmu.compiled import jit
-    from plant_fmu.kernels import saturate
 
 
 class Constants(NamedTuple):
@@ -155,11 +149,15 @@ class Constants(NamedTuple):
     Tf: float               #: dirty-derivative time constant [s] (0: design-model accelerations)
     approach: bool          #: guidance = 1
     use_sgn: bool           #: switching = 1
-    antiwindup: bool        #: antiwindup = 1
+    anti_windup: bool        #: anti_windup = 1
     tau_u_max: float        #: nominal thrust limits
     tau_r_max: float
     w1_max: float           #: bounds of w_hat with anti-windup: tau_u_max/m11, tau_r_max/m33
     w2_max: float
+
+
+#: the position of each constant in ``c``: kernels read ``c[CI.<field>]`` (:func:`plant_fmu.compiled.field_index`)
+CI = field_index(Constants)
 
 
 class Terms(NamedTuple):
@@ -214,9 +212,12 @@ def _sgn(x: float) -> float:
 @jit
 def evaluate(c: Any, meas: tuple[float, ...], ref: tuple[float, ...], state: tuple[float, ...]) -> Terms:
     """The law on one sample (``c``: the numbers of :class:`Constants`)."""
-    (k1, k2, k3, c1, c2, ks1, ks2, ws1, ws2, m11, m22, m33,
-     X_u, X_uu, X_ru, Y_v, Y_vv, Y_rv, N_r, N_vr, N_rr, N_ur,
-     Tf, approach, use_sgn, antiwindup, tau_u_max, tau_r_max, w1_max, w2_max) = c
+    k1, k2, k3, c1, c2, ks1, ks2 = c[CI.k1], c[CI.k2], c[CI.k3], c[CI.c1], c[CI.c2], c[CI.ks1], c[CI.ks2]
+    m11, m22, m33 = c[CI.m11], c[CI.m22], c[CI.m33]
+    X_u, X_uu, X_ru, Y_v, Y_vv, Y_rv = c[CI.X_u], c[CI.X_uu], c[CI.X_ru], c[CI.Y_v], c[CI.Y_vv], c[CI.Y_rv]
+    N_r, N_vr, N_rr, N_ur = c[CI.N_r], c[CI.N_vr], c[CI.N_rr], c[CI.N_ur]
+    Tf, approach, use_sgn, tau_u_max = c[CI.Tf], c[CI.approach], c[CI.use_sgn], c[CI.tau_u_max]
+    tau_r_max = c[CI.tau_r_max]
     x, y, psi, u, v, r = meas
     x_d, y_d, xd_dot, yd_dot, xd_ddot, yd_ddot = ref
     tau_u, tau_r, w1_hat, w2_hat, z_u, z_v, z_r, latched = state
@@ -309,12 +310,12 @@ def step_kernel(c: Any, meas: tuple[float, ...], ref: tuple[float, ...], state: 
     """The command for [t_k, t_k + h], the state at t_k + h and the monitors at t_k (contract kernel).
 
     Explicit Euler of the integrated control (d tau/dt = tau_dot), of dw_hat/dt = ws |sigma| and of
-    the acceleration filter; with ``antiwindup`` the integrated control is clamped to the limits,
+    the acceleration filter; with ``anti_windup`` the integrated control is clamped to the limits,
     w_hat frozen while its channel is clamped and bounded by w1_max, w2_max.
     """
-    (k1, k2, k3, c1, c2, ks1, ks2, ws1, ws2, m11, m22, m33,
-     X_u, X_uu, X_ru, Y_v, Y_vv, Y_rv, N_r, N_vr, N_rr, N_ur,
-     Tf, approach, use_sgn, antiwindup, tau_u_max, tau_r_max, w1_max, w2_max) = c
+    ws1, ws2 = c[CI.ws1], c[CI.ws2]
+    Tf, anti_windup, tau_u_max, tau_r_max = c[CI.Tf], c[CI.anti_windup], c[CI.tau_u_max], c[CI.tau_r_max]
+    w1_max, w2_max = c[CI.w1_max], c[CI.w2_max]
     x, y, psi, u, v, r = meas
     t = evaluate(c, meas, ref, state)
     tau_u, tau_r, w1_hat, w2_hat, z_u, z_v, z_r, latched = state
@@ -324,7 +325,7 @@ def step_kernel(c: Any, meas: tuple[float, ...], ref: tuple[float, ...], state: 
         tr = tau_r + h * t.tau_r_dot
         w1 = w1_hat + h * ws1 * abs(t.sigma1)
         w2 = w2_hat + h * ws2 * abs(t.sigma2)
-        if antiwindup:
+        if anti_windup:
             if tu > tau_u_max or tu < -tau_u_max:
                 tu = saturate(tu, tau_u_max)
                 w1 = w1_hat
@@ -359,7 +360,7 @@ class Law(LawBase):
         Accepted for interface compatibility (the diagonal model has no m13 term).
     **options : int
         ``guidance`` (1 reconstruction, 0 placeholder), ``accel_filter_ms`` (0..1000),
-        ``switching`` (0 tanh, 1 sgn), ``antiwindup`` (1, 0).
+        ``switching`` (0 tanh, 1 sgn), ``anti_windup`` (1, 0).
     """
 
     TITLE = "ADSMC"
@@ -387,7 +388,7 @@ class Law(LawBase):
                                 "this time constant in ms (default 50 = backward difference at h = 0.05 s); "
                                 "0 design-model accelerations"),
         "switching": (0, "switching function of the reaching law: 0 tanh (A19, default), 1 sgn"),
-        "antiwindup": (1, "1: clamp the integrated control to the thrust limits, freeze w_hat while clamped "
+        "anti_windup": (1, "1: clamp the integrated control to the thrust limits, freeze w_hat while clamped "
                           "and bound it (default); 0: integrate freely"),
     }
     STATES = ("tau_u", "tau_r", "w1_hat", "w2_hat", "z_u", "z_v", "z_r", "latched")
@@ -406,8 +407,8 @@ class Law(LawBase):
         "S2": "dynamic sliding function of yaw, sigma2 = r_e_dot + c2 r_e",
         "w1_hat": "adaptive switching gain of the surge reaching law [m/s3]",
         "w2_hat": "adaptive switching gain of the yaw reaching law [rad/s3]",
-        "tau_u_demand": "the integrated surge force before the command's saturation (clamped itself with antiwindup)",
-        "tau_r_demand": "the integrated yaw moment before the command's saturation (clamped itself with antiwindup)",
+        "tau_u_demand": "the integrated surge force before the command's saturation (clamped itself with anti_windup)",
+        "tau_r_demand": "the integrated yaw moment before the command's saturation (clamped itself with anti_windup)",
     }
 
     POSITIVE = ("k1", "k2", "k3", "c1", "c2")
@@ -428,5 +429,5 @@ class Law(LawBase):
             ws1=g["ws1"], ws2=g["ws2"], m11=m11, m22=p.m22, m33=m33, X_u=p.X_u, X_uu=p.X_uu, X_ru=p.X_ru,
             Y_v=p.Y_v, Y_vv=p.Y_vv, Y_rv=p.Y_rv, N_r=p.N_r, N_vr=p.N_vr, N_rr=p.N_rr, N_ur=p.N_ur,
             Tf=self.Tf, approach=opts["guidance"] == 1, use_sgn=opts["switching"] == 1,
-            antiwindup=bool(opts["antiwindup"]), tau_u_max=self.tau_max[0], tau_r_max=self.tau_max[1],
+            anti_windup=bool(opts["anti_windup"]), tau_u_max=self.tau_max[0], tau_r_max=self.tau_max[1],
             w1_max=self.w_max[0], w2_max=self.w_max[1])

@@ -105,18 +105,8 @@ from __future__ import annotations
 import math
 from typing import Any, NamedTuple
 
+from ._plant import DRAG_NAMES, field_index, iqv_coefficients, jit, saturate
 from .contract import LawBase
-
-try:  # inside an FMU the packages are siblings under a private root package
-    from ..plant_fmu.compiled import jit
-    from ..plant_fmu.kernels import saturate
-    from ..plant_fmu.model import iqv_coefficients
-    from ..plant_fmu.vehicles import DRAG_NAMES
-except ImportError:  # installed as top-level packages
-    from plant_fmu.compiled import jit
-    from plant_fmu.kernels import saturate
-    from plant_fmu.model import iqv_coefficients
-    from plant_fmu.vehicles import DRAG_NAMES
 
 
 class Constants(NamedTuple):
@@ -186,6 +176,10 @@ class Constants(NamedTuple):
     anti_windup: bool       #: the anti_windup option (A14, extension)
 
 
+#: the position of each constant in ``c``: kernels read ``c[CI.<field>]`` (:func:`plant_fmu.compiled.field_index`)
+CI = field_index(Constants)
+
+
 class Terms(NamedTuple):
     """The intermediate quantities of one evaluation (:func:`evaluate`), named as in the paper."""
 
@@ -226,16 +220,19 @@ TERM_NAMES = Terms._fields
 @jit
 def evaluate(c: Any, meas: tuple[float, ...], ref: tuple[float, ...], state: tuple[float, ...]) -> Terms:
     """Steps 1-6 of docs/design.md §4.3 on one sample (``c``: the numbers of :class:`Constants`)."""
-    (g1, g2, k, beta1, beta2, rho1, rho2,
-     Delta1, inv_Pi22,
-     Phi13, Phi23, N1, inv_N2, N3,
-     m11, m22, m23, s23m13,
-     X_u, X_uu, X_ru, X_r, X_rr, X_ur,
-     Y_v, Y_vv, Y_rv, Y_r, Y_vr, Y_rr,
-     N_u, N_uu, N_vu, N_ru, N_v, N_vv, N_rv, N_uv, N_r, N_vr, N_rr, N_ur,
-     W, mb22, mb23, N_bar1, N_bar3, cL_uv, cL_vr, cL_ur, cL_rr, P13, P23,
-     method_a, Lambda2_exact, kappa, inv_q,
-     tau_u_max, tau_r_max, inv_mu1, inv_mu2, anti_windup) = c
+    g1, g2, k, beta1, beta2, rho1 = c[CI.g1], c[CI.g2], c[CI.k], c[CI.beta1], c[CI.beta2], c[CI.rho1]
+    rho2 = c[CI.rho2]
+    Delta1, inv_Pi22 = c[CI.Delta1], c[CI.inv_Pi22]
+    Phi13, Phi23, N1, inv_N2, N3 = c[CI.Phi13], c[CI.Phi23], c[CI.N1], c[CI.inv_N2], c[CI.N3]
+    m11, m22, m23, s23m13 = c[CI.m11], c[CI.m22], c[CI.m23], c[CI.s23m13]
+    X_u, X_uu, X_ru, X_r, X_rr, X_ur = c[CI.X_u], c[CI.X_uu], c[CI.X_ru], c[CI.X_r], c[CI.X_rr], c[CI.X_ur]
+    Y_v, Y_vv, Y_rv, Y_r, Y_vr, Y_rr = c[CI.Y_v], c[CI.Y_vv], c[CI.Y_rv], c[CI.Y_r], c[CI.Y_vr], c[CI.Y_rr]
+    N_u, N_uu, N_vu, N_ru, N_v, N_vv = c[CI.N_u], c[CI.N_uu], c[CI.N_vu], c[CI.N_ru], c[CI.N_v], c[CI.N_vv]
+    N_rv, N_uv, N_r, N_vr, N_rr, N_ur = c[CI.N_rv], c[CI.N_uv], c[CI.N_r], c[CI.N_vr], c[CI.N_rr], c[CI.N_ur]
+    W, mb22, mb23, N_bar1, N_bar3, cL_uv = c[CI.W], c[CI.mb22], c[CI.mb23], c[CI.N_bar1], c[CI.N_bar3], c[CI.cL_uv]
+    cL_vr, cL_ur, cL_rr, P13, P23 = c[CI.cL_vr], c[CI.cL_ur], c[CI.cL_rr], c[CI.P13], c[CI.P23]
+    method_a, Lambda2_exact, kappa, inv_q = c[CI.method_a], c[CI.Lambda2_exact], c[CI.kappa], c[CI.inv_q]
+    tau_u_max, tau_r_max = c[CI.tau_u_max], c[CI.tau_r_max]
     x, y, psi, u, v, r = meas
     x_d, y_d, xd_dot, yd_dot, xd_ddot, yd_ddot = ref
     int_zeta1e, int_zeta3e, w1_hat, w2c_hat = state
@@ -334,16 +331,7 @@ def step_kernel(c: Any, meas: tuple[float, ...], ref: tuple[float, ...], state: 
     (zeta1e, zeta3e, |S1|/mu1, |S2|/mu2) (eqs. 36, 37, 46); with ``anti_windup`` a channel whose
     command saturates keeps its integral and estimate (A14).
     """
-    (g1, g2, k, beta1, beta2, rho1, rho2,
-     Delta1, inv_Pi22,
-     Phi13, Phi23, N1, inv_N2, N3,
-     m11, m22, m23, s23m13,
-     X_u, X_uu, X_ru, X_r, X_rr, X_ur,
-     Y_v, Y_vv, Y_rv, Y_r, Y_vr, Y_rr,
-     N_u, N_uu, N_vu, N_ru, N_v, N_vv, N_rv, N_uv, N_r, N_vr, N_rr, N_ur,
-     W, mb22, mb23, N_bar1, N_bar3, cL_uv, cL_vr, cL_ur, cL_rr, P13, P23,
-     method_a, Lambda2_exact, kappa, inv_q,
-     tau_u_max, tau_r_max, inv_mu1, inv_mu2, anti_windup) = c
+    inv_mu1, inv_mu2, anti_windup = c[CI.inv_mu1], c[CI.inv_mu2], c[CI.anti_windup]
     t = evaluate(c, meas, ref, state)
     int_zeta1e, int_zeta3e, w1_hat, w2c_hat = state
     monitors = (t.x_e, t.y_e, t.S1, t.S2, t.zeta1_d, t.zeta3_d, w1_hat, w2c_hat, t.tau_u, t.tau_r)

@@ -11,10 +11,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-try:  # inside an FMU the packages are siblings under a private root package
-    from ..plant_fmu.compiled import jit
-except ImportError:  # installed as top-level packages
-    from plant_fmu.compiled import jit
+from ._plant import jit
 
 MEAS_NAMES = ("x", "y", "psi", "u", "v", "r")
 MEAS_UNITS = ("m", "m", "rad", "m/s", "m/s", "rad/s")

@@ -35,7 +35,8 @@ functions of :mod:`plant_fmu.compiled` style (``kernel = staticmethod(step_kerne
     evaluate(c, meas, ref, state) -> Terms          every intermediate quantity, by name
     step_kernel(c, meas, ref, state, h) -> (tau_u, tau_r, new_state, monitors)   plain tuples
 
-where ``c`` holds the numbers of ``Constants`` in field order (:func:`plant_fmu.compiled.kernel_constants`).
+where ``c`` holds the numbers of ``Constants`` (:func:`plant_fmu.compiled.kernel_constants`), which a kernel
+reads by name: ``c[CI.k]`` with ``CI = field_index(Constants)`` (:func:`plant_fmu.compiled.field_index`).
 Kernels take and return plain tuples because that is what crosses the boundary to compiled code
 quickly; :meth:`LawBase.step` names them.
 """
@@ -47,12 +48,8 @@ from collections import namedtuple
 from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar, NamedTuple, Protocol, runtime_checkable
 
+from ._plant import kernel_constants
 from .common import MEAS_NAMES, REF_NAMES
-
-try:  # inside an FMU the packages are siblings under a private root package
-    from ..plant_fmu.compiled import kernel_constants
-except ImportError:  # installed as top-level packages
-    from plant_fmu.compiled import kernel_constants
 
 #: the inputs of every law, in the order of ``step``'s ``meas`` and ``ref``
 INPUTS = MEAS_NAMES + REF_NAMES

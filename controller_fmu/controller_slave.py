@@ -34,30 +34,21 @@ from typing import Any
 
 from pythonfmu.default_experiment import DefaultExperiment
 
+from ._plant import (
+    INPUT,
+    MODEL_PARAMETER_NAMES,
+    OUTPUT,
+    PARAMETER,
+    PARAMETER_DESCRIPTIONS,
+    PARAMETER_UNITS,
+    IqvSlave,
+    ParameterError,
+    load_vehicle,
+    vehicle_from_dict,
+)
 from .common import MEAS_DOC, MEAS_NAMES, MEAS_UNITS, REF_DOC, REF_NAMES, REF_UNITS
 from .contract import COMMANDS, INPUTS
 from .laws import gain_preset, law_class
-
-try:  # inside an FMU the packages are siblings under a private root package
-    from ..plant_fmu.slave_base import INPUT, OUTPUT, PARAMETER, IqvSlave
-    from ..plant_fmu.vehicles import (
-        MODEL_PARAMETER_NAMES,
-        PARAMETER_DESCRIPTIONS,
-        PARAMETER_UNITS,
-        ParameterError,
-        load_vehicle,
-        vehicle_from_dict,
-    )
-except ImportError:  # installed as top-level packages
-    from plant_fmu.slave_base import INPUT, OUTPUT, PARAMETER, IqvSlave
-    from plant_fmu.vehicles import (
-        MODEL_PARAMETER_NAMES,
-        PARAMETER_DESCRIPTIONS,
-        PARAMETER_UNITS,
-        ParameterError,
-        load_vehicle,
-        vehicle_from_dict,
-    )
 
 
 class ControllerSlave(IqvSlave):

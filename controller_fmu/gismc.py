@@ -87,7 +87,7 @@ Choices where the sources are silent (each an inference, documented here)
   division by u_r occurs.
 * Sampled, zero-order-hold controller (controller_fmu/contract.py): command from the sample
   at t_k, states advanced by explicit Euler over h.  The first sample with h > 0 latches u_e(0), r_e(0).
-* Saturation and anti-windup (option ``antiwindup`` = 1, default): tau is clipped to the
+* Saturation and anti-windup (option ``anti_windup`` = 1, default): tau is clipped to the
   nominal vehicle's tau_u_max / tau_r_max inside the law.  While a channel is saturated
   its integral (int u_e or int r_e) and its adaptive estimate are frozen (conditional
   integration).  Freezing in both directions is deliberate: when the task is infeasible
@@ -95,7 +95,7 @@ Choices where the sources are silent (each an inference, documented here)
   bound, and an integral allowed to run in the "desaturating" direction would follow
   them for ever.  In
   addition w1_hat <= tau_u_max and w2_hat <= tau_r_max always (a switching gain beyond
-  the actuator's range has no effect but could only grow).  Option ``antiwindup`` = 0 is
+  the actuator's range has no effect but could only grow).  Option ``anti_windup`` = 0 is
   the plain law (states integrate regardless; w_hat unbounded) for comparison.
 """
 
@@ -104,15 +104,9 @@ from __future__ import annotations
 import math
 from typing import Any, NamedTuple
 
+from ._plant import field_index, jit, saturate
 from .common import reference_kinematics, tracking_errors
 from .contract import LawBase
-
-try:  # inside an FMU the packages are siblings under a private root package
-    from ..plant_fmu.compiled import jit
-    from ..plant_fmu.kernels import saturate
-except ImportError:  # installed as top-level packages
-    from plant_fmu.compiled import jit
-    from plant_fmu.kernels import saturate
 
 
 class Constants(NamedTuple):
@@ -138,9 +132,13 @@ class Constants(NamedTuple):
     N_rr: float
     N_ur: float
     use_sgn: bool           #: option switching = 1
-    antiwindup: bool        #: option antiwindup = 1
+    anti_windup: bool        #: option anti_windup = 1
     tau_u_max: float        #: nominal thrust limits
     tau_r_max: float
+
+
+#: the position of each constant in ``c``: kernels read ``c[CI.<field>]`` (:func:`plant_fmu.compiled.field_index`)
+CI = field_index(Constants)
 
 
 class Terms(NamedTuple):
@@ -186,9 +184,11 @@ TERM_NAMES = Terms._fields
 @jit
 def evaluate(c: Any, meas: tuple[float, ...], ref: tuple[float, ...], state: tuple[float, ...]) -> Terms:
     """The law on one sample (``c``: the numbers of :class:`Constants`)."""
-    (kx, kpsi, lambda1, lambda2, Gamma1, Gamma2, beta1, beta2, W,
-     m11, m22, m33, X_u, X_uu, X_ru, N_r, N_vr, N_rr, N_ur,
-     use_sgn, antiwindup, tau_u_max, tau_r_max) = c
+    kx, kpsi, lambda1, lambda2, Gamma1 = c[CI.kx], c[CI.kpsi], c[CI.lambda1], c[CI.lambda2], c[CI.Gamma1]
+    Gamma2, W = c[CI.Gamma2], c[CI.W]
+    m11, m22, m33, X_u, X_uu, X_ru = c[CI.m11], c[CI.m22], c[CI.m33], c[CI.X_u], c[CI.X_uu], c[CI.X_ru]
+    N_r, N_vr, N_rr, N_ur = c[CI.N_r], c[CI.N_vr], c[CI.N_rr], c[CI.N_ur]
+    use_sgn, tau_u_max, tau_r_max = c[CI.use_sgn], c[CI.tau_u_max], c[CI.tau_r_max]
     x, y, psi, u, v, r = meas
     x_d, y_d, xd_dot, yd_dot, xd_ddot, yd_ddot = ref
     int_ue, int_re, u_e0, r_e0, latched, w1_hat, w2_hat = state
@@ -244,12 +244,11 @@ def step_kernel(c: Any, meas: tuple[float, ...], ref: tuple[float, ...], state: 
     """The command for [t_k, t_k + h], the state at t_k + h and the monitors at t_k (contract kernel).
 
     Explicit Euler of d/dt(int u_e, int r_e, w1_hat, w2_hat) = (u_e, r_e, beta1 |S1|, beta2 |S2|);
-    the first sample latches u_e(0), r_e(0).  With ``antiwindup`` a saturated channel keeps its
+    the first sample latches u_e(0), r_e(0).  With ``anti_windup`` a saturated channel keeps its
     integral and estimate, and w_hat never exceeds the channel's thrust limit.
     """
-    (kx, kpsi, lambda1, lambda2, Gamma1, Gamma2, beta1, beta2, W,
-     m11, m22, m33, X_u, X_uu, X_ru, N_r, N_vr, N_rr, N_ur,
-     use_sgn, antiwindup, tau_u_max, tau_r_max) = c
+    beta1, beta2 = c[CI.beta1], c[CI.beta2]
+    anti_windup, tau_u_max, tau_r_max = c[CI.anti_windup], c[CI.tau_u_max], c[CI.tau_r_max]
     t = evaluate(c, meas, ref, state)
     int_ue, int_re, u_e0, r_e0, latched, w1_hat, w2_hat = state
     monitors = (t.x_e, t.y_e, t.psi_e, t.u_d, t.r_d, t.S1, t.S2, w1_hat, w2_hat, t.tau_u, t.tau_r)
@@ -257,7 +256,7 @@ def step_kernel(c: Any, meas: tuple[float, ...], ref: tuple[float, ...], state: 
         w1_new = w1_hat + h * beta1 * abs(t.S1)
         w2_new = w2_hat + h * beta2 * abs(t.S2)
         d_iu, d_ir = h * t.u_e, h * t.r_e
-        if antiwindup:
+        if anti_windup:
             if t.tau_u != t.tau_u_sat:
                 w1_new, d_iu = w1_hat, 0.0
             if t.tau_r != t.tau_r_sat:
@@ -286,7 +285,7 @@ class Law(LawBase):
     s23 : {1, -1}
         Accepted for interface compatibility; the diagonal design model has no m13 term.
     **options : int
-        ``switching`` (0 tanh, 1 sgn), ``antiwindup`` (1 on, 0 off).
+        ``switching`` (0 tanh, 1 sgn), ``anti_windup`` (1 on, 0 off).
     """
 
     TITLE = "GISMC"
@@ -307,7 +306,7 @@ class Law(LawBase):
     }
     OPTIONS = {
         "switching": (0, "switching function of the sliding terms: 0 tanh(S) (A19, default), 1 sgn(S)"),
-        "antiwindup": (1, "1: freeze integrals/adaptive estimates in saturation and bound w_hat by the "
+        "anti_windup": (1, "1: freeze integrals/adaptive estimates in saturation and bound w_hat by the "
                           "thrust limit (default); 0: plain law"),
     }
     STATES = ("int_ue", "int_re", "u_e0", "r_e0", "latched", "w1_hat", "w2_hat")
@@ -342,5 +341,5 @@ class Law(LawBase):
             Gamma2=g["Gamma2"], beta1=g["beta1"], beta2=g["beta2"], W=self.W,
             m11=p.m11, m22=p.m22, m33=p.m33, X_u=p.X_u, X_uu=p.X_uu, X_ru=p.X_ru,
             N_r=p.N_r, N_vr=p.N_vr, N_rr=p.N_rr, N_ur=p.N_ur,
-            use_sgn=self.options["switching"] == 1, antiwindup=bool(self.options["antiwindup"]),
+            use_sgn=self.options["switching"] == 1, anti_windup=bool(self.options["anti_windup"]),
             tau_u_max=p.tau_u_max, tau_r_max=p.tau_r_max)

@@ -19,10 +19,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-try:  # inside an FMU the packages are siblings under a private root package
-    from ..plant_fmu.vehicles import load_vehicle
-except ImportError:  # installed as top-level packages
-    from plant_fmu.vehicles import load_vehicle
+from ._plant import load_vehicle
 
 if TYPE_CHECKING:
     from .contract import ControlLaw

@@ -10,13 +10,9 @@ from typing import Any
 
 from pythonfmu.default_experiment import DefaultExperiment
 
+from ._plant import OUTPUT, PARAMETER, IqvSlave
 from .common import REF_DOC, REF_NAMES, REF_UNITS
 from .reference import TRAJECTORIES, reference
-
-try:  # inside an FMU the packages are siblings under a private root package
-    from ..plant_fmu.slave_base import OUTPUT, PARAMETER, IqvSlave
-except ImportError:  # installed as top-level packages
-    from plant_fmu.slave_base import OUTPUT, PARAMETER, IqvSlave
 
 
 class ReferenceSource(IqvSlave):

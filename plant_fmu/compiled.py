@@ -48,6 +48,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 F = TypeVar("F", bound=Callable[..., Any])
+T = TypeVar("T")
 
 
 def _import_numba() -> tuple[Any, str]:
@@ -84,9 +85,9 @@ def python_of(fn: Callable[..., Any]) -> Callable[..., Any]:
 def kernel_constants(constants: tuple[Any, ...]) -> Any:
     """The numbers of a NamedTuple of constants as kernels take them (first argument ``c``).
 
-    Compiled: a read-only float64 array (numba passes an array faster than a long tuple).
-    Pure Python: a tuple of floats (faster to unpack than an array, and plain floats come out).
-    Booleans become 1.0/0.0 either way; kernels unpack ``c`` in the NamedTuple's field order.
+    Compiled: a read-only float64 array (numba passes an array faster than a long tuple, and much
+    faster than a NamedTuple or a record).  Pure Python: a tuple of floats (plain floats come out).
+    Booleans become 1.0/0.0 either way; kernels read ``c`` by field name through :func:`field_index`.
     """
     values = tuple(float(v) for v in constants)
     if not ENABLED:
@@ -96,6 +97,19 @@ def kernel_constants(constants: tuple[Any, ...]) -> Any:
     arr = np.array(values, dtype=np.float64)
     arr.flags.writeable = False
     return arr
+
+
+def field_index(fields: Callable[..., T]) -> T:
+    """The names kernels read their constants by: an instance of the NamedTuple class ``fields`` in
+    which every field holds its own position.
+
+    A kernel takes the numbers of its constants as ``c`` (:func:`kernel_constants`) and reads them
+    as ``c[CI.name]`` with ``CI = field_index(Constants)``: by name, so no kernel depends on the order
+    of the fields.  numba freezes the global ``CI`` (a tuple of integers) at compile time, so the index
+    is a constant in the machine code; the C translation of the kernels
+    (``orchestrator/native_translate.py``) does the same.
+    """
+    return fields._make(range(len(fields._fields)))  # type: ignore[attr-defined]
 
 
 def is_compiled(fn: Any) -> bool:

@@ -4,8 +4,8 @@ These are the scalar, allocation-free forms that the plant FMU steps with (throu
 :class:`plant_fmu.model.VesselDynamics`) and that the in-process twin
 (:mod:`orchestrator.cosim.inprocess`) runs in its compiled loop.  Everything that depends only on the
 parameters is computed once by :func:`vessel_constants`; the kernels take those constants as
-their first argument ``c`` (the numbers of :class:`VesselConstants`, in field order) and plain
-floats otherwise.  With numba installed they are compiled (:mod:`plant_fmu.compiled`); without
+their first argument ``c`` (the numbers of :class:`VesselConstants`, read by name as ``c[VCI.m11]``) and
+plain floats otherwise.  With numba installed they are compiled (:mod:`plant_fmu.compiled`); without
 it they run as the Python they are, with identical results.
 
 The matrix form in :mod:`plant_fmu.model` (:func:`plant_fmu.model.rhs`) is the readable reference
@@ -19,7 +19,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .compiled import jit
+from .compiled import field_index, jit
 from .vehicles import DRAG_NAMES
 
 
@@ -67,6 +67,10 @@ class VesselConstants(NamedTuple):
     N3: float
 
 
+#: the position of each constant in ``c``: kernels read ``c[VCI.m11]`` (:func:`plant_fmu.compiled.field_index`)
+VCI = field_index(VesselConstants)
+
+
 def vessel_constants(p: Any, s23: int = 1) -> VesselConstants:
     """The constants of :func:`vessel_step` and :func:`vessel_observe` for parameters ``p`` (M^-1 by numpy)."""
     M = np.array([[p.m11, 0.0, p.m13], [0.0, p.m22, p.m23], [p.m13, p.m23, p.m33]], dtype=float)
@@ -95,10 +99,12 @@ def vessel_step(c: Any, x: float, y: float, psi: float, u: float, v: float, r: f
     takes no step and returns the right-hand side at the state instead (:func:`vessel_derivatives`):
     the one place the equations of motion are written in scalar form.
     """
-    (m11, m22, m23, s23m13, i11, i12, i13, i22, i23, i33,
-     X_u, X_uu, X_ru, X_r, X_rr, X_ur, Y_v, Y_vv, Y_rv, Y_r, Y_vr, Y_rr,
-     N_u, N_uu, N_vu, N_ru, N_v, N_vv, N_rv, N_uv, N_r, N_vr, N_rr, N_ur,
-     Phi13, Phi23, N1, N2, N3) = c
+    m11, m22, m23, s23m13, i11, i12 = c[VCI.m11], c[VCI.m22], c[VCI.m23], c[VCI.s23m13], c[VCI.i11], c[VCI.i12]
+    i13, i22, i23, i33 = c[VCI.i13], c[VCI.i22], c[VCI.i23], c[VCI.i33]
+    X_u, X_uu, X_ru, X_r, X_rr, X_ur = c[VCI.X_u], c[VCI.X_uu], c[VCI.X_ru], c[VCI.X_r], c[VCI.X_rr], c[VCI.X_ur]
+    Y_v, Y_vv, Y_rv, Y_r, Y_vr, Y_rr = c[VCI.Y_v], c[VCI.Y_vv], c[VCI.Y_rv], c[VCI.Y_r], c[VCI.Y_vr], c[VCI.Y_rr]
+    N_u, N_uu, N_vu, N_ru, N_v, N_vv = c[VCI.N_u], c[VCI.N_uu], c[VCI.N_vu], c[VCI.N_ru], c[VCI.N_v], c[VCI.N_vv]
+    N_rv, N_uv, N_r, N_vr, N_rr, N_ur = c[VCI.N_rv], c[VCI.N_uv], c[VCI.N_r], c[VCI.N_vr], c[VCI.N_rr], c[VCI.N_ur]
 
     def f(psi: float, u: float, v: float, r: float) -> tuple[float, float, float, float, float, float]:
         # eta_dot = J(psi) nu; M nu_dot = tau + f_d - C(nu) nu - D(nu) nu (drag sums of Appendix A)
@@ -150,10 +156,7 @@ def vessel_derivatives(c: Any, psi: float, u: float, v: float, r: float, X: floa
 @jit
 def vessel_observe(c: Any, u: float, v: float, r: float) -> tuple[float, float, float, float, float, float, float]:
     """(zeta1, zeta2, zeta3, K, K1, K2, K3): quasi-velocities (eq. 5) and kinetic energies K_i = N_i zeta_i^2 / 2."""
-    (m11, m22, m23, s23m13, i11, i12, i13, i22, i23, i33,
-     X_u, X_uu, X_ru, X_r, X_rr, X_ur, Y_v, Y_vv, Y_rv, Y_r, Y_vr, Y_rr,
-     N_u, N_uu, N_vu, N_ru, N_v, N_vv, N_rv, N_uv, N_r, N_vr, N_rr, N_ur,
-     Phi13, Phi23, N1, N2, N3) = c
+    Phi13, Phi23, N1, N2, N3 = c[VCI.Phi13], c[VCI.Phi23], c[VCI.N1], c[VCI.N2], c[VCI.N3]
     zeta1 = u - Phi13 * r
     zeta2 = v - Phi23 * r
     K1 = 0.5 * N1 * zeta1 * zeta1

@@ -380,7 +380,7 @@ def exp_adsmc() -> None:
 
 def exp_gismc_windup() -> None:
     """§5.2: the GISMC anti-windup (our default) against the plain law."""
-    compare("§5: GISMC antiwindup = 1 / 0", "1", "0", "gismc", {"options": {"antiwindup": 0}})
+    compare("§5: GISMC anti_windup = 1 / 0", "1", "0", "gismc", {"options": {"anti_windup": 0}})
 
 
 def exp_ordering() -> None:

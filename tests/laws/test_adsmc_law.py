@@ -221,7 +221,7 @@ def test_anti_windup_keeps_the_integrated_control_and_gains_bounded_with_tiny_th
     # clamped, the filter states stay finite.  Without anti-windup the integrated control runs away.
     tiny = CR.replace(tau_u_max=2.0, tau_r_max=0.2)
     for aw in (1, 0):
-        law = adsmc.Law(tiny, GAINS, antiwindup=aw)
+        law = adsmc.Law(tiny, GAINS, anti_windup=aw)
         dyn = VesselDynamics(tiny)
         x = (0.7, 0.7, math.pi / 4, 0.0, 0.0, 0.0)
         xc = law.reset()

@@ -267,7 +267,7 @@ def test_anti_windup_freezes_the_states_while_saturated():
     assert np.all(d[sat[:, 0], 0] == 0.0) and np.all(d[sat[:, 0], 5] == 0.0)   # int u_e, w1_hat
     assert np.all(d[sat[:, 1], 1] == 0.0) and np.all(d[sat[:, 1], 6] == 0.0)   # int r_e, w2_hat
     assert st[:, 5].max() <= 2.0 and st[:, 6].max() <= 0.2
-    st_free, sat_free = _run_states(gismc.Law(tiny, GAINS, antiwindup=0), tiny, 200.0)
+    st_free, sat_free = _run_states(gismc.Law(tiny, GAINS, anti_windup=0), tiny, 200.0)
     assert np.abs(np.diff(st_free, axis=0)[sat_free[:, 0], 0]).max() > 0.0
     assert np.abs(st_free[:, 0]).max() > 10 * max(np.abs(st[:, 0]).max(), 1e-3)
 
@@ -281,7 +281,7 @@ def test_anti_windup_keeps_the_states_bounded_on_a_long_saturated_approach():
     tiny = CR.replace(tau_u_max=3.0, tau_r_max=0.3)
     ref = (10.0, 10.0, 0.0, 0.0, 0.0, 0.0)
     for aw in (1, 0):
-        st, sat = _run_states(gismc.Law(tiny, GAINS, antiwindup=aw), tiny, 900.0, ref_fn=lambda t: ref,
+        st, sat = _run_states(gismc.Law(tiny, GAINS, anti_windup=aw), tiny, 900.0, ref_fn=lambda t: ref,
                               disturbance=0.0)
         assert sat[:, 0].mean() > 0.5 and np.all(np.isfinite(st))
         bound = 1.5 * abs(st[-1, 2]) / GAINS["lambda1"]

@@ -38,11 +38,11 @@ FMU_NAMES = {
               ("int_zeta1e", "int_zeta3e", "w1_hat", "w2c_hat"),
               ("x_e", "y_e", "S1", "S2", "zeta1_d", "zeta3_d", "w1_hat", "w2_hat", "tau_u_demand", "tau_r_demand")),
     "gismc": (("kx", "kpsi", "lambda1", "lambda2", "Gamma1", "Gamma2", "beta1", "beta2"),
-              ("switching", "antiwindup"),
+              ("switching", "anti_windup"),
               ("int_ue", "int_re", "u_e0", "r_e0", "latched", "w1_hat", "w2_hat"),
               ("x_e", "y_e", "psi_e", "u_d", "r_d", "S1", "S2", "w1_hat", "w2_hat", "tau_u_demand", "tau_r_demand")),
     "adsmc": (("k1", "k2", "k3", "c1", "c2", "ks1", "ks2", "ws1", "ws2"),
-              ("guidance", "accel_filter_ms", "switching", "antiwindup"),
+              ("guidance", "accel_filter_ms", "switching", "anti_windup"),
               ("tau_u", "tau_r", "w1_hat", "w2_hat", "z_u", "z_v", "z_r", "latched"),
               ("x_e", "y_e", "psi_e", "u_d", "r_d", "S1", "S2", "w1_hat", "w2_hat", "tau_u_demand", "tau_r_demand")),
 }
@@ -199,19 +199,55 @@ def _returned_state(fn):
     return tuple(e.id for e in rets[0].value.elts[2].elts)
 
 
+def _constant_reads(fn):
+    """Every read of the constants in ``fn``: (bound name or None, field) for each ``c[CI.<field>]``."""
+    tree = ast.parse(textwrap.dedent(inspect.getsource(python_of(fn))))
+    reads, bound = [], set()
+
+    def field(node):
+        if (isinstance(node, ast.Subscript) and isinstance(node.value, ast.Name) and node.value.id == "c"
+                and isinstance(node.slice, ast.Attribute) and isinstance(node.slice.value, ast.Name)):
+            return node.slice.value.id, node.slice.attr
+        return None
+
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Assign) and len(node.targets) == 1:
+            target, value = node.targets[0], node.value
+            pairs = (zip(target.elts, value.elts) if isinstance(target, ast.Tuple) and isinstance(value, ast.Tuple)
+                     else [(target, value)])
+            for t, v in pairs:
+                f = field(v)
+                if f is not None:
+                    reads.append((t.id if isinstance(t, ast.Name) else None, f))
+                    bound.add(id(v))
+    for node in ast.walk(tree):
+        f = field(node)
+        if f is not None and id(node) not in bound:
+            reads.append((None, f))
+        if isinstance(node, ast.Name) and node.id == "c" and isinstance(node.ctx, ast.Store):
+            reads.append(("c is rebound", ("", "")))
+    return reads
+
+
 @pytest.mark.parametrize("name", [n for n in law_names() if law_class(n).kernel is not None])
-def test_kernels_unpack_and_build_their_tuples_in_field_order(name):
-    """Kernels take plain tuples (the fast way into compiled code), so positions matter: every unpacking
-    of the constants, the measurement, the reference and the state, every Terms(...) and the returned
-    state must list the NamedTuple's fields in order (a swapped pair, e.g. mu1/mu2, fails here)."""
+def test_kernels_read_their_constants_by_name_and_build_their_tuples_in_field_order(name):
+    """The constants are read by name (``x = c[CI.x]``, the local named as the field: a mixed-up pair such as
+    ``mu1 = c[CI.mu2]`` fails here), through the law module's own index ``CI``; the contract's tuples
+    (measurement, reference, state) are unpacked in their fixed order, and Terms(...) and the returned state
+    list the NamedTuple's fields in order."""
     L = law_class(name)
     module = sys.modules[L.__module__]
+    assert module.CI == module.Constants._make(range(len(module.Constants._fields)))
     for fn in (L.kernel, L.evaluate):
-        for source, fields in (("c", module.Constants._fields), ("meas", INPUTS[:6]), ("ref", INPUTS[6:]),
-                               ("state", L.STATES)):
+        reads = _constant_reads(fn)
+        assert reads, f"{fn.__name__} reads no constants"
+        for bound, (index, field) in reads:
+            assert index == "CI" and field in module.Constants._fields, (fn.__name__, bound, index, field)
+            assert bound is None or bound == field, (fn.__name__, bound, field)
+        assert not _unpacked_names(fn, "c"), f"{fn.__name__} unpacks its constants by position"
+        for source, fields in (("meas", INPUTS[:6]), ("ref", INPUTS[6:]), ("state", L.STATES)):
             for names in _unpacked_names(fn, source):
                 assert names == fields, (fn.__name__, source)
-        assert _unpacked_names(fn, "c"), f"{fn.__name__} does not unpack its constants"
     args = _constructor_args(L.evaluate, "Terms")
     assert args == [module.Terms._fields]
     assert _returned_state(L.kernel) == L.STATES
@@ -219,6 +255,16 @@ def test_kernels_unpack_and_build_their_tuples_in_field_order(name):
     law = make(name)
     assert list(law.kernel_constants) == [float(v) for v in law.constants]
     assert law.constants._fields == module.Constants._fields
+
+
+def test_the_options_are_spelled_alike_across_laws():
+    """One spelling per option that several laws have (anti_windup, not antiwindup beside anti_windup)."""
+    seen = {}
+    for name in law_names():
+        for opt in law_class(name).OPTIONS:
+            seen.setdefault(opt.replace("_", ""), set()).add(opt)
+    assert all(len(spellings) == 1 for spellings in seen.values()), seen
+    assert {"anti_windup"} == seen["antiwindup"]
 
 
 def test_bsiqv_adaptation_gains_carry_their_units(fmus):

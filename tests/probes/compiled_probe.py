@@ -14,8 +14,8 @@ import numpy as np
 
 #: option variants run besides the paper's cases (each on C-Ranger, linear path)
 VARIANTS = {"bsiqv": [{"anti_windup": 1}, {"delta_sign": -1}, {"zeta_dot_method": 1}, {"lambda2_literal": 1}],
-            "gismc": [{"switching": 1}, {"antiwindup": 0}],
-            "adsmc": [{"guidance": 0}, {"accel_filter_ms": 0}, {"switching": 1}, {"antiwindup": 0}]}
+            "gismc": [{"switching": 1}, {"anti_windup": 0}],
+            "adsmc": [{"guidance": 0}, {"accel_filter_ms": 0}, {"switching": 1}, {"anti_windup": 0}]}
 
 
 def paper_cases(out: str) -> dict:
