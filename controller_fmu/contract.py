@@ -220,9 +220,9 @@ class LawBase:
         if len(vals) != len(self.STATES):
             raise ValueError(f"{self.TITLE}: a state has {len(self.STATES)} values "
                              f"({', '.join(self.STATES) or 'none'}), not {len(vals)}")
-        bad = [n for n, v in zip(self.STATES, vals) if not math.isfinite(v)]
-        if bad:
-            raise ValueError(f"{self.TITLE}: state {bad[0]} is not finite")
+        for n, v in zip(self.STATES, vals):
+            if not math.isfinite(v):
+                raise ValueError(f"{self.TITLE}: state {n} is not finite")
         return self.State._make(vals)
 
     def step(self, meas: Sequence[float], ref: Sequence[float], state: Sequence[float], h: float) -> LawStep:

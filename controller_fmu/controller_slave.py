@@ -44,7 +44,6 @@ from ._plant import (
     IqvSlave,
     ParameterError,
     load_vehicle,
-    vehicle_from_dict,
 )
 from .common import MEAS_DOC, MEAS_NAMES, MEAS_UNITS, REF_DOC, REF_NAMES, REF_UNITS
 from .contract import COMMANDS, INPUTS
@@ -107,10 +106,8 @@ class ControllerSlave(IqvSlave):
 
     def rebuild(self) -> None:
         L = self.law_class
-        data = self.nominal_base.as_dict()
-        data.update({n: getattr(self, n) for n in MODEL_PARAMETER_NAMES})
         try:
-            nominal = vehicle_from_dict(data, where=f"{L.TITLE} nominal model")
+            nominal = self.nominal_base.replace(**{n: getattr(self, n) for n in MODEL_PARAMETER_NAMES})
             options = {n: int(getattr(self, n)) for n in L.OPTIONS}
             self.law = L(nominal, {n: getattr(self, n) for n in L.GAINS}, W=self.W, s23=self.s23, **options)
         except (ParameterError, ValueError) as exc:

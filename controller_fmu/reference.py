@@ -32,10 +32,14 @@ def complex_path(t: float) -> Reference:
     return Reference(0.2 * t, y, 0.2, yd, 0.0, ydd)
 
 
-_PATHS = {"linear": linear, "complex": complex_path}
+def path_at(trajectory: int, t: float, t_start: float = 0.0, x_off: float = 0.0, y_off: float = 0.0) -> Reference:
+    """The path number ``trajectory`` (0 linear, 1 complex; the reference FMU's parameter) at time ``t``."""
+    r = linear(t - t_start) if trajectory == 0 else complex_path(t - t_start)
+    return Reference(r.x_d + x_off, r.y_d + y_off, *r[2:])
 
 
 def reference(kind: str, t: float, t_start: float = 0.0, x_off: float = 0.0, y_off: float = 0.0) -> Reference:
     """The desired trajectory ``kind`` ('linear' or 'complex') at time ``t``."""
-    r = _PATHS[kind](t - t_start)
-    return Reference(r.x_d + x_off, r.y_d + y_off, *r[2:])
+    if kind not in TRAJECTORIES:
+        raise KeyError(kind)
+    return path_at(TRAJECTORIES.index(kind), t, t_start, x_off, y_off)

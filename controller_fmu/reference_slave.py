@@ -12,7 +12,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 
 from ._plant import OUTPUT, PARAMETER, IqvSlave
 from .common import REF_DOC, REF_NAMES, REF_UNITS
-from .reference import TRAJECTORIES, reference
+from .reference import path_at
 
 
 class ReferenceSource(IqvSlave):
@@ -49,11 +49,10 @@ class ReferenceSource(IqvSlave):
             self.fail(f"parameter trajectory = {self.trajectory} must be 0 (linear) or 1 (complex)")
             return
         self.check_finite(("t_start", "x_off", "y_off"), "parameter")
-        self.kind = TRAJECTORIES[self.trajectory]
 
     def compute_outputs(self) -> None:
-        (self.x_d, self.y_d, self.xd_dot, self.yd_dot, self.xd_ddot, self.yd_ddot) = reference(
-            self.kind, self.time, self.t_start, self.x_off, self.y_off)
+        (self.x_d, self.y_d, self.xd_dot, self.yd_dot, self.xd_ddot, self.yd_ddot) = path_at(
+            self.trajectory, self.time, self.t_start, self.x_off, self.y_off)
 
     def advance(self, current_time: float, step_size: float) -> bool:
         self.time = current_time + step_size

@@ -57,6 +57,7 @@ _PUBLIC = {
     "TrackingMetrics": "orchestrator.results.metrics",
     "Plan": "orchestrator.cosim.plan",
     "plan_scenario": "orchestrator.cosim.plan",
+    "native_scenario": "orchestrator.cosim.native",
     "CoSimulation": "orchestrator.cosim.master",
     "SimulationResult": "orchestrator.cosim.master",
     "RunOutcome": "orchestrator.cosim.outcome",

@@ -107,7 +107,7 @@ def field_index(fields: Callable[..., T]) -> T:
     as ``c[CI.name]`` with ``CI = field_index(Constants)``: by name, so no kernel depends on the order
     of the fields.  numba freezes the global ``CI`` (a tuple of integers) at compile time, so the index
     is a constant in the machine code; the C translation of the kernels
-    (``orchestrator/native_translate.py``) does the same.
+    (``orchestrator/build/translate.py``) does the same.
     """
     return fields._make(range(len(fields._fields)))  # type: ignore[attr-defined]
 

@@ -17,8 +17,6 @@ from __future__ import annotations
 import math
 from typing import Any, NamedTuple
 
-import numpy as np
-
 from .compiled import field_index, jit
 from .vehicles import DRAG_NAMES
 
@@ -72,13 +70,25 @@ VCI = field_index(VesselConstants)
 
 
 def vessel_constants(p: Any, s23: int = 1) -> VesselConstants:
-    """The constants of :func:`vessel_step` and :func:`vessel_observe` for parameters ``p`` (M^-1 by numpy)."""
-    M = np.array([[p.m11, 0.0, p.m13], [0.0, p.m22, p.m23], [p.m13, p.m23, p.m33]], dtype=float)
-    (i11, i12, i13), (_, i22, i23), (_, _, i33) = np.linalg.inv(M).tolist()
+    """The constants of :func:`vessel_step` and :func:`vessel_observe` for parameters ``p``.
+
+    M^-1 is the adjugate of M over its determinant, in plain scalar arithmetic: the same operations in
+    every build (the PythonFMU and FMI 3.0 plants, the in-process twin, the native C plants translated
+    from this function and the hand-written ``plant_fmu/native/plant.c``), so no result depends on the
+    LAPACK a numpy was built with.  It differs from numpy's ``linalg.inv`` in the last bit of some entries.
+    """
+    m11, m22, m33, m13, m23 = float(p.m11), float(p.m22), float(p.m33), float(p.m13), float(p.m23)
+    a11 = m22 * m33 - m23 * m23
+    a12 = m13 * m23
+    a13 = -m13 * m22
+    a22 = m11 * m33 - m13 * m13
+    a23 = -m11 * m23
+    a33 = m11 * m22
+    det = m11 * a11 + m13 * a13
     drag = {n: float(getattr(p, n)) for n in DRAG_NAMES}
     return VesselConstants(
         m11=float(p.m11), m22=float(p.m22), m23=float(p.m23), s23m13=float(s23) * float(p.m13),
-        i11=i11, i12=i12, i13=i13, i22=i22, i23=i23, i33=i33, **drag,
+        i11=a11 / det, i12=a12 / det, i13=a13 / det, i22=a22 / det, i23=a23 / det, i33=a33 / det, **drag,
         Phi13=-p.m13 / p.m11, Phi23=-p.m23 / p.m22, N1=float(p.m11), N2=float(p.m22),
         N3=p.m33 - p.m13 * p.m13 / p.m11 - p.m23 * p.m23 / p.m22)
 

@@ -40,7 +40,6 @@ from .vehicles import (
     PARAMETER_UNITS,
     ParameterError,
     load_vehicle,
-    vehicle_from_dict,
 )
 
 STATE_NAMES = ("x", "y", "psi", "u", "v", "r")
@@ -107,10 +106,8 @@ class VesselPlant(IqvSlave):
 
     # -- life cycle ----------------------------------------------------------
     def rebuild(self) -> None:
-        data = self.vehicle.as_dict()
-        data.update({n: getattr(self, n) for n in MODEL_PARAMETER_NAMES})
         try:
-            p = vehicle_from_dict(data, where=f"plant FMU parameters ({self.VEHICLE})")
+            p = self.vehicle.replace(**{n: getattr(self, n) for n in MODEL_PARAMETER_NAMES})
         except ParameterError as exc:
             self.dyn = None
             self.fail(str(exc))

@@ -83,13 +83,13 @@ def find_compiler() -> Compiler:
     if env:
         command = tuple(shlex.split(env))
         if shutil.which(command[0]) is None:
-            raise NativeBuildError(f"CC={env}: no such compiler on PATH (the native FMUs *_me.fmu are compiled "
-                                   "with the system C compiler at build time)")
+            raise NativeBuildError(f"CC={env}: no such compiler on PATH (the native FMUs *_me.fmu and native/*.fmu "
+                                   "are compiled with the system C compiler at build time)")
     else:
         found = next((c for c in COMPILERS if shutil.which(c)), None)
         if found is None:
             raise NativeBuildError("no C compiler found (looked for $CC, cc, gcc, clang on PATH): the native FMUs "
-                                   "*_me.fmu are compiled at build time; install one (Debian/Ubuntu: "
+                                   "*_me.fmu and native/*.fmu are compiled at build time; install one (Debian/Ubuntu: "
                                    "apt-get install gcc) or set CC")
         command = (found,)
     try:
@@ -394,8 +394,7 @@ def model_identifier(vehicle: str) -> str:
 def native_input_files() -> list[Path]:
     """Every file whose content goes into a native plant FMU: the C sources, this generator,
     ``orchestrator/build/targets.py`` (the targets) and the ``plant_fmu`` package (the interface and the data)."""
-    files = [Path(__file__), BUILD_DIR / "targets.py"]
-    files += sorted(f for f in NATIVE_DIR.iterdir() if f.is_file() and f.suffix in (".c", ".h"))
+    files = [Path(__file__), BUILD_DIR / "targets.py", PLANT_SOURCE, SUPPORT_HEADER]  # (not the twins' runtime)
     files += sorted(f for f in (REPO_ROOT / "plant_fmu").rglob("*") if f.is_file() and f.suffix in (".py", ".json")
                     and "__pycache__" not in f.parts and "native" not in f.relative_to(REPO_ROOT / "plant_fmu").parts)
     return files

@@ -34,15 +34,17 @@ import tempfile
 import time
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 from controller_fmu.laws import law_names, law_summary, law_title
 from plant_fmu.vehicles import load_vehicle, vehicle_names
 
 from ..fmu.identity import fmu_version
 from ..version import package_version
-from .native import build_native_plant, native_input_files
+from .native import NativeBuildError, build_native_plant, find_compiler, native_input_files
 from .native import model_identifier as native_model_identifier
 from .native import source_hash as native_source_hash
+from .native_twins import NativeTwin, build_native_twins, twin_targets
 from .paths import BUILD_DIR, REPO_ROOT, fmu_dir
 
 #: the kinds of FMU we build (written into each FMU's identity)
@@ -94,6 +96,8 @@ def _targets() -> dict[str, Target]:
 
 #: name -> build target, for every FMU of the package
 TARGETS: dict[str, Target] = _targets()
+#: ``native/<name>`` -> the native C twin ``fmus/native/<name>.fmu`` of every PythonFMU target (:mod:`.native_twins`)
+TWIN_TARGETS = twin_targets(TARGETS)
 
 
 #: files of the vendored packages that the PythonFMU (FMI 2.0) FMUs leave out: other builds' sources
@@ -251,10 +255,14 @@ def build_fmus(names: Iterable[str] | None = None, dest_dir: Path | None = None,
                force: bool = False, verbose: bool = False) -> list[Path]:
     """Build the named FMUs (default: all) and return their paths; an FMU already up to date is kept.
 
+    The default build includes the native ones (``*_me`` and the twins ``native/*``) when a C compiler is
+    found; without one it builds the others and says so in one line (``verbose``).  A native target named
+    explicitly needs the compiler.  The twins come last, each after its PythonFMU FMU.
+
     Parameters
     ----------
     names : iterable of str, optional
-        Targets (``cranger``, ``bsiqv``, ``cranger_me``, ``fmi3/cranger``, ...; default: all).
+        Targets (``cranger``, ``bsiqv``, ``cranger_me``, ``fmi3/cranger``, ``native/bsiqv``, ...; default: all).
     dest_dir : Path, optional
         Output folder (default: :func:`fmu_dir`).
     force : bool, optional
@@ -277,21 +285,47 @@ def build_fmus(names: Iterable[str] | None = None, dest_dir: Path | None = None,
     from .fmi3 import FMI3_TARGETS, build_one_fmi3  # FMI 3.0 plants: fmi3/<vehicle> -> fmus/fmi3/
 
     dest_dir = Path(dest_dir) if dest_dir else fmu_dir()
-    known = {**TARGETS, **FMI3_TARGETS}
-    names = list(names) if names else list(known)
-    unknown = [n for n in names if n not in known]
+    known: dict[str, Any] = {**TARGETS, **FMI3_TARGETS, **TWIN_TARGETS}
+    asked = list(names) if names else list(known)
+    unknown = [n for n in asked if n not in known]
     if unknown:
         raise KeyError(f"unknown FMU target(s) {', '.join(unknown)}; known: {', '.join(known)}")
-    paths = []
-    for n in names:
+    if not names:
+        asked = _without_native_if_no_compiler(asked, verbose)
+    twins = [TWIN_TARGETS[n] for n in asked if n in TWIN_TARGETS]
+    first = [n for n in asked if n not in TWIN_TARGETS]
+    first += [t.twin for t in twins if t.twin not in first]  # a twin is made from its PythonFMU FMU as built now
+    paths = {}
+    for n in first:
         if n in FMI3_TARGETS:  # (known[n] is FMI3_TARGETS[n] then, else TARGETS[n])
             path, built, secs = build_one_fmi3(FMI3_TARGETS[n], dest_dir, force)
         else:
             path, built, secs = build_one(TARGETS[n], dest_dir, force)
         if verbose:
             print(f"{path}: " + (f"built in {secs:.2f} s" if built else "up to date"))
-        paths.append(path)
-    return paths
+        paths[n] = path
+
+    def report(twin: NativeTwin) -> None:
+        if verbose:
+            print(f"{twin.path}: " + (f"built in {twin.seconds:.2f} s" if twin.built else "up to date"))
+
+    for t, twin in zip(twins, build_native_twins(twins, dest_dir, force, report)):
+        paths[t.name] = twin.path
+    return [paths[n] for n in asked]
+
+
+def _without_native_if_no_compiler(names: list[str], verbose: bool) -> list[str]:
+    """``names`` without the native targets when there is no C compiler (one line says so)."""
+    native = [n for n in names if n in TWIN_TARGETS or (n in TARGETS and TARGETS[n].builder == "native")]
+    if not native:
+        return names
+    try:
+        find_compiler()
+    except NativeBuildError as exc:
+        if verbose:
+            print(f"iqv-build: {exc}; building the PythonFMU FMUs only", file=sys.stderr)
+        return [n for n in names if n not in native]
+    return names
 
 
 def ensure_fmu(name: str, dest_dir: Path | None = None) -> Path:

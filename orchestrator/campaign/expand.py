@@ -13,6 +13,7 @@ from collections.abc import Callable, Iterable, Mapping
 from functools import lru_cache
 from typing import Any
 
+from ..cosim.native import native_scenario
 from ..cosim.plan import plan_scenario, resolve_fmu
 from ..errors import IqvError, ModelValueError
 from ..model.overrides import OverrideError
@@ -119,6 +120,8 @@ def expand(camp: Campaign, max_cases: int = DEFAULT_MAX_CASES,
     for i, point in enumerate(points):
         try:
             sc = apply_factors(camp.base, camp.factors, point.values, camp.nominal_model, _plant_starts)
+            if camp.native:
+                sc = native_scenario(sc)
             check_values(sc, "scenario")
             fmus = tuple(getattr(sc, r) for r in ROLES)
             if fmus not in builds:

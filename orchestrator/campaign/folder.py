@@ -55,7 +55,7 @@ def definition(camp: Campaign) -> dict[str, Any]:
     factors = [factor_doc(f) for f in camp.factors]
     return _plain({"engine": camp.engine, "design": _design(camp.design, factors), "samples": camp.samples,
                    "seed": camp.seed, "nominal_model": camp.nominal_model, "factors": factors,
-                   "base": dataclasses.asdict(camp.base)})
+                   "base": dataclasses.asdict(camp.base), "native": camp.native})
 
 
 def recorded_definition(manifest: dict[str, Any]) -> dict[str, Any] | None:

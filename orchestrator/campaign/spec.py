@@ -11,6 +11,7 @@ Campaign file::
     engine = "fmu"                # fmu (default: the FMUs through our master) | inprocess
     nominal_model = "follows"     # or "keeps" (see orchestrator.campaign.factors)
     keep_timeseries = false       # a run folder (timeseries.csv, metrics.json, manifest.json) per case
+    native = false                # the native C twins of our FMUs (fmus/native/; orchestrator.cosim.native)
 
     [base]                        # any field of an iqv-cosim scenario file
     plant = "cranger.fmu"
@@ -48,12 +49,14 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 ENGINES = ("fmu", "inprocess")
-CAMPAIGN_KEYS = ("name", "description", "design", "samples", "seed", "engine", "nominal_model", "keep_timeseries")
+CAMPAIGN_KEYS = ("name", "description", "design", "samples", "seed", "engine", "nominal_model", "keep_timeseries",
+                 "native")
 #: the type each [campaign] key takes: (Python types, how a message names it)
 CAMPAIGN_TYPES: dict[str, tuple[tuple[type, ...], str]] = {
     "name": ((str,), "a string"), "description": ((str,), "a string"), "design": ((str,), "a string"),
     "samples": ((int,), "an integer"), "seed": ((int,), "an integer"), "engine": ((str,), "a string"),
-    "nominal_model": ((str,), "a string"), "keep_timeseries": ((bool,), "true or false")}
+    "nominal_model": ((str,), "a string"), "keep_timeseries": ((bool,), "true or false"),
+    "native": ((bool,), "true or false")}
 
 
 @dataclasses.dataclass
@@ -94,6 +97,7 @@ class Campaign:
     engine: str = "fmu"
     nominal_model: str = "follows"
     keep_timeseries: bool = False
+    native: bool = False              #: every case on the native twins of our FMUs (:mod:`orchestrator.cosim.native`)
     source: str | None = None         #: the campaign file's text, for the manifest
 
     def check(self) -> None:
@@ -111,6 +115,8 @@ class Campaign:
         if self.design is not None and self.design not in DESIGNS:
             raise CampaignError(f"design {self.design!r}: use one of {', '.join(DESIGNS)}")
         self.base.check("campaign base scenario")
+        if self.native and self.engine != "fmu":
+            raise CampaignError(f"native = true chooses the native FMUs; the {self.engine} engine runs no FMUs")
         if self.engine == "inprocess":
             from .checks import check_inprocess
 
@@ -183,7 +189,8 @@ def load_campaign(path: str | Path, max_cases: int = DEFAULT_MAX_CASES) -> Campa
                     name=head.get("name", path.stem), description=head.get("description", ""),
                     design=head.get("design"), samples=head.get("samples"), seed=head.get("seed", 0),
                     engine=head.get("engine", "fmu"), nominal_model=head.get("nominal_model", "follows"),
-                    keep_timeseries=head.get("keep_timeseries", False), source=text)
+                    keep_timeseries=head.get("keep_timeseries", False), native=head.get("native", False),
+                    source=text)
     camp.check()
     if "seed" in head and (camp.design or ("random" if any(f.random for f in camp.factors) else "grid")) == "grid":
         raise CampaignError(f"campaign file {path}: [campaign] seed is for random designs (random, lhs, sobol); "

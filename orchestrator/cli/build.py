@@ -8,7 +8,8 @@ from pathlib import Path
 
 from .. import interrupt
 from ..build.fmi3 import FMI3_TARGETS, Fmi3Target
-from ..build.targets import TARGETS, Target, build_fmus
+from ..build.native_twins import TwinTarget
+from ..build.targets import TARGETS, TWIN_TARGETS, Target, build_fmus
 from ..errors import IqvError
 from . import guarded
 from .parser import OneLineParser
@@ -16,14 +17,18 @@ from .parser import OneLineParser
 
 def main(argv: list[str] | None = None) -> int:
 
-    targets: list[Target | Fmi3Target] = [*TARGETS.values(), *FMI3_TARGETS.values()]
+    targets: list[Target | Fmi3Target | TwinTarget] = [*TARGETS.values(), *FMI3_TARGETS.values(),
+                                                       *TWIN_TARGETS.values()]
     listing = "\n".join(f"  {t.name + '.fmu':<24} {t.doc}" for t in targets)
     ap = OneLineParser(
         prog="iqv-build", description="Build the iqv-cosim FMUs into fmus/.",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog=f"targets:\n{listing}\n\nThe PythonFMU FMUs (FMI 2.0 Co-Simulation; fmi3/*: FMI 3.0) need a Python with "
                "numpy in the host at run time.\nThe *_me FMUs are native C (FMI 2.0 Model Exchange + Co-Simulation, no "
-               "Python at run time),\ncompiled here with $CC or cc/gcc/clang and FMPy's FMI 2.0 headers.")
+               "Python at run time),\nand native/* are the native C twins of the PythonFMU FMUs (FMI 2.0 "
+               "Co-Simulation, translated from the same Python;\nchoose them with iqv-cosim --native or iqv-sweep "
+               "--native); both are compiled here with $CC or cc/gcc/clang\nand FMPy's FMI 2.0 headers. Without a C "
+               "compiler the default build leaves them out and says so.")
     ap.add_argument("names", nargs="*", help="targets (default all; see below)")
     ap.add_argument("--dest", type=Path, default=None, help="output folder (default: fmus/)")
     ap.add_argument("--force", action="store_true", help="rebuild even if up to date")

@@ -59,7 +59,7 @@ NOT_WITH_SYSTEM = {"plant": "--plant", "controller": "--controller", "reference"
                    "disturbance": "--disturbance", "write_system": "--write-system", "scenario": "--scenario",
                    "trajectory": "--trajectory", "x0": "--x0", "no_disturbance": "--no-disturbance",
                    "model_error": "--model-error", "vehicle": "--vehicle", "mapping": "--map", "aliases": "--alias",
-                   "sets": "--set"}
+                   "sets": "--set", "native": "--native"}
 #: the modes of iqv-cosim besides a run (the first word of the command line; the flags stay aliases)
 SUBCOMMANDS = (
     Subcommand("list-params", "--list-params", True, "every parameter, input and output of an FMU or a role"),
@@ -118,6 +118,9 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--disturbance", help=f"disturbance FMU [{DEFAULT_FMUS['disturbance']}]")
     for flag, env, what, default in LIMIT_FLAGS:
         g.add_argument(flag, type=float, metavar="N", help=f"refuse an FMU whose {what} (or set {env}) [{default:g}]")
+    g.add_argument("--native", action="store_true",
+                   help="use the native C twins of our FMUs (fmus/native/, translated from the same Python, no "
+                        "Python inside; built first if missing); third-party and *_me FMUs stay as given")
     g.add_argument("--system", type=path_argument, metavar="FILE",
                    help="run an OspSystemStructure.xml, a SystemStructure.ssd or an .ssp archive as written; of the "
                         "options below only the solver options, "
@@ -246,6 +249,10 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
         sc = Scenario(**{k: v for k, v in fields.items() if v is not None})
     sc.overrides = {**sc.overrides, **parse_overrides(args.sets)}  # the command line's --set win over the file's
     sc.alias_lines = list(args.aliases)
+    if args.native:
+        from ..cosim.native import native_scenario
+
+        sc = native_scenario(sc)
     return sc
 
 
@@ -522,9 +529,10 @@ def write_system(sc: Scenario, target: Path, overwrite: bool, ordering_given: bo
 
 
 def _fmu_name(name: str) -> str:
-    """``cranger.fmu``, ``fmi3/cranger.fmu`` (the FMI 3.0 build has the same file name)."""
+    """``cranger.fmu``, ``fmi3/cranger.fmu``, ``native/cranger.fmu`` (the FMI 3.0 and native builds have the same
+    file name)."""
     p = Path(name)
-    return f"{p.parent.name}/{p.name}" if p.parent.name == "fmi3" else p.name
+    return f"{p.parent.name}/{p.name}" if p.parent.name in ("fmi3", "native") else p.name
 
 
 def _seconds(t: float | None) -> str:

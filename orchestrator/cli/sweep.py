@@ -121,6 +121,8 @@ def campaign_from_args(args: argparse.Namespace) -> Any:
                if getattr(args, k) is not None}
     if args.keep_timeseries:
         changes["keep_timeseries"] = True
+    if args.native:
+        changes["native"] = True
     camp = dataclasses.replace(camp, **changes)
     camp.check()
     if args.seed is not None and (camp.design or ("random" if any(f.random for f in camp.factors) else "grid")) \

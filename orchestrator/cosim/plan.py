@@ -34,7 +34,8 @@ from controller_fmu.laws import gain_preset
 from controller_fmu.reference import TRAJECTORIES
 from plant_fmu.vehicles import DRAG_NAMES, INERTIA_NAMES, LIMIT_NAMES, MODEL_PARAMETER_NAMES, ParameterError, validate
 
-from ..build.targets import TARGETS, ensure_fmu, fmu_dir
+from ..build.native_twins import NATIVE_FOLDER
+from ..build.targets import TARGETS, TWIN_TARGETS, ensure_fmu, fmu_dir
 from ..errors import FmuError, ModelValueError, ScenarioError
 from ..fmu import FmuDescription, describe_fmu
 from ..model.context import RunContext
@@ -121,8 +122,9 @@ class Plan:
 
 
 def _target_name(p: Path, home: Path) -> str | None:
-    """The build target a name refers to: bare names and ``fmi3/<name>`` are in ``fmus/``, paths as they are."""
-    bare = not p.is_absolute() and (p.parent == Path(".") or p.parts[0] == "fmi3")
+    """The build target a name refers to: bare names, ``fmi3/<name>`` and ``native/<name>`` are in ``fmus/``,
+    paths as they are."""
+    bare = not p.is_absolute() and (p.parent == Path(".") or p.parts[0] in ("fmi3", NATIVE_FOLDER))
     where = (home / p) if bare else p.resolve()
     try:
         return str(where.relative_to(home)).removesuffix(".fmu")
@@ -133,15 +135,15 @@ def _target_name(p: Path, home: Path) -> str | None:
 def resolve_fmu(name: str, build_missing: bool = True) -> Path:
     """The FMU file for ``name``.
 
-    A bare name (``cranger.fmu``, ``bsiqv.fmu``, ``fmi3/cranger.fmu``) or a path into ``fmus/`` that
-    names one of our build targets is built first if it is missing or stale.  Any other existing
+    A bare name (``cranger.fmu``, ``bsiqv.fmu``, ``fmi3/cranger.fmu``, ``native/bsiqv.fmu``) or a path into
+    ``fmus/`` that names one of our build targets is built first if it is missing or stale.  Any other existing
     file is used as is (a third-party FMU); other bare names are looked up in ``fmus/``.
     """
     from ..build.fmi3 import FMI3_TARGETS
 
     p, home = Path(name), fmu_dir().resolve()
     stem = _target_name(p, home)
-    if stem in TARGETS or stem in FMI3_TARGETS:
+    if stem in TARGETS or stem in FMI3_TARGETS or stem in TWIN_TARGETS:
         return ensure_fmu(stem) if build_missing else home / f"{stem}.fmu"
     for candidate in (p, home / p.name):
         if candidate.is_file():

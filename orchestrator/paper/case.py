@@ -1,7 +1,8 @@
 """The paper's cases as scenarios, and what makes a run differ from one.
 
 A run is "the paper's case" only when nothing that shapes its indices differs from the case the
-paper reports (Herman 2025, Tables 2-4): our FMUs of that vehicle and law, the paper's gain
+paper reports (Herman 2025, Tables 2-4): our FMUs of that vehicle and law (or their native twins, which
+give the same numbers bit for bit), the paper's gain
 preset, the disturbance on, no model error, the Gauss-Seidel ordering, the step h = 0.05 s, the
 paper's horizon (80 s linear, 120 s complex), the paper's start for the law
 (:func:`orchestrator.paper.start.paper_start`: (0.7, 0.7) at rest with the law's calibrated psi0, since
@@ -18,6 +19,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from ..build.native_twins import NATIVE_FOLDER
 from ..build.targets import fmu_dir
 from ..model.context import RunContext
 from ..model.overrides import format_override
@@ -42,8 +44,10 @@ def paper_scenario(vehicle: str, law: str, trajectory: str) -> Scenario:
 
 
 def _same_fmu(used: str | Path, ours: str) -> bool:
+    """``used`` is our FMU ``ours`` of ``fmus/`` or its native twin (``fmus/native/``: the same numbers)."""
     try:
-        return Path(used).resolve() == (fmu_dir() / Path(ours).name).resolve()
+        ours_or_twin = {(fmu_dir() / folder / Path(ours).name).resolve() for folder in ("", NATIVE_FOLDER)}
+        return Path(used).resolve() in ours_or_twin
     except OSError:
         return False
 

@@ -48,14 +48,14 @@ typedef struct {
     int log_enabled[NUM_LOG_CATEGORIES];
 } FmuBase;
 
-static void vlog_message(const FmuBase *b, fmi2Status status, int category, const char *fmt, va_list ap)
+/* Log through the host's callback under the category name `category` (no filter: the caller decides). */
+static void vlog_named(const FmuBase *b, fmi2Status status, const char *category, const char *fmt, va_list ap)
 {
     char raw[1024];
     char escaped[2 * sizeof raw];
     size_t i, j;
 
     if (b == NULL || b->cb.logger == NULL) return;
-    if (status == fmi2OK && !(b->logging_on && b->log_enabled[category])) return;
     vsnprintf(raw, sizeof raw, fmt, ap);
     /* the logger's message is itself a printf format (FMI 2.0 sec. 2.1.5): escape '%' */
     for (i = 0, j = 0; raw[i] != '\0' && j + 2 < sizeof escaped; i++) {
@@ -63,7 +63,13 @@ static void vlog_message(const FmuBase *b, fmi2Status status, int category, cons
         if (raw[i] == '%') escaped[j++] = '%';
     }
     escaped[j] = '\0';
-    b->cb.logger(b->cb.componentEnvironment, b->instance_name, status, LOG_CATEGORY[category], escaped);
+    b->cb.logger(b->cb.componentEnvironment, b->instance_name, status, category, escaped);
+}
+
+static void vlog_message(const FmuBase *b, fmi2Status status, int category, const char *fmt, va_list ap)
+{
+    if (b == NULL || (status == fmi2OK && !(b->logging_on && b->log_enabled[category]))) return;
+    vlog_named(b, status, LOG_CATEGORY[category], fmt, ap);
 }
 
 static void log_info(const FmuBase *b, const char *fmt, ...) __attribute__((format(printf, 2, 3), unused));
