@@ -106,11 +106,11 @@ def generate(spec: Mapping[str, Any], md_xml: bytes) -> dict[str, Any]:
                 raise NativeBuildError(f"self.fail: the log category must be a constant string, not {category!r}")
             if isinstance(msg, Static):
                 msg = Msg(str(msg.value).replace("%", "%%"), ())
-            for line in msg.prep:  # type: ignore[attr-defined,union-attr]
+            for line in msg.prep:  # type: ignore[attr-defined]
                 ctx.emit(line)
-            fmt_args = "".join(", " + a for a in msg.args)  # type: ignore[attr-defined,union-attr]
+            fmt_args = "".join(", " + a for a in msg.args)  # type: ignore[attr-defined]
             where = "NULL" if category.value is None else f'"{c_string(category.value)}"'
-            ctx.emit(f'iqv_fail_in(inst, {where}, "{c_string(msg.fmt)}"{fmt_args});')  # type: ignore[attr-defined,union-attr]
+            ctx.emit(f'iqv_fail_in(inst, {where}, "{c_string(msg.fmt)}"{fmt_args});')  # type: ignore[attr-defined]
             return Static(False)
 
     class SlaveObj(InstanceObj):

@@ -383,9 +383,9 @@ def cast_to(v: Value, shape: Value) -> list[str]:
             raise TranslationError(f"a tuple is needed here, not {describe(v)}")
         return [e for x, s in zip(v.items, shape.items) for e in cast_to(x, s)]
     if isinstance(shape, Dct):
-        return [e for k in shape.items for e in cast_to(v.items[k], shape.items[k])]  # type: ignore[attr-defined,union-attr]
+        return [e for k in shape.items for e in cast_to(v.items[k], shape.items[k])]  # type: ignore[attr-defined]
     if isinstance(shape, DataObj):
-        return [e for k in shape.fields for e in cast_to(v.fields[k], shape.fields[k])]  # type: ignore[attr-defined,union-attr]
+        return [e for k in shape.fields for e in cast_to(v.fields[k], shape.fields[k])]  # type: ignore[attr-defined]
     return []
 
 
@@ -769,6 +769,11 @@ class Translator:
             ctx.lines.append(ctx.returns[-1])
         elif isinstance(s, ast.Raise):
             self.raise_statement(ctx, s)
+        elif isinstance(s, ast.Assert):   # as Python runs it without -O: if not test: raise AssertionError(msg)
+            check = ast.If(test=ast.UnaryOp(op=ast.Not(), operand=s.test), orelse=[], body=[ast.Raise(
+                exc=ast.Call(func=ast.Name(id="AssertionError", ctx=ast.Load()), args=[s.msg] if s.msg else [],
+                             keywords=[]), cause=None)])
+            return self.statement(ctx, ast.fix_missing_locations(ast.copy_location(check, s)))
         elif isinstance(s, ast.Try):
             self.try_statement(ctx, s)
         elif isinstance(s, ast.Pass):
@@ -1028,7 +1033,7 @@ class Translator:
     def not_(self, v: Value) -> Value:
         if isinstance(v, Static):
             return Static(not v.value)
-        return Dyn(f"(!{v.expr})", "B")  # type: ignore[attr-defined,union-attr]
+        return Dyn(f"(!{v.expr})", "B")  # type: ignore[attr-defined]
 
     def if_statement(self, ctx: Ctx, s: ast.If) -> bool:
         test = self.truth(ctx, self.expr(ctx, s.test))
@@ -1038,7 +1043,7 @@ class Translator:
         then = self.branch(ctx, s.body)
         other = self.branch(ctx, s.orelse)
         env = self.merge_envs(ctx, before, [(then[0], then[1], then[3]), (other[0], other[1], other[3])])
-        ctx.emit(f"if ({test.expr}) {{")   # type: ignore[attr-defined,union-attr]
+        ctx.emit(f"if ({test.expr}) {{")   # type: ignore[attr-defined]
         ctx.lines += then[0]
         if other[0]:
             ctx.emit("} else {")
@@ -1092,7 +1097,7 @@ class Translator:
             raise TranslationError("for ... else is not supported")
         it = s.iter
         if isinstance(it, ast.Call) and isinstance(it.func, ast.Name) and it.func.id == "range" \
-                and self.lookup(ctx, "range").value is range:  # type: ignore[attr-defined,union-attr]
+                and self.lookup(ctx, "range").value is range:  # type: ignore[attr-defined]
             bounds = [self.expr(ctx, a) for a in it.args]
             if all(is_static(b) for b in bounds):
                 for i in range(*[static_of(b) for b in bounds]):
@@ -1130,7 +1135,7 @@ class Translator:
             raise TranslationError("a while loop needs a run-time condition")
         ctx.emit("for (;;) {")
         ctx.indent += 1
-        ctx.emit(f"if (!{test.expr}) break;")  # type: ignore[attr-defined,union-attr]
+        ctx.emit(f"if (!{test.expr}) break;")  # type: ignore[attr-defined]
         ctx.indent -= 1
         self.loop_body(ctx, s.body, assigned)
         ctx.emit("}")
@@ -1367,7 +1372,7 @@ class Translator:
                 raise TranslationError(f"KeyError {key!r}")
             return obj.items[key]
         if isinstance(obj, Obj) and hasattr(obj, "getitem"):
-            return obj.getitem(self, ctx, static_of(key_v))  # type: ignore[attr-defined]
+            return obj.getitem(self, ctx, static_of(key_v))
         if isinstance(obj, Static):
             if is_static(key_v):
                 return Static(obj.value[static_of(key_v)])
@@ -1440,16 +1445,16 @@ class Translator:
         dv = as_dyn(val)
         if not lines:
             if ka == "B" and kb == "B":
-                return Dyn(f"({t.expr} {'&&' if is_and else '||'} {dv.expr})", "B")  # type: ignore[attr-defined,union-attr]
+                return Dyn(f"({t.expr} {'&&' if is_and else '||'} {dv.expr})", "B")  # type: ignore[attr-defined]
             ty = unify_kinds(ka, kb)
             dc = as_dyn(cur)
             a, b = convert(dv.expr, dv.ty, ty), convert(dc.expr, dc.ty, ty)
-            return Dyn(f"({t.expr} ? {a} : {b})" if is_and else f"({t.expr} ? {b} : {a})", ty)  # type: ignore[attr-defined,union-attr]
+            return Dyn(f"({t.expr} ? {a} : {b})" if is_and else f"({t.expr} ? {b} : {a})", ty)  # type: ignore[attr-defined]
         ty = unify_kinds(ka, kb)
         dest = ctx.tmp(ty, "b")
         dc = as_dyn(cur)
         ctx.emit(f"{dest} = {convert(dc.expr, dc.ty, ty)};")
-        ctx.emit(f"if ({'' if is_and else '!'}{t.expr}) {{")  # type: ignore[attr-defined,union-attr]
+        ctx.emit(f"if ({'' if is_and else '!'}{t.expr}) {{")  # type: ignore[attr-defined]
         ctx.lines += lines
         ctx.emit(f"    {dest} = {convert(dv.expr, dv.ty, ty)};")
         ctx.emit("}")
@@ -1469,7 +1474,7 @@ class Translator:
             elif isinstance(p, Static):
                 result = result if p.value else p
             else:
-                result = Dyn(f"({result.expr} && {p.expr})", "B")  # type: ignore[attr-defined,union-attr]
+                result = Dyn(f"({result.expr} && {p.expr})", "B")  # type: ignore[attr-defined]
         return result
 
     def compare_one(self, ctx: Ctx, op: ast.cmpop, a: Value, b: Value) -> Value:
@@ -1498,7 +1503,7 @@ class Translator:
         if isinstance(container, Dct):
             return Static(static_of(item) in container.items)
         if isinstance(container, Obj) and hasattr(container, "contains"):
-            return container.contains(self, ctx, static_of(item))  # type: ignore[attr-defined]
+            return container.contains(self, ctx, static_of(item))
         if isinstance(container, Static) and isinstance(container.value, range) and not is_static(item):
             r = container.value
             d = as_dyn(item)
@@ -1533,14 +1538,14 @@ class Translator:
         if not then[0] and not other[0] and scalar_kind(a) and scalar_kind(b):
             da, db = as_dyn(a), as_dyn(b)
             ty = unify_kinds(da.ty, db.ty)
-            return Dyn(f"({test.expr} ? {convert(da.expr, da.ty, ty)} : {convert(db.expr, db.ty, ty)})", ty)  # type: ignore[attr-defined,union-attr]
+            return Dyn(f"({test.expr} ? {convert(da.expr, da.ty, ty)} : {convert(db.expr, db.ty, ty)})", ty)  # type: ignore[attr-defined]
         shape = merge_shapes(a, b)
         k = next(ctx.counter)
         dest = rebuild(shape, [ctx.var(f"ifexp{k}_{i}", x.ty) for i, x in enumerate(leaves(shape))])
         for lines, v in ((then[0], a), (other[0], b)):
             for t, x in zip([d.expr for d in leaves(dest)], cast_to(v, shape)):
                 lines.append("    " * (ctx.indent + 1) + f"{t} = {x};")
-        ctx.emit(f"if ({test.expr}) {{")  # type: ignore[attr-defined,union-attr]
+        ctx.emit(f"if ({test.expr}) {{")  # type: ignore[attr-defined]
         ctx.lines += then[0]
         ctx.emit("} else {")
         ctx.lines += other[0]
@@ -1627,7 +1632,7 @@ class Translator:
                 return self.dict_method(ctx, fn.self_value, fn.fn, args)  # type: ignore[arg-type]
             return self.apply(ctx, Static(fn.fn), [fn.self_value] + args, kwargs)
         if isinstance(fn, Obj) and hasattr(fn, "call"):
-            return fn.call(self, ctx, args, kwargs)  # type: ignore[attr-defined]
+            return fn.call(self, ctx, args, kwargs)
         if not isinstance(fn, Static):
             raise TranslationError(f"call of {describe(fn)}")
         f = fn.value
@@ -1658,7 +1663,7 @@ class Translator:
         name = fn.fn
         target = fn.self_value
         if name == "_make":
-            cls = static_of(target) if isinstance(target, Static) else target.cls  # type: ignore[attr-defined,union-attr]
+            cls = static_of(target) if isinstance(target, Static) else target.cls  # type: ignore[attr-defined]
             items = self.iterate(ctx, args[0])
             return Tup(tuple(items), cls)
         if name == "_asdict":
@@ -1668,7 +1673,7 @@ class Translator:
 
     def construct(self, ctx: Ctx, cls: type, args: list[Value], kwargs: dict[str, Value]) -> Value:
         if issubclass(cls, tuple) and hasattr(cls, "_fields"):
-            fields = cls._fields  # type: ignore[attr-defined]
+            fields = cls._fields
             defaults = getattr(cls, "_field_defaults", {})
             items = dict(zip(fields, args))
             items.update(kwargs)
@@ -1710,8 +1715,8 @@ class Translator:
             if f.name not in values:
                 if f.default is not dataclasses.MISSING:
                     values[f.name] = Static(f.default)
-                elif f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
-                    values[f.name] = Static(f.default_factory())  # type: ignore[misc]
+                elif f.default_factory is not dataclasses.MISSING:
+                    values[f.name] = Static(f.default_factory())
                 else:
                     raise TranslationError(f"{cls.__name__}: field {f.name} missing")
         obj = DataObj(cls, {f.name: self.snapshot(ctx, values[f.name]) for f in fields})
@@ -1820,7 +1825,7 @@ class Translator:
                     if p.value != want:
                         return Static(not want)
                 else:
-                    dyn.append(p.expr)  # type: ignore[attr-defined,union-attr]
+                    dyn.append(p.expr)  # type: ignore[attr-defined]
             if not dyn:
                 return Static(want)
             return Dyn("(" + (" && " if want else " || ").join(dyn) + ")", "B")
@@ -2085,7 +2090,7 @@ def fits_in(old: Value, new: Value) -> bool:
 def as_array(v: Value) -> Value:
     """A plain tuple of floats in consecutive slots reads as an array (how kernels take their constants)."""
     if isinstance(v, Tup) and v.cls is None and v.items and all(isinstance(i, Dyn) and i.ty == "F" for i in v.items):
-        exprs = [i.expr for i in v.items]  # type: ignore[attr-defined,union-attr]
+        exprs = [i.expr for i in v.items]  # type: ignore[attr-defined]
         if all(e.startswith("inst->sf[") for e in exprs):
             idx = [int(e[len("inst->sf["):-1]) for e in exprs]
             if idx == list(range(idx[0], idx[0] + len(idx))):

@@ -83,6 +83,8 @@ class Campaign:
         Whether the controller's nominal model follows the plant's changed parameters.
     keep_timeseries : bool
         A run folder (``timeseries.csv``, ``metrics.json``, ``manifest.json``) per case.
+    native : bool
+        Every case on the native twins of our FMUs (``fmus/native/``, :mod:`orchestrator.cosim.native`).
     source : str or None
         The campaign file's text, for the manifest.
     """

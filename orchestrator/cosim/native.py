@@ -41,6 +41,22 @@ def native_fmu(name: str) -> str:
 
 
 def native_scenario(sc: Scenario) -> Scenario:
-    """``sc`` with each of its FMUs replaced by its native twin where it has one (:func:`native_fmu`)."""
+    """``sc`` with each of its FMUs replaced by its native twin where it has one (:func:`native_fmu`).
+
+    Parameters
+    ----------
+    sc : Scenario
+        A scenario; its plant, controller, reference and disturbance may be ours or third-party FMUs.
+
+    Returns
+    -------
+    Scenario
+        The same scenario with ``native/<name>.fmu`` for each of our PythonFMU FMUs (built when first planned).
+
+    Raises
+    ------
+    ScenarioError
+        For an FMI 3.0 plant of ours: it has no native twin.
+    """
     return dataclasses.replace(sc, plant=native_fmu(sc.plant), controller=native_fmu(sc.controller),
                                reference=native_fmu(sc.reference), disturbance=native_fmu(sc.disturbance))

@@ -151,9 +151,12 @@ def check_kernel(tmp_path, fn, arg_sets):
 
 def test_python_semantics_where_c_differs(tmp_path):
     """float %, min/max (order and signed zeros), and/or (value and laziness), int division, a loop variable
-    read after the loop, a comprehension over a loop variable: the C gives what Python gives."""
+    read after the loop, a comprehension over a loop variable, assert (at run time and at build time): the C
+    gives what Python gives."""
     src = '''
 def probe(a: float, b: float, n: int) -> tuple:
+    assert n >= 0, "n must not be negative"
+    assert isinstance(n, int)
     s = 0.0
     for i in range(n):
         s += a * i
