@@ -1,6 +1,7 @@
 /*
- * chost.c -- a minimal non-Python FMI 2.0 co-simulation host (dlopen/dlsym), used to run
- * PythonFMU FMUs outside any Python process.  Driven by interop/chost/run.py.
+ * chost.c -- a minimal non-Python FMI 2.0 co-simulation host (dlopen/dlsym) that behaves like the
+ * common importers: load, instantiate, step, terminate, free, dlclose, return from main.  Driven by
+ * interop/chost/run.py; chost3.c is its FMI 3.0 twin.
  *
  * usage: chost LIBRARY GUID RESOURCE_URI N_STEPS STEP_SIZE [options]
  *   -p VR=VALUE   Real parameter / start value, set in Initialization Mode (repeatable)
@@ -9,25 +10,21 @@
  *   -o VR[,VR..]  Real outputs to print (required)
  *   -e K          print every K-th step only (default 1; the last step is always printed)
  *   -v            FMU logging on (fmi2Instantiate loggingOn = true)
- *   --dlclose     dlclose() the library at the end (see below; off by default)
+ *   --no-dlclose  leave the library loaded at the end (default: dlclose it, as most importers do;
+ *                 --dlclose, the former opt-in, is accepted and is the default)
  *
  * Output (stdout): one line "step time v1 v2 ..." per printed step (%.17g, step 0 = after
  * initialisation), then "# us_per_step X" (wall time of the set/doStep/get calls of the loop
  * only; printing happens after the loop).  FMU log messages go to stderr.  Exit code 0 on
  * success, 2 on bad usage, 3 when an FMI call fails or the library cannot be loaded.
  *
- * A PythonFMU binary leaves every Py_* symbol undefined (it does not link libpython), so this
- * host must be started with LD_PRELOAD=<libpython3.X.so> of a Python that has the FMU's
- * dependencies (numpy) -- run.py does that.
- *
- * Exit without dlclose: as measured (docs/design.md, trap F12), a C host that
- * dlclose()d two PythonFMU libraries abort at exit with pyenv's libpython ("free(): corrupted unsorted
- * chunks").  PythonFMU finalises the interpreter it started (Py_Finalize) from a static destructor of
- * its library, so unloading the library early is the risky step.  This host therefore calls
- * fmi2Terminate and fmi2FreeInstance, flushes its output and returns from main with the library still
- * loaded; the library's destructors then run once, at process exit.  (--dlclose exists to try the
- * other way; with one FMU it did not crash here.)  After an fmi2Fatal the instance is not freed
- * either (freeing a PythonFMU instance after a Python exception crashes, trap F6).
+ * Our PythonFMU FMUs need nothing from this host: their binary is the loader shim, which finds the
+ * Python they were built with (docs/design.md, trap F11).  An FMU built without the shim (no C compiler
+ * at build time) leaves every Py_* symbol undefined: it loads only with LD_PRELOAD=<libpython3.X.so>
+ * (run.py sets it for such an FMU), and it then aborts this host at exit ("free(): corrupted unsorted
+ * chunks", trap F12: PythonFMU releases a freed std::shared_ptr from an ELF destructor), dlclose or not.
+ * After an fmi2Fatal the instance is not freed (freeing a PythonFMU instance after a Python exception
+ * crashes, trap F6).
  */
 #define _POSIX_C_SOURCE 200809L
 
@@ -68,7 +65,7 @@ static void logger(fmi2ComponentEnvironment env, fmi2String instanceName, fmi2St
 static int usage(const char *msg)
 {
     fprintf(stderr, "chost: %s\nusage: chost LIBRARY GUID RESOURCE_URI N_STEPS STEP_SIZE "
-            "[-p VR=VAL].. [-n VR=INT].. [-i VR=VAL].. -o VR[,VR..] [-e K] [-v] [--dlclose]\n", msg);
+            "[-p VR=VAL].. [-n VR=INT].. [-i VR=VAL].. -o VR[,VR..] [-e K] [-v] [--no-dlclose]\n", msg);
     return 2;
 }
 
@@ -132,7 +129,7 @@ int main(int argc, char **argv)
     const char *library, *guid, *resources;
     long n_steps, every = 1, k;
     double h, t0 = 0.0, elapsed = 0.0, tic;
-    int logging = 0, do_dlclose = 0, ok = 1, i;
+    int logging = 0, do_dlclose = 1, ok = 1, i;
     fmi2Real *rows;
     void *lib;
     fmi2Component c;
@@ -161,6 +158,7 @@ int main(int argc, char **argv)
         const char *a = argv[i];
         if (strcmp(a, "-v") == 0) logging = 1;
         else if (strcmp(a, "--dlclose") == 0) do_dlclose = 1;
+        else if (strcmp(a, "--no-dlclose") == 0) do_dlclose = 0;
         else if (i + 1 >= argc) return usage("option without value");
         else if (strcmp(a, "-p") == 0) { if (!parse_assignment(argv[++i], &params, 0)) return usage("bad -p"); }
         else if (strcmp(a, "-n") == 0) { if (!parse_assignment(argv[++i], &iparams, 1)) return usage("bad -n"); }
@@ -176,8 +174,8 @@ int main(int argc, char **argv)
         const char *err = dlerror();
         fprintf(stderr, "chost: cannot load %s: %s\n", library, err ? err : "?");
         if (err && strstr(err, "undefined symbol: _Py") != NULL)
-            fprintf(stderr, "chost: this looks like a PythonFMU binary: it needs libpython preloaded, "
-                    "e.g. LD_PRELOAD=/path/to/libpython3.X.so (LD_PRELOAD is %s)\n",
+            fprintf(stderr, "chost: this looks like a PythonFMU binary without its loader shim: it needs libpython "
+                    "preloaded, e.g. LD_PRELOAD=/path/to/libpython3.X.so (LD_PRELOAD is %s)\n",
                     getenv("LD_PRELOAD") ? getenv("LD_PRELOAD") : "not set");
         return 3;
     }
@@ -240,6 +238,6 @@ int main(int argc, char **argv)
     printf("# us_per_step %.3f\n", n_steps ? elapsed / n_steps : 0.0);
     fflush(stdout);
     free(rows);
-    if (do_dlclose) dlclose(lib); /* only to reproduce the exit crash; see the header comment */
+    if (do_dlclose) dlclose(lib);
     return 0;
 }

@@ -1,22 +1,20 @@
-"""Compile ``chost.c`` and run a PythonFMU FMU in it, outside any Python process.
+"""Compile ``chost.c`` (FMI 2.0) or ``chost3.c`` (FMI 3.0) and run an FMU in it, outside any Python process.
 
 ``python -m interop.chost.run [FMU] [--steps N] [--set name=value ...]`` prints the outputs;
 :func:`run_fmu` returns them parsed.
 
-A PythonFMU binary does not link libpython: every ``Py_*`` symbol is resolved
-from the host process (``docs/design.md``, trap F11).  A non-Python host
-therefore needs
+The hosts behave like the common importers: load, instantiate, step, terminate, free, ``dlclose``,
+return from ``main``.  Our PythonFMU FMUs need nothing from them: their binary is the loader shim
+(:mod:`orchestrator.build.shim`), which finds the Python they were built with.  Native FMUs need
+nothing either.  Only a PythonFMU FMU built *without* the shim (no C compiler at build time) needs
 
-* ``LD_PRELOAD=<libpython3.X.so>`` of a Python with the FMU's dependencies;
-  :func:`find_libpython` takes the one of the interpreter running this module
-  (``sysconfig`` ``LIBDIR`` + ``INSTSONAME``/``LDLIBRARY``; for a venv that is
-  the base installation, e.g. pyenv's ``~/.pyenv/versions/3.11.7/lib``), and
-* ``PYTHONPATH=<site-packages>`` so that the embedded interpreter imports the
-  venv's numpy; an embedded libpython only sees its own installation's
-  site-packages otherwise.  The libpython and the site-packages must be of the
-  same Python version (compiled extension modules are version-specific).
+* ``LD_PRELOAD=<libpython3.X.so>`` of a Python with the FMU's dependencies (:func:`find_libpython`:
+  the running interpreter's, ``sysconfig`` ``LIBDIR`` + ``INSTSONAME``/``LDLIBRARY``; for a venv the
+  base installation's, e.g. pyenv's ``~/.pyenv/versions/3.11.7/lib``), and
+* ``PYTHONPATH=<site-packages>`` so that the embedded interpreter imports the venv's numpy,
 
-The C host leaves the library loaded at exit (no ``dlclose``; see ``chost.c``).
+and such an FMU aborts the host at exit (``docs/design.md``, traps F11 and F12); :func:`run_fmu`
+sets both variables for it only.
 """
 
 from __future__ import annotations
@@ -35,9 +33,13 @@ from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree
 
+from orchestrator.build import shim
+
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
 SOURCE = HERE / "chost.c"
+#: the host program of each FMI version
+SOURCES = {2: SOURCE, 3: HERE / "chost3.c"}
 DEFAULT_BUILD = HERE.parent / "build"
 DEFAULT_FMU = REPO / "fmus" / "cranger.fmu"
 CFLAGS = ["-O2", "-std=c99", "-Wall", "-Wextra", "-Werror"]
@@ -56,16 +58,18 @@ def fmi2_header_dir() -> Path:
     return d
 
 
-def build_host(build_dir: Path = DEFAULT_BUILD, gcc: str = "gcc") -> Path:
-    """Compile ``chost.c`` into ``build_dir/chost`` (skipped if the binary is newer than the source)."""
-    exe = Path(build_dir) / "chost"
-    if exe.is_file() and exe.stat().st_mtime >= SOURCE.stat().st_mtime:
+def build_host(build_dir: Path = DEFAULT_BUILD, gcc: str = "gcc", fmi: int = 2) -> Path:
+    """Compile ``chost.c`` (``fmi=3``: ``chost3.c``) into ``build_dir`` (skipped if the binary is newer than
+    the source)."""
+    source = SOURCES[fmi]
+    exe = Path(build_dir) / source.stem
+    if exe.is_file() and exe.stat().st_mtime >= source.stat().st_mtime:
         return exe
     if shutil.which(gcc) is None:
         raise HostError(f"C compiler '{gcc}' not found on PATH")
     exe.parent.mkdir(parents=True, exist_ok=True)
-    tmp = exe.with_name(f"chost.{os.getpid()}.part")
-    cmd = [gcc, *CFLAGS, f"-I{fmi2_header_dir()}", str(SOURCE), "-o", str(tmp), "-ldl"]
+    tmp = exe.with_name(f"{source.stem}.{os.getpid()}.part")
+    cmd = [gcc, *CFLAGS, f"-I{fmi2_header_dir()}", str(source), "-o", str(tmp), "-ldl"]
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode != 0 or res.stderr.strip():
         tmp.unlink(missing_ok=True)
@@ -75,7 +79,8 @@ def build_host(build_dir: Path = DEFAULT_BUILD, gcc: str = "gcc") -> Path:
 
 
 def find_libpython() -> Path:
-    """The shared libpython of the running interpreter, to be preloaded into the C host.
+    """The shared libpython of the running interpreter, to be preloaded into a C host (for an FMU built
+    without the loader shim).
 
     ``$IQV_LIBPYTHON`` overrides the search.  Raises :class:`HostError`
     explaining what to do when there is none (a Python built without
@@ -86,35 +91,25 @@ def find_libpython() -> Path:
         if not Path(override).is_file():
             raise HostError(f"IQV_LIBPYTHON={override} does not exist")
         return Path(override)
+    found = shim.find_libpython()
+    if found is not None:
+        return found
     cv = sysconfig.get_config_var
-    names = [n for n in (cv("INSTSONAME"), cv("LDLIBRARY")) if n and ".so" in n]
-    names.append(f"libpython{sys.version_info.major}.{sys.version_info.minor}.so.1.0")
-    dirs = [cv("LIBDIR"), cv("LIBPL"), os.path.join(sys.base_prefix, "lib")]
-    if cv("MULTIARCH") and cv("LIBDIR"):
-        dirs.append(os.path.join(cv("LIBDIR"), cv("MULTIARCH")))
-    tried = []
-    for d in dict.fromkeys(x for x in dirs if x):
-        for n in dict.fromkeys(names):
-            p = Path(d) / n
-            tried.append(str(p))
-            if p.is_file():
-                return p.resolve()
     shared = cv("Py_ENABLE_SHARED")
     why = ("this interpreter was built without --enable-shared (Py_ENABLE_SHARED = 0), so there is no "
            "libpython to preload; with pyenv: env PYTHON_CONFIGURE_OPTS=--enable-shared pyenv install "
            f"--force {sys.version.split()[0]}; on Debian: apt-get install libpython"
            f"{sys.version_info.major}.{sys.version_info.minor}" if not shared else
-           "the library was not found where sysconfig says it is")
+           f"the library was not found where sysconfig says it is ({cv('LIBDIR')})")
     raise HostError(f"cannot find the shared libpython of {sys.executable} (Python {sys.version.split()[0]}, "
-                    f"base prefix {sys.base_prefix}): {why}. Tried: {', '.join(tried)}. "
+                    f"base prefix {sys.base_prefix}): {why}. "
                     "Set IQV_LIBPYTHON=/path/to/libpython3.X.so to use another one (same Python version as "
                     "the site-packages on PYTHONPATH).")
 
 
 def site_packages() -> list[str]:
     """The running interpreter's site-packages (the venv's when run from a venv)."""
-    paths = sysconfig.get_paths()
-    return list(dict.fromkeys(p for p in (paths["purelib"], paths["platlib"]) if p and os.path.isdir(p)))
+    return shim.site_packages()
 
 
 def host_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
@@ -129,44 +124,60 @@ def host_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
 
 
 def _variables(root: ElementTree.Element) -> dict[str, tuple[int, str]]:
+    """name -> (value reference, "Real" or "Integer"...) of an FMI 2.0 or 3.0 model description."""
     out = {}
+    if root.get("fmiVersion", "").startswith("3"):
+        kinds = {"Float64": "Real", "Int32": "Integer"}
+        for v in root.find("ModelVariables"):
+            out[v.get("name")] = (int(v.get("valueReference")), kinds.get(v.tag, v.tag))
+        return out
     for sv in root.iter("ScalarVariable"):
         typ = next(iter(sv)).tag
         out[sv.get("name")] = (int(sv.get("valueReference")), typ)
     return out
 
 
+def needs_preload(fmu: Path) -> bool:
+    """Whether ``fmu`` is a PythonFMU FMU without the loader shim (it needs libpython preloaded in a C host)."""
+    with zipfile.ZipFile(fmu) as z:
+        names = z.namelist()
+    return "resources/slavemodule.txt" in names and f"resources/{shim.CFG_NAME}" not in names
+
+
 def run_fmu(fmu: str | Path = DEFAULT_FMU, steps: int = 1600, h: float = 0.05,
             params: Mapping[str, float] | None = None, inputs: Mapping[str, float] | None = None,
             outputs: Sequence[str] = ("x", "y", "psi", "u", "v", "r"), every: int = 1,
-            logging: bool = False, dlclose: bool = False, timeout: float = 120.0,
-            build_dir: Path = DEFAULT_BUILD, preload_python: bool | None = None) -> dict[str, Any]:
-    """Run ``fmu`` in the C host with constant ``inputs`` (set before every step) for ``steps`` steps.
+            logging: bool = False, dlclose: bool = True, timeout: float = 120.0,
+            build_dir: Path = DEFAULT_BUILD, preload_python: bool | None = None,
+            env: Mapping[str, str] | None = None, check: bool = True) -> dict[str, Any]:
+    """Run ``fmu`` (FMI 2.0 in ``chost``, FMI 3.0 in ``chost3``) with constant ``inputs`` (set before every
+    step) for ``steps`` steps.
 
     ``preload_python``: start the host with libpython preloaded (:func:`host_environment`); default:
-    only for a PythonFMU FMU (one with ``resources/slavemodule.txt``).  A native FMU such as
-    ``fmus/cranger_me.fmu`` runs without it.
+    only for a PythonFMU FMU built without the loader shim (:func:`needs_preload`).  ``dlclose``: the
+    host unloads the library before it returns (the default, as most importers do).  ``env``: the
+    host's environment (default this process's without ``LD_PRELOAD``, ``PYTHONPATH``, ``PYTHONHOME``).
+    ``check``: raise :class:`HostError` when the host exits non-zero (else see ``returncode``).
 
     Returns ``{"outputs": names, "steps": [k...], "time": [t...], "rows": [[...]...],
-    "us_per_step": float, "stderr": str, "env": {"LD_PRELOAD": ..., "PYTHONPATH": ...}}`` (``env``: the
-    two variables as set for the host, absent when not set); row 0 is the state after initialisation.
+    "us_per_step": float, "stderr": str, "returncode": int, "env": {"LD_PRELOAD": ..., "PYTHONPATH": ...}}``
+    (``env``: the two variables as set for the host, absent when not set); row 0 is the state after
+    initialisation.
     """
-    exe = build_host(build_dir)
     fmu = Path(fmu)
     if not fmu.is_file():
         raise HostError(f"{fmu}: no such FMU (build it with .venv/bin/iqv-build)")
-    with zipfile.ZipFile(fmu) as z:
-        is_pythonfmu = "resources/slavemodule.txt" in z.namelist()
     if preload_python is None:
-        preload_python = is_pythonfmu
-    if preload_python:
-        env = host_environment()
-    else:
-        env = {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", "PYTHONPATH", "PYTHONHOME")}
+        preload_python = needs_preload(fmu)
+    base = {k: v for k, v in (os.environ if env is None else env).items()
+            if k not in ("LD_PRELOAD", "PYTHONPATH", "PYTHONHOME")}
+    run_env = host_environment(base) if preload_python else base
     with tempfile.TemporaryDirectory(prefix="chost_fmu_") as tmp:
         with zipfile.ZipFile(fmu) as z:
             z.extractall(tmp)
         root = ElementTree.parse(Path(tmp) / "modelDescription.xml").getroot()
+        fmi3 = root.get("fmiVersion", "").startswith("3")
+        exe = build_host(build_dir, fmi=3 if fmi3 else 2)
         ident = root.find("CoSimulation").get("modelIdentifier")
         variables = _variables(root)
 
@@ -178,8 +189,13 @@ def run_fmu(fmu: str | Path = DEFAULT_FMU, steps: int = 1600, h: float = 0.05,
                 raise HostError(f"{fmu.name}: {name} is {typ}, not {kind}")
             return vr, typ
 
-        cmd = [str(exe), str(Path(tmp) / "binaries" / "linux64" / f"{ident}.so"), root.get("guid"),
-               (Path(tmp) / "resources").as_uri(), str(steps), repr(float(h))]
+        if fmi3:
+            cmd = [str(exe), str(Path(tmp) / "binaries" / "x86_64-linux" / f"{ident}.so"),
+                   root.get("instantiationToken"), str(Path(tmp) / "resources") + os.sep]
+        else:
+            cmd = [str(exe), str(Path(tmp) / "binaries" / "linux64" / f"{ident}.so"), root.get("guid"),
+                   (Path(tmp) / "resources").as_uri()]
+        cmd += [str(steps), repr(float(h))]
         for name, value in (params or {}).items():
             vr, typ = ref(name)
             cmd += ["-n", f"{vr}={int(value)}"] if typ == "Integer" else ["-p", f"{vr}={float(value)!r}"]
@@ -188,12 +204,12 @@ def run_fmu(fmu: str | Path = DEFAULT_FMU, steps: int = 1600, h: float = 0.05,
         cmd += ["-o", ",".join(str(ref(n, "Real")[0]) for n in outputs), "-e", str(every)]
         if logging:
             cmd.append("-v")
-        if dlclose:
-            cmd.append("--dlclose")
-        res = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout, cwd=tmp)
-    if res.returncode != 0:
-        raise HostError(f"chost exited with {res.returncode} (LD_PRELOAD={env.get('LD_PRELOAD', '')}, "
-                        f"PYTHONPATH={env.get('PYTHONPATH', '')}):\n{res.stderr[-3000:]}")
+        if not dlclose:
+            cmd.append("--no-dlclose")
+        res = subprocess.run(cmd, capture_output=True, text=True, env=run_env, timeout=timeout, cwd=tmp)
+    if res.returncode != 0 and check:
+        raise HostError(f"{exe.name} exited with {res.returncode} (LD_PRELOAD={run_env.get('LD_PRELOAD', '')}, "
+                        f"PYTHONPATH={run_env.get('PYTHONPATH', '')}):\n{res.stderr[-3000:]}")
     ks, ts, rows, us = [], [], [], float("nan")
     for line in res.stdout.splitlines():
         m = re.match(r"# us_per_step (\S+)", line)
@@ -205,7 +221,8 @@ def run_fmu(fmu: str | Path = DEFAULT_FMU, steps: int = 1600, h: float = 0.05,
             ts.append(float(fields[1]))
             rows.append([float(x) for x in fields[2:]])
     return {"outputs": list(outputs), "steps": ks, "time": ts, "rows": rows, "us_per_step": us,
-            "stderr": res.stderr, "env": {k: env[k] for k in ("LD_PRELOAD", "PYTHONPATH") if k in env}}
+            "stderr": res.stderr, "returncode": res.returncode,
+            "env": {k: run_env[k] for k in ("LD_PRELOAD", "PYTHONPATH") if k in run_env}}
 
 
 def _assignments(items: Sequence[str]) -> dict[str, float]:
@@ -218,7 +235,7 @@ def _assignments(items: Sequence[str]) -> dict[str, float]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m interop.chost.run",
-                                 description="Run a PythonFMU FMU in the C host (LD_PRELOAD'ed libpython).")
+                                 description="Run an FMU (FMI 2.0 or 3.0) in the C host (load, step, free, dlclose).")
     ap.add_argument("fmu", nargs="?", type=Path, default=DEFAULT_FMU)
     ap.add_argument("--steps", type=int, default=1600)
     ap.add_argument("--h", type=float, default=0.05)

@@ -14,6 +14,8 @@ the same Python model code).  As for the FMI 2.0 targets (:mod:`orchestrator.bui
 * the build runs in a subprocess (:mod:`orchestrator.build.fmi3_worker`), which also writes the
   version, the identity (``Annotations``) and the Co-Simulation/Model Exchange flags into the
   model description;
+* its Linux binary is then the loader shim (:mod:`orchestrator.build.shim`, FMI 3.0 front), as for the
+  FMI 2.0 FMUs;
 * building is idempotent: an FMU whose recorded version equals the expected one is left alone.
 """
 
@@ -36,6 +38,7 @@ from plant_fmu.vehicles import load_vehicle, vehicle_names
 
 from ..fmu.identity import fmu_version
 from ..version import __version__ as PACKAGE_VERSION
+from . import shim
 from .paths import BUILD_DIR, REPO_ROOT
 
 #: sub-folder of the FMU folder that holds the FMI 3.0 FMUs
@@ -81,8 +84,14 @@ def _sources(pkg: str) -> list[Path]:
                   and "native" not in f.relative_to(root).parts and f.suffix in (".py", ".json"))
 
 
+def shim_hint(target: Fmi3Target) -> str:
+    """What the loader shim tells a host that lacks the FMU's Python to use instead: the native plant."""
+    return f"use the native build {target.vehicle}_me.fmu (FMI 2.0, no Python needed)"
+
+
 def source_hash(target: Fmi3Target) -> str:
-    """Digest of everything that goes into the FMU (sources, data, template, pythonfmu3/pythonfmu versions)."""
+    """Digest of everything that goes into the FMU (sources, data, template, pythonfmu3/pythonfmu versions,
+    the loader shim and the build venv it points to)."""
     import pythonfmu
     import pythonfmu3
 
@@ -93,6 +102,7 @@ def source_hash(target: Fmi3Target) -> str:
     for f in _sources("plant_fmu"):
         h.update(str(f.relative_to(REPO_ROOT)).encode())
         h.update(f.read_bytes())
+    h.update(shim.hash_input(shim_hint(target)))
     return h.hexdigest()[:10]
 
 
@@ -149,6 +159,7 @@ def build_one_fmi3(target: Fmi3Target, dest_dir: Path, force: bool = False) -> B
         if res.returncode != 0:
             msg = (res.stderr.strip().splitlines() or ["(no output)"])[-1]
             raise RuntimeError(f"building {target.name}.fmu failed: {msg}\n{res.stderr}")
+        shim.put_in_front(out, shim_hint(target))
         dest.parent.mkdir(parents=True, exist_ok=True)
         partial = dest.with_suffix(".fmu.part")
         shutil.copyfile(out, partial)

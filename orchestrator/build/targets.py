@@ -13,7 +13,11 @@ Each FMU is self-contained and safe to load beside any other FMU in one process:
   the script imports our base class under the name ``Fmi2Slave``);
 * ``pythonfmu build`` runs in a subprocess (``orchestrator.build.pythonfmu_worker``),
   which also writes units, ``UnitDefinitions`` and the build hash (as the
-  model ``version``) into ``modelDescription.xml``.
+  model ``version``) into ``modelDescription.xml``;
+* its Linux binary is then the loader shim (:mod:`orchestrator.build.shim`), which
+  finds the build's Python in a host without one and fixes PythonFMU's exit-time
+  heap corruption (docs/design.md, traps F11, F12); without a C compiler the FMU
+  is built without it, with one warning line.
 
 Building is idempotent: an FMU whose recorded hash equals the current one is
 left alone.  Built FMUs are build outputs (git-ignored).
@@ -40,6 +44,7 @@ from plant_fmu.vehicles import load_vehicle, vehicle_names
 
 from ..fmu.identity import fmu_version
 from ..version import package_version
+from . import shim
 from .native import build_native_plant, native_input_files
 from .native import model_identifier as native_model_identifier
 from .native import source_hash as native_source_hash
@@ -111,14 +116,29 @@ def _input_files(target: Target) -> list[Path]:
     """Every file whose content goes into the FMU (besides the target's own description)."""
     if target.builder == "native":
         return native_input_files()
-    files = [Path(__file__), BUILD_DIR / "pythonfmu_worker.py"]
+    files = [Path(__file__), BUILD_DIR / "pythonfmu_worker.py", *shim.SOURCES]
     for pkg in target.packages:
         files += _package_files(pkg)
     return files
 
 
+def native_twin(target: Target) -> str | None:
+    """The file name of the native build of the same kind and subject as ``target`` (e.g. ``cranger_me.fmu``)."""
+    return next((f"{t.name}.fmu" for t in TARGETS.values()
+                 if t.builder == "native" and t.kind == target.kind and t.subject == target.subject), None)
+
+
+def shim_hint(target: Target) -> str:
+    """What the loader shim of ``target`` tells a host that lacks the FMU's Python to use instead."""
+    twin = native_twin(target)
+    if twin:
+        return f"use its native build {twin} (no Python needed)"
+    return "run it in a Python host (no native build of this FMU yet; README: Which FMU for which host)"
+
+
 def source_hash(target: Target) -> str:
-    """Digest of everything that goes into the FMU (sources, data, template, PythonFMU version or C compiler)."""
+    """Digest of everything that goes into the FMU (sources, data, template, PythonFMU version, the loader
+    shim and the build venv it points to; for a native FMU its C sources and flags)."""
     import pythonfmu
 
     if target.builder == "native":
@@ -129,6 +149,7 @@ def source_hash(target: Target) -> str:
         if not f.is_relative_to(BUILD_DIR):  # the packages' files by their path too (the build's own by content)
             h.update(str(f.relative_to(REPO_ROOT)).encode())
         h.update(f.read_bytes())
+    h.update(shim.hash_input(shim_hint(target)))
     return h.hexdigest()[:10]
 
 
@@ -142,6 +163,8 @@ def _fingerprint(target: Target, fmu: Path) -> str:
     Checking it costs one ``stat`` per file; only when it changed are the sources read and hashed.
     """
     h = hashlib.sha256(f"{package_version()}|{target!r}".encode())
+    if target.builder != "native":  # another venv, or a compiler gained or lost, changes the shim
+        h.update(shim.state_key(shim_hint(target)).encode())
     for f in (*_input_files(target), fmu):
         st = f.stat()
         h.update(f"{f}|{st.st_size}|{st.st_mtime_ns}\n".encode())
@@ -239,6 +262,7 @@ def build_one(target: Target, dest_dir: Path, force: bool = False) -> tuple[Path
         if res.returncode != 0:
             msg = (res.stderr.strip().splitlines() or ["(no output)"])[-1]
             raise RuntimeError(f"building {target.name}.fmu failed: {msg}\n{res.stderr}")
+        shim.put_in_front(out, shim_hint(target))
         dest_dir.mkdir(parents=True, exist_ok=True)
         partial = dest.with_suffix(".fmu.part")
         shutil.copyfile(out, partial)

@@ -1,0 +1,151 @@
+"""How often a host process ends badly with our PythonFMU FMUs: many processes per host, half of them beside a
+second process that loads the machine (a measurement, not a test; README "Which FMU for which host").
+
+``python -m interop.hosts.exits --after 500 --before 100`` runs, per host (FMPy's command line, libcosim,
+``ecos simulate``, our C host with ``dlclose``), the exercise (:mod:`interop.hosts.exercise`) of
+``cranger.fmu``, ``bsiqv.fmu``, ``reference.fmu``, ``disturbance.fmu`` and ``fmi3/cranger.fmu`` (not in libcosim,
+which has no FMI 3.0) in turn, one process each:
+
+* ``after``: the FMUs of ``fmus/`` as built (the loader shim in front), no ``LD_PRELOAD``, no ``PYTHONPATH``;
+* ``before``: the same FMUs with PythonFMU's own binary back in place (:func:`without_shim`: what the build made
+  before the shim), and in the C hosts the old recipe (``LD_PRELOAD`` = libpython, ``PYTHONPATH`` = the
+  venv's site-packages), without which they cannot load at all (``--before-bare`` counts that too).
+
+The second half of each series runs with ``nice -n 10 python -c 'while True: pass'`` beside it, started before
+and stopped after that half.  A process counts as failed when it exits non-zero or gives fewer rows than the
+exercise has steps.  Every process appends one JSON line to ``--log``; the summary (counts per host, variant,
+load and failure) goes to :data:`SUMMARY` and is printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+import zipfile
+from pathlib import Path
+
+from .exercise import exercise
+from .runners import HOSTS, REPO, run
+
+HERE = Path(__file__).resolve().parent
+SUMMARY = HERE / "exits.json"
+FMUS = ("cranger.fmu", "bsiqv.fmu", "reference.fmu", "disturbance.fmu", "fmi3/cranger.fmu")
+#: hosts without FMI 3.0 (measured: libcosim 0.0.6 segfaults on the FMI Reference FMUs' FMI 3.0 Dahlquist too)
+NO_FMI3 = frozenset({"libcosim"})
+
+
+def without_shim(src: Path, dst: Path) -> Path:
+    """A copy of a shimmed FMU with PythonFMU's binary back as ``<id>.so`` and no shim configuration."""
+    from orchestrator.build import shim
+
+    with zipfile.ZipFile(src) as z, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as out:
+        names = z.namelist()
+        backends = [n for n in names if n.endswith(shim.BACKEND_SUFFIX)]
+        if not backends:
+            raise ValueError(f"{src}: no loader shim in it")
+        fronts = {b[: -len(shim.BACKEND_SUFFIX)] + ".so" for b in backends}
+        for item in z.infolist():
+            if item.filename in fronts or item.filename.endswith(shim.CFG_NAME):
+                continue
+            data = z.read(item)
+            if item.filename in backends:
+                item = zipfile.ZipInfo(item.filename[: -len(shim.BACKEND_SUFFIX)] + ".so", date_time=item.date_time)
+                item.external_attr, item.compress_type = 0o755 << 16, zipfile.ZIP_DEFLATED
+            out.writestr(item, data)
+    return dst
+
+
+def series(host: str, variant: str, n: int, fmus: dict[str, Path], scratch: Path, log: Path) -> None:
+    """``n`` processes of ``host``; the second half beside a busy loop."""
+    names = [f for f in FMUS if not (host in NO_FMI3 and f.startswith("fmi3/"))]
+    exercises = {f: exercise(fmus[f]) for f in names}
+    preload = variant == "before" and host in ("chost", "ecos")
+    loader = None
+    try:
+        with log.open("a") as out:
+            for i in range(n):
+                loaded = i >= n // 2
+                if loaded and loader is None:
+                    loader = subprocess.Popen(["nice", "-n", "10", sys.executable, "-c", "while True: pass"])
+                name = names[i % len(names)]
+                res = run(host, exercises[name], scratch, preload=preload)
+                ok = res.returncode == 0 and len(res.rows) >= exercises[name].steps
+                out.write(json.dumps({"host": host, "variant": variant, "fmu": name, "loaded": loaded,
+                                      "rc": res.returncode, "signal": res.signal_name, "ok": ok,
+                                      "message": res.message[:160], "s": round(res.seconds, 2)}) + "\n")
+                out.flush()
+    finally:
+        if loader is not None:
+            loader.send_signal(signal.SIGTERM)
+            loader.wait()
+
+
+def summarise(log: Path) -> dict:
+    """Counts per host and variant: processes and failures, quiet and loaded, and the failures' kinds."""
+    out: dict[str, dict] = {}
+    for line in log.read_text().splitlines():
+        r = json.loads(line)
+        key = f"{r['host']}/{r['variant']}"
+        s = out.setdefault(key, {"quiet": [0, 0], "loaded": [0, 0], "failures": collections.Counter(),
+                                 "fmus": collections.Counter()})
+        s["loaded" if r["loaded"] else "quiet"][0] += 1
+        s["fmus"][r["fmu"]] += 1
+        if not r["ok"]:
+            s["loaded" if r["loaded"] else "quiet"][1] += 1
+            what = r["signal"] or f"rc {r['rc']}"
+            s["failures"][f"{r['fmu']}: {what}: {r['message'][:80]}"] += 1
+    return {k: {"processes": v["quiet"][0] + v["loaded"][0], "failed": v["quiet"][1] + v["loaded"][1],
+                "quiet": {"processes": v["quiet"][0], "failed": v["quiet"][1]},
+                "loaded": {"processes": v["loaded"][0], "failed": v["loaded"][1]},
+                "fmus": dict(v["fmus"]), "failures": dict(v["failures"].most_common())} for k, v in out.items()}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m interop.hosts.exits", description=__doc__.splitlines()[0])
+    ap.add_argument("--after", type=int, default=500, help="processes per host with the shipped FMUs (default 500)")
+    ap.add_argument("--before", type=int, default=100, help="processes per host without the shim (default 100)")
+    ap.add_argument("--before-bare", type=int, default=0,
+                    help="processes per C host without the shim and without LD_PRELOAD (default 0)")
+    ap.add_argument("--hosts", default=",".join(HOSTS), help=f"comma-separated (default {','.join(HOSTS)})")
+    ap.add_argument("--fmus", type=Path, default=REPO / "fmus")
+    ap.add_argument("--log", type=Path, default=None, help="JSON lines, one per process (default: a temp file)")
+    ap.add_argument("--summary", type=Path, default=SUMMARY)
+    args = ap.parse_args(argv)
+    scratch = Path(tempfile.mkdtemp(prefix="iqv_exits_"))
+    log = args.log or scratch / "exits.jsonl"
+    t0 = time.time()
+    try:
+        # private copies: a rebuild of fmus/ during the measurement cannot change what is measured
+        after = {f: Path(shutil.copy(args.fmus / f, scratch / f.replace("/", "_"))) for f in FMUS}
+        before = {f: without_shim(p, scratch / f"before_{p.name}") for f, p in after.items()}
+        for host in args.hosts.split(","):
+            for variant, n, fmus in (("after", args.after, after), ("before", args.before, before),
+                                     ("before-bare", args.before_bare if host in ("chost", "ecos") else 0, before)):
+                if n:
+                    series(host, variant if variant != "before-bare" else "before-bare", n, fmus, scratch, log)
+                    print(f"{host} {variant}: {n} processes, {time.time() - t0:.0f} s so far", flush=True)
+    finally:
+        summary = summarise(log) if log.is_file() else {}
+        if args.log is None and log.is_file():
+            shutil.copy(log, args.summary.with_suffix(".jsonl"))
+        shutil.rmtree(scratch, ignore_errors=True)
+    data = {"command": "python -m interop.hosts.exits " + " ".join(argv if argv is not None else sys.argv[1:]),
+            "seconds": round(time.time() - t0), "cpus": os.cpu_count(), "series": summary}
+    args.summary.write_text(json.dumps(data, indent=1) + "\n")
+    for key, s in summary.items():
+        print(f"{key:22s} {s['failed']:4d}/{s['processes']:<4d} failed (quiet {s['quiet']['failed']}/"
+              f"{s['quiet']['processes']}, loaded {s['loaded']['failed']}/{s['loaded']['processes']})"
+              + "".join(f"\n    {v:4d} x {k}" for k, v in s["failures"].items()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
