@@ -116,8 +116,8 @@ def unavailable() -> str:
         return f"the loader shim is built for Linux x86-64 only (this is {sys.platform} {platform.machine()})"
     try:
         find_compiler()
-    except NativeBuildError as exc:
-        return str(exc).split(":")[0]
+    except NativeBuildError as exc:  # its first part: what is missing (the rest is about the native FMUs)
+        return str(exc).split(": the native")[0].split(" (the native")[0]
     if not (python_include() / "Python.h").is_file():
         v = f"{sys.version_info.major}.{sys.version_info.minor}"
         return f"no Python.h in {python_include()} (Debian/Ubuntu: apt-get install libpython{v}-dev)"
@@ -164,7 +164,8 @@ def hash_input(hint: str) -> bytes:
     whether it is built here, and the configuration text (the build venv's paths, the hint)."""
     import fmpy
 
-    h = hashlib.sha256(f"shim|{CFLAGS}|{LDFLAGS}|fmpy {fmpy.__version__}|{unavailable() or 'built'}|".encode())
+    built = "none" if unavailable() else "built"
+    h = hashlib.sha256(f"shim|{CFLAGS}|{LDFLAGS}|fmpy {fmpy.__version__}|{built}|".encode())
     for f in SOURCES:
         h.update(f.read_bytes())
     h.update(config_text(hint).encode())
@@ -173,7 +174,7 @@ def hash_input(hint: str) -> bytes:
 
 def state_key(hint: str) -> str:
     """A cheap key that changes when :func:`hash_input` may (no file read): built or not, and the configuration."""
-    return f"{unavailable() or 'built'}|{config_text(hint)}"
+    return f"{'none' if unavailable() else 'built'}|{config_text(hint)}"
 
 
 def put_in_front(fmu: Path, hint: str) -> bool:

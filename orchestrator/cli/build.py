@@ -20,9 +20,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = OneLineParser(
         prog="iqv-build", description="Build the iqv-cosim FMUs into fmus/.",
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=f"targets:\n{listing}\n\nThe PythonFMU FMUs (FMI 2.0 Co-Simulation; fmi3/*: FMI 3.0) need a Python with "
-               "numpy in the host at run time.\nThe *_me FMUs are native C (FMI 2.0 Model Exchange + Co-Simulation, no "
-               "Python at run time),\ncompiled here with $CC or cc/gcc/clang and FMPy's FMI 2.0 headers.")
+        epilog=f"targets:\n{listing}\n\nThe PythonFMU FMUs (FMI 2.0 Co-Simulation; fmi3/*: FMI 3.0) run in a Python "
+               "host's interpreter or,\nin a host without Python, in this venv's Python, which their binary (a loader "
+               "shim compiled here) finds by itself.\nThe *_me FMUs are native C (FMI 2.0 Model Exchange + "
+               "Co-Simulation, no Python at run time),\ncompiled here with $CC or cc/gcc/clang and FMPy's FMI 2.0 "
+               "headers.")
     ap.add_argument("names", nargs="*", help="targets (default all; see below)")
     ap.add_argument("--dest", type=Path, default=None, help="output folder (default: fmus/)")
     ap.add_argument("--force", action="store_true", help="rebuild even if up to date")

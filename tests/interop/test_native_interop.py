@@ -201,7 +201,7 @@ def test_c_host_runs_our_pythonfmu_plant_with_the_same_outputs_as_fmpy(plant_fmu
     res = chost.run_fmu(plant_fmu, N, H, inputs=CHOST_INPUTS, build_dir=host_dir)
     c_rows = np.array(res["rows"])
     assert res["steps"] == list(range(N + 1)) and c_rows.shape == (N + 1, 6)
-    assert Path(res["env"]["LD_PRELOAD"]).name.startswith("libpython3")
+    assert res["env"] == {}   # no LD_PRELOAD, no PYTHONPATH: the FMU's loader shim finds its Python
     row = [CHOST_INPUTS.get(n, 0.0) for n in crosscheck.COMMON_INPUTS]
     fmpy_rows = np.array(in_subprocess("run", fmu=str(plant_fmu), inputs=[row] * N)["rows"])[:, :6]
     assert np.abs(c_rows - fmpy_rows).max() <= 1e-12   # measured: bit-identical
@@ -218,16 +218,23 @@ def test_c_host_also_runs_the_native_fmu_like_fmpy(native_fmus, host_dir):
     np.testing.assert_array_equal(np.array(res["rows"]), fmpy_raw[:, :6])
 
 
-def test_c_host_without_preloaded_libpython_cannot_load_a_pythonfmu_binary(plant_fmu, host_dir, tmp_path):
-    with zipfile.ZipFile(plant_fmu) as z:
-        z.extractall(tmp_path)
-    root = ElementTree.parse(tmp_path / "modelDescription.xml").getroot()
-    lib = tmp_path / "binaries" / "linux64" / (root.find("CoSimulation").get("modelIdentifier") + ".so")
+def test_c_host_without_preloaded_libpython_cannot_load_pythonfmus_own_binary(plant_fmu, host_dir, tmp_path):
+    # PythonFMU's binary as PythonFMU builds it (what our FMUs carried before the loader shim, and still carry
+    # when built without a C compiler): every Py_* symbol undefined.  Ours loads in the same host as it is.
+    from interop.hosts.exits import without_shim
+
     env = {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", "PYTHONPATH")}
-    res = subprocess.run([str(host_dir / "chost"), str(lib), root.get("guid"), (tmp_path / "resources").as_uri(),
-                          "1", "0.05", "-o", "0"], capture_output=True, text=True, env=env, timeout=60)
-    assert res.returncode == 3
-    assert "undefined symbol: _Py" in res.stderr and "needs libpython preloaded" in res.stderr
+    for fmu, rc in ((without_shim(plant_fmu, tmp_path / "pythonfmu.fmu"), 3), (plant_fmu, 0)):
+        d = tmp_path / fmu.stem
+        with zipfile.ZipFile(fmu) as z:
+            z.extractall(d)
+        root = ElementTree.parse(d / "modelDescription.xml").getroot()
+        lib = d / "binaries" / "linux64" / (root.find("CoSimulation").get("modelIdentifier") + ".so")
+        res = subprocess.run([str(host_dir / "chost"), str(lib), root.get("guid"), (d / "resources").as_uri(),
+                              "1", "0.05", "-o", "0"], capture_output=True, text=True, env=env, timeout=60)
+        assert res.returncode == rc, res.stderr
+        if rc:
+            assert "undefined symbol: _Py" in res.stderr and "needs libpython preloaded" in res.stderr
 
 
 def test_missing_libpython_is_explained(monkeypatch):

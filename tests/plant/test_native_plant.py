@@ -110,12 +110,14 @@ def test_without_a_c_compiler_the_build_fails_with_one_line(tmp_path, env, words
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert res.returncode == 2 and len(lines) == 1, res.stderr
     assert lines[0].startswith("iqv-build: error: ") and words in lines[0]
-    # iqv-cosim asked for a native plant that must be built: the same single line, exit 1
+    # iqv-cosim asked for a native plant that must be built: the same single line, exit 1 (after the one warning
+    # line of the PythonFMU FMUs it built first, without their loader shim: orchestrator/build/shim.py)
     full["IQV_FMU_DIR"] = str(tmp_path)
     res = subprocess.run([sys.executable, "-m", "orchestrator.cli", "cosim", "--plant", "cranger_me.fmu", "--out",
                           str(tmp_path / "run")], capture_output=True, text=True, env=full, cwd=REPO, timeout=120)
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
-    assert res.returncode == 1 and len(lines) == 1 and words in lines[0], res.stderr
+    assert len(lines) == 2 and lines[0].startswith("warning: ") and words in lines[0], res.stderr
+    assert res.returncode == 1 and words in lines[1], res.stderr
 
 
 # -- Model Exchange -------------------------------------------------------------------------------
