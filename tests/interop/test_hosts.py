@@ -127,10 +127,12 @@ def test_without_the_fmus_python_a_host_gets_a_failed_instantiation_and_one_line
 
 
 def _targets(fmus: Path) -> list[Path]:
+    """The FMUs we build, in the table's order (other files in fmus/ are not ours to test)."""
     from orchestrator.build.fmi3 import FMI3_TARGETS
     from orchestrator.build.targets import TARGETS
 
-    return [fmus / f"{name}.fmu" for name in (*TARGETS, *FMI3_TARGETS)]
+    ours = {fmus / f"{name}.fmu" for name in (*TARGETS, *FMI3_TARGETS)}
+    return [p for p in table.fmu_files(fmus) if p in ours]
 
 
 def test_every_fmu_runs_in_every_host_like_our_master_and_as_the_readme_table_says(fmus, tmp_path):
