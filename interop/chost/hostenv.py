@@ -1,9 +1,11 @@
-"""What a non-Python host needs to load our PythonFMU FMUs, printed as shell lines (``eval`` them).
+"""What a non-Python host needs to run an FMU, printed as shell lines (``eval`` them).
 
 ``python -m interop.chost.hostenv``
     ``export LD_PRELOAD=<libpython>``, ``export PYTHONPATH=<site-packages>`` and
     ``export PYTHONNOUSERSITE=1`` for the interpreter that runs this module (for a venv: the base
-    installation's libpython and the venv's site-packages; :func:`interop.chost.run.find_libpython`).
+    installation's libpython and the venv's site-packages; :func:`interop.chost.run.find_libpython`):
+    what a PythonFMU FMU built *without* the loader shim needs (ours find their Python themselves,
+    docs/design.md trap F11).
 ``python -m interop.chost.hostenv --fmu FMU --unzip DIR``
     unzips the FMU into DIR and prints ``FMU_LIB=...`` (the linux64 binary), ``FMU_GUID=...``,
     ``FMU_RESOURCES=file://...`` and ``VR_<name>=<value reference>`` for every variable whose

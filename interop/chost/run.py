@@ -253,7 +253,8 @@ def main(argv: list[str] | None = None) -> int:
     except HostError as exc:
         print(f"chost.run: error: {exc}", file=sys.stderr)
         return 2
-    print(f"# LD_PRELOAD={res['env'].get('LD_PRELOAD', '')}\n# PYTHONPATH={res['env'].get('PYTHONPATH', '')}")
+    for name, value in res["env"].items():  # only for an FMU built without the loader shim
+        print(f"# {name}={value}")
     print("step time " + " ".join(res["outputs"]))
     for k, t, row in zip(res["steps"], res["time"], res["rows"]):
         print(k, f"{t:.6g}", " ".join(f"{v:.12g}" for v in row))

@@ -4,7 +4,8 @@ second process that loads the machine (a measurement, not a test; README "Which 
 ``python -m interop.hosts.exits --after 500 --before 100`` runs, per host (FMPy's command line, libcosim,
 ``ecos simulate``, our C host with ``dlclose``), the exercise (:mod:`interop.hosts.exercise`) of
 ``cranger.fmu``, ``bsiqv.fmu``, ``reference.fmu``, ``disturbance.fmu`` and ``fmi3/cranger.fmu`` (not in libcosim,
-which has no FMI 3.0) in turn, one process each:
+which has no FMI 3.0) in turn, one process each; the host ``loop`` is our master on the paper's loop of the
+first four, ended by a normal interpreter exit (:data:`LOOP`):
 
 * ``after``: the FMUs of ``fmus/`` as built (the loader shim in front), no ``LD_PRELOAD``, no ``PYTHONPATH``;
 * ``before``: the same FMUs with PythonFMU's own binary back in place (:func:`without_shim`: what the build made
@@ -33,7 +34,7 @@ import zipfile
 from pathlib import Path
 
 from .exercise import exercise
-from .runners import HOSTS, REPO, run
+from .runners import HOSTS, REPO, HostRun, host_env, run
 
 HERE = Path(__file__).resolve().parent
 SUMMARY = HERE / "exits.json"
@@ -63,8 +64,39 @@ def without_shim(src: Path, dst: Path) -> Path:
     return dst
 
 
+#: the ``loop`` host: our master on the paper's loop (four FMUs, 2 s), ended by a normal interpreter exit as a
+#: user's script would (our own commands end with os._exit, docs/design.md trap F14)
+LOOP = """import sys
+from orchestrator.cosim.plan import build_cosimulation
+from orchestrator.model.scenario import Scenario
+sc = Scenario(plant=sys.argv[1], controller=sys.argv[2], reference=sys.argv[3], disturbance=sys.argv[4], t_final=2.0)
+cosim, _ = build_cosimulation(sc)
+res = cosim.run(2.0, 0.05)
+cosim.close()
+print(len(res.time))
+sys.exit(0 if res.complete else 1)
+"""
+
+
+def run_loop(fmus: dict[str, Path], scratch: Path) -> HostRun:
+    """One process of the ``loop`` host with ``fmus`` (cranger, bsiqv, reference, disturbance)."""
+    work = Path(tempfile.mkdtemp(prefix="loop_", dir=scratch))
+    env = {**host_env(work), "PYTHONPATH": str(REPO)}
+    t0 = time.perf_counter()
+    res = subprocess.run([sys.executable, "-c", LOOP, *(str(fmus[f]) for f in FMUS[:4])], capture_output=True,
+                         text=True, env=env, cwd=work, timeout=300, errors="replace")
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    rows = [[0.0]] * int(res.stdout.split()[-1]) if res.stdout.split() else []
+    shutil.rmtree(work, ignore_errors=True)
+    return HostRun("loop", res.returncode, [], rows, lines[-1][:300] if res.returncode and lines else "", [],
+                   time.perf_counter() - t0)
+
+
 def series(host: str, variant: str, n: int, fmus: dict[str, Path], scratch: Path, log: Path) -> None:
     """``n`` processes of ``host``; the second half beside a busy loop."""
+    if host == "loop":
+        series_loop(variant, n, fmus, scratch, log)
+        return
     names = [f for f in FMUS if not (host in NO_FMI3 and f.startswith("fmi3/"))]
     exercises = {f: exercise(fmus[f]) for f in names}
     preload = variant == "before" and host in ("chost", "ecos")
@@ -79,6 +111,26 @@ def series(host: str, variant: str, n: int, fmus: dict[str, Path], scratch: Path
                 res = run(host, exercises[name], scratch, preload=preload)
                 ok = res.returncode == 0 and len(res.rows) >= exercises[name].steps
                 out.write(json.dumps({"host": host, "variant": variant, "fmu": name, "loaded": loaded,
+                                      "rc": res.returncode, "signal": res.signal_name, "ok": ok,
+                                      "message": res.message[:160], "s": round(res.seconds, 2)}) + "\n")
+                out.flush()
+    finally:
+        if loader is not None:
+            loader.send_signal(signal.SIGTERM)
+            loader.wait()
+
+
+def series_loop(variant: str, n: int, fmus: dict[str, Path], scratch: Path, log: Path) -> None:
+    loader = None
+    try:
+        with log.open("a") as out:
+            for i in range(n):
+                loaded = i >= n // 2
+                if loaded and loader is None:
+                    loader = subprocess.Popen(["nice", "-n", "10", sys.executable, "-c", "while True: pass"])
+                res = run_loop(fmus, scratch)
+                ok = res.returncode == 0 and len(res.rows) == 41
+                out.write(json.dumps({"host": "loop", "variant": variant, "fmu": "paper loop", "loaded": loaded,
                                       "rc": res.returncode, "signal": res.signal_name, "ok": ok,
                                       "message": res.message[:160], "s": round(res.seconds, 2)}) + "\n")
                 out.flush()
@@ -108,17 +160,45 @@ def summarise(log: Path) -> dict:
                 "fmus": dict(v["fmus"]), "failures": dict(v["failures"].most_common())} for k, v in out.items()}
 
 
+TITLES = {"fmpy": "FMPy CLI", "libcosim": "libcosim", "ecos": "`ecos simulate`", "chost": "C host (dlclose)",
+          "loop": "our master, `sys.exit`"}
+VARIANTS = {"before-bare": "PythonFMU's binary, nothing preloaded", "before": "PythonFMU's binary",
+            "after": "ours (loader shim)"}
+
+
+def render(summary: dict) -> str:
+    """The markdown table of a summary: per host and variant, failed / processes, quiet and loaded, and why."""
+    lines = ["| host | FMUs | failed / processes | quiet | loaded | what failed |", "|---|---|---|---|---|---|"]
+    hosts = [h for h in (*HOSTS, "loop") if any(k.startswith(h + "/") for k in summary)]
+    for h in hosts:
+        for v in ("before-bare", "before", "after"):
+            s = summary.get(f"{h}/{v}")
+            if not s:
+                continue
+            why = "; ".join(f"{n}× {k[:60].rstrip(': ')}" for k, n in s["failures"].items()) or "–"
+            what = VARIANTS[v] + (", libpython preloaded" if v == "before" and h in ("chost", "ecos") else "")
+            lines.append(f"| {TITLES[h]} | {what} | **{s['failed']} / {s['processes']}** | "
+                         f"{s['quiet']['failed']} / {s['quiet']['processes']} | "
+                         f"{s['loaded']['failed']} / {s['loaded']['processes']} | {why} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m interop.hosts.exits", description=__doc__.splitlines()[0])
     ap.add_argument("--after", type=int, default=500, help="processes per host with the shipped FMUs (default 500)")
     ap.add_argument("--before", type=int, default=100, help="processes per host without the shim (default 100)")
     ap.add_argument("--before-bare", type=int, default=0,
                     help="processes per C host without the shim and without LD_PRELOAD (default 0)")
-    ap.add_argument("--hosts", default=",".join(HOSTS), help=f"comma-separated (default {','.join(HOSTS)})")
+    ap.add_argument("--hosts", default=",".join(HOSTS),
+                    help=f"comma-separated, of {','.join(HOSTS)},loop (default {','.join(HOSTS)})")
     ap.add_argument("--fmus", type=Path, default=REPO / "fmus")
     ap.add_argument("--log", type=Path, default=None, help="JSON lines, one per process (default: a temp file)")
     ap.add_argument("--summary", type=Path, default=SUMMARY)
+    ap.add_argument("--render", action="store_true", help="only print the table of the summary file")
     args = ap.parse_args(argv)
+    if args.render:
+        print(render(json.loads(args.summary.read_text())["series"]))
+        return 0
     scratch = Path(tempfile.mkdtemp(prefix="iqv_exits_"))
     log = args.log or scratch / "exits.jsonl"
     t0 = time.time()
@@ -134,8 +214,6 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"{host} {variant}: {n} processes, {time.time() - t0:.0f} s so far", flush=True)
     finally:
         summary = summarise(log) if log.is_file() else {}
-        if args.log is None and log.is_file():
-            shutil.copy(log, args.summary.with_suffix(".jsonl"))
         shutil.rmtree(scratch, ignore_errors=True)
     data = {"command": "python -m interop.hosts.exits " + " ".join(argv if argv is not None else sys.argv[1:]),
             "seconds": round(time.time() - t0), "cpus": os.cpu_count(), "series": summary}

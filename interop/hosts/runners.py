@@ -34,6 +34,10 @@ HOSTS = ("fmpy", "libcosim", "ecos", "chost")
 TITLES = {"fmpy": "FMPy CLI (`fmpy simulate`)", "libcosim": "libcosim (libcosimpy)",
           "ecos": "`ecos simulate` (C++)", "chost": "C host (free, dlclose)", "master": "our master"}
 TIMEOUT = 300.0
+#: (t_k, outputs at t_k) of one run
+Rows = tuple[list[float], list[list[float]]]
+#: what a runner returns: the finished process and its rows
+Ran = tuple[subprocess.CompletedProcess, Rows]
 
 
 @dataclasses.dataclass
@@ -76,7 +80,7 @@ def request(ex: Exercise) -> dict[str, object]:
             "vrs": ex.vrs, "steps": ex.steps, "h": ex.h}
 
 
-def _json_rows(stdout: str) -> tuple[list[float], list[list[float]]]:
+def _json_rows(stdout: str) -> Rows:
     for line in reversed(stdout.splitlines()):
         if line.startswith("{"):
             data = json.loads(line)
@@ -84,7 +88,7 @@ def _json_rows(stdout: str) -> tuple[list[float], list[list[float]]]:
     return [], []
 
 
-def _csv_rows(path: Path, ex: Exercise, prefix: str = "") -> tuple[list[float], list[list[float]]]:
+def _csv_rows(path: Path, ex: Exercise, prefix: str = "") -> Rows:
     """Rows of a CSV whose header names ``time`` and the outputs (FMPy: ``"x"``; ecos: ``m::x[REAL]``)."""
     if not path.is_file():
         return [], []
@@ -97,12 +101,13 @@ def _csv_rows(path: Path, ex: Exercise, prefix: str = "") -> tuple[list[float], 
     return [float(r[t]) for r in rows], [[float(r[c]) for c in cols] for r in rows]
 
 
-def _process(cmd: list[str], env: Mapping[str, str], cwd: Path) -> subprocess.CompletedProcess[str]:
+def _process(cmd: list[str], env: Mapping[str, str], cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.run(cmd, capture_output=True, text=True, env=dict(env), cwd=cwd, timeout=TIMEOUT,
                           errors="replace")
 
 
-def run_fmpy(ex: Exercise, work: Path, env: Mapping[str, str]) -> tuple[subprocess.CompletedProcess[str], tuple]:
+def run_fmpy(ex: Exercise, work: Path, env: Mapping[str, str]) -> Ran:
+    """``fmpy simulate`` (FMPy's command line, a Python host): the start values, its CSV of every output."""
     out = work / "fmpy.csv"
     starts = [str(x) for n, v in ex.start.items() for x in (n, int(v) if n in ex.integers else repr(v))]
     cmd = [str(Path(sys.executable).with_name("fmpy")), "simulate", str(ex.fmu), "--stop-time", repr(ex.t_final),
@@ -111,7 +116,8 @@ def run_fmpy(ex: Exercise, work: Path, env: Mapping[str, str]) -> tuple[subproce
     return res, _csv_rows(out, ex)
 
 
-def run_libcosim(ex: Exercise, work: Path, env: Mapping[str, str]) -> tuple[subprocess.CompletedProcess[str], tuple]:
+def run_libcosim(ex: Exercise, work: Path, env: Mapping[str, str]) -> Ran:
+    """libcosimpy in a Python process of its own (:mod:`interop.hosts.libcosim_host`)."""
     res = _process([sys.executable, str(HERE / "libcosim_host.py"), json.dumps(request(ex))], env, work)
     return res, _json_rows(res.stdout)
 
@@ -153,7 +159,7 @@ def write_system(ex: Exercise, folder: Path) -> Path:
     return out
 
 
-def run_ecos(ex: Exercise, work: Path, env: Mapping[str, str]) -> tuple[subprocess.CompletedProcess[str], tuple]:
+def run_ecos(ex: Exercise, work: Path, env: Mapping[str, str]) -> Ran:
     """``ecos simulate`` of a one-component SSP folder (the FMU and its start values as a parameter set)."""
     from orchestrator.systems.structure import PARAMETER_SET
 
@@ -168,7 +174,7 @@ def run_ecos(ex: Exercise, work: Path, env: Mapping[str, str]) -> tuple[subproce
     return res, _csv_rows(found[-1], ex, "m.") if found else ([], [])
 
 
-def run_chost(ex: Exercise, work: Path, env: Mapping[str, str]) -> tuple[subprocess.CompletedProcess[str], tuple]:
+def run_chost(ex: Exercise, work: Path, env: Mapping[str, str]) -> Ran:
     """``interop/chost`` (FMI 2.0) or ``chost3`` (FMI 3.0): load, instantiate, step, free, dlclose, exit."""
     from interop.chost.run import build_host
 
@@ -221,7 +227,7 @@ def run_master(exercises: list[Exercise], scratch: Path) -> dict[Path, HostRun]:
     return out
 
 
-RUNNERS: dict[str, Callable[[Exercise, Path, Mapping[str, str]], tuple]] = {
+RUNNERS: dict[str, Callable[[Exercise, Path, Mapping[str, str]], Ran]] = {
     "fmpy": run_fmpy, "libcosim": run_libcosim, "ecos": run_ecos, "chost": run_chost}
 
 
