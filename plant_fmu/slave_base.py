@@ -12,7 +12,9 @@ What PythonFMU 0.7.0 does not do and we need (``docs/design.md``, section 8):
   masters report and can terminate and free safely;
 * FMU state: PythonFMU serialises registered variables only (docs/design.md, trap F4); names
   listed in ``hidden_state`` are added, and :meth:`IqvSlave.rebuild` re-derives
-  caches after a restore.
+  caches after a restore;
+* the exit order: an FMU built without the loader shim gets the fix of trap F12 from
+  :mod:`plant_fmu.exit_order` at its first instantiation.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, In
 from pythonfmu.enums import Fmi2Status
 
 from . import DIVERGED_LOG_CATEGORY
+from .exit_order import order_pythonfmu_exit
 
 #: FMI unit name -> SI base-unit exponents (FMI 2.0 §2.2.2 BaseUnit attributes).
 UNITS: dict[str, dict[str, int]] = {
@@ -96,6 +99,7 @@ class IqvSlave(Fmi2Slave):
         if res and kwargs.get("instance_name") != "dummyInstance":  # PythonFMU's builder removes its own entry
             while res in sys.path:
                 sys.path.remove(res)
+            order_pythonfmu_exit(res)  # only an FMU built without the loader shim (trap F12)
         self.units: dict[str, str] = {}
         self.failure = ""
         self.in_initialization = False

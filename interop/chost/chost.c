@@ -21,8 +21,9 @@
  * Our PythonFMU FMUs need nothing from this host: their binary is the loader shim, which finds the
  * Python they were built with (docs/design.md, trap F11).  An FMU built without the shim (no C compiler
  * at build time) leaves every Py_* symbol undefined: it loads only with LD_PRELOAD=<libpython3.X.so>
- * (run.py sets it for such an FMU), and it then aborts this host at exit ("free(): corrupted unsorted
- * chunks", trap F12: PythonFMU releases a freed std::shared_ptr from an ELF destructor), dlclose or not.
+ * (run.py sets it for such an FMU); PythonFMU's binary as it is then aborts this host at exit ("free():
+ * corrupted unsorted chunks", trap F12: it releases a freed std::shared_ptr from an ELF destructor), dlclose
+ * or not, unless the FMU's Python code fixes the order (plant_fmu/exit_order.py, as ours do).
  * After an fmi2Fatal the instance is not freed (freeing a PythonFMU instance after a Python exception
  * crashes, trap F6).
  */

@@ -13,8 +13,7 @@ nothing either.  Only a PythonFMU FMU built *without* the shim (no C compiler at
   base installation's, e.g. pyenv's ``~/.pyenv/versions/3.11.7/lib``), and
 * ``PYTHONPATH=<site-packages>`` so that the embedded interpreter imports the venv's numpy,
 
-and such an FMU aborts the host at exit (``docs/design.md``, traps F11 and F12); :func:`run_fmu`
-sets both variables for it only.
+(``docs/design.md``, traps F11 and F12); :func:`run_fmu` sets both variables for such an FMU only.
 """
 
 from __future__ import annotations

@@ -5,12 +5,16 @@ second process that loads the machine (a measurement, not a test; README "Which 
 ``ecos simulate``, our C host with ``dlclose``), the exercise (:mod:`interop.hosts.exercise`) of
 ``cranger.fmu``, ``bsiqv.fmu``, ``reference.fmu``, ``disturbance.fmu`` and ``fmi3/cranger.fmu`` (not in libcosim,
 which has no FMI 3.0) in turn, one process each; the host ``loop`` is our master on the paper's loop of the
-first four, ended by a normal interpreter exit (:data:`LOOP`):
+first four, ended by a normal interpreter exit (:data:`LOOP`), and ``fmpy-default`` is FMPy's command line as
+issue 19 ran it (each FMU's default experiment, 80 s):
 
 * ``after``: the FMUs of ``fmus/`` as built (the loader shim in front), no ``LD_PRELOAD``, no ``PYTHONPATH``;
 * ``before``: the same FMUs with PythonFMU's own binary back in place (:func:`without_shim`: what the build made
-  before the shim), and in the C hosts the old recipe (``LD_PRELOAD`` = libpython, ``PYTHONPATH`` = the
-  venv's site-packages), without which they cannot load at all (``--before-bare`` counts that too).
+  before the shim) and the Python-side fix switched off (``IQV_PYTHONFMU_EXIT_FIX=0``,
+  ``plant_fmu/exit_order.py``), and in the C hosts the old recipe (``LD_PRELOAD`` = libpython, ``PYTHONPATH`` =
+  the venv's site-packages), without which they cannot load at all (``--before-bare`` counts that too);
+* ``python-fix`` (``--python-fix N``): PythonFMU's binary with the Python-side fix, what a build without a C
+  compiler gives (C hosts preloaded as for ``before``).
 
 The second half of each series runs with ``nice -n 10 python -c 'while True: pass'`` beside it, started before
 and stopped after that half.  A process counts as failed when it exits non-zero or gives fewer rows than the
@@ -24,6 +28,7 @@ import argparse
 import collections
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -78,10 +83,20 @@ sys.exit(0 if res.complete else 1)
 """
 
 
-def run_loop(fmus: dict[str, Path], scratch: Path) -> HostRun:
+def _variant_env(variant: str) -> dict[str, str]:
+    """``before``: PythonFMU's binary as it is, the Python-side fix switched off (plant_fmu/exit_order.py)."""
+    return {"IQV_PYTHONFMU_EXIT_FIX": "0"} if variant.startswith("before") else {}
+
+
+def _tidy(message: str, scratch: Path) -> str:
+    """A failure's last line without the run's scratch paths."""
+    return re.sub(re.escape(str(scratch)) + r"/[^/ ]+/", "", message)[:160]
+
+
+def run_loop(fmus: dict[str, Path], scratch: Path, variant: str) -> HostRun:
     """One process of the ``loop`` host with ``fmus`` (cranger, bsiqv, reference, disturbance)."""
     work = Path(tempfile.mkdtemp(prefix="loop_", dir=scratch))
-    env = {**host_env(work), "PYTHONPATH": str(REPO)}
+    env = {**host_env(work), "PYTHONPATH": str(REPO), **_variant_env(variant)}
     t0 = time.perf_counter()
     res = subprocess.run([sys.executable, "-c", LOOP, *(str(fmus[f]) for f in FMUS[:4])], capture_output=True,
                          text=True, env=env, cwd=work, timeout=300, errors="replace")
@@ -92,14 +107,31 @@ def run_loop(fmus: dict[str, Path], scratch: Path) -> HostRun:
                    time.perf_counter() - t0)
 
 
+def run_fmpy_as_issued(fmu: Path, scratch: Path, variant: str) -> HostRun:
+    """The ``fmpy-default`` host: ``fmpy simulate FMU --output-file r.csv`` as issue 19 ran it (the FMU's default
+    experiment: 80 s, 1,600 steps, no start values)."""
+    work = Path(tempfile.mkdtemp(prefix="fmpy_default_", dir=scratch))
+    t0 = time.perf_counter()
+    res = subprocess.run([str(Path(sys.executable).with_name("fmpy")), "simulate", str(fmu), "--output-file",
+                          str(work / "r.csv")], capture_output=True, text=True,
+                         env={**host_env(work), **_variant_env(variant)}, cwd=work,
+                         timeout=300, errors="replace")
+    n = max(0, len((work / "r.csv").read_text().splitlines()) - 1) if (work / "r.csv").is_file() else 0
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    shutil.rmtree(work, ignore_errors=True)
+    return HostRun("fmpy-default", res.returncode, [], [[0.0]] * n, lines[-1][:300] if res.returncode and lines else "",
+                   [], time.perf_counter() - t0)
+
+
 def series(host: str, variant: str, n: int, fmus: dict[str, Path], scratch: Path, log: Path) -> None:
     """``n`` processes of ``host``; the second half beside a busy loop."""
-    if host == "loop":
-        series_loop(variant, n, fmus, scratch, log)
+    if host in ("loop", "fmpy-default"):
+        series_whole(host, variant, n, fmus, scratch, log)
         return
     names = [f for f in FMUS if not (host in NO_FMI3 and f.startswith("fmi3/"))]
     exercises = {f: exercise(fmus[f]) for f in names}
-    preload = variant == "before" and host in ("chost", "ecos")
+    preload = variant in ("before", "python-fix") and host in ("chost", "ecos")
+    env = _variant_env(variant)
     loader = None
     try:
         with log.open("a") as out:
@@ -108,11 +140,11 @@ def series(host: str, variant: str, n: int, fmus: dict[str, Path], scratch: Path
                 if loaded and loader is None:
                     loader = subprocess.Popen(["nice", "-n", "10", sys.executable, "-c", "while True: pass"])
                 name = names[i % len(names)]
-                res = run(host, exercises[name], scratch, preload=preload)
+                res = run(host, exercises[name], scratch, preload=preload, env=env)
                 ok = res.returncode == 0 and len(res.rows) >= exercises[name].steps
                 out.write(json.dumps({"host": host, "variant": variant, "fmu": name, "loaded": loaded,
                                       "rc": res.returncode, "signal": res.signal_name, "ok": ok,
-                                      "message": res.message[:160], "s": round(res.seconds, 2)}) + "\n")
+                                      "message": _tidy(res.message, scratch), "s": round(res.seconds, 2)}) + "\n")
                 out.flush()
     finally:
         if loader is not None:
@@ -120,7 +152,9 @@ def series(host: str, variant: str, n: int, fmus: dict[str, Path], scratch: Path
             loader.wait()
 
 
-def series_loop(variant: str, n: int, fmus: dict[str, Path], scratch: Path, log: Path) -> None:
+def series_whole(host: str, variant: str, n: int, fmus: dict[str, Path], scratch: Path, log: Path) -> None:
+    """``n`` processes of ``loop`` (the paper's loop) or ``fmpy-default`` (the FMI 2.0 FMUs in turn, 80 s each)."""
+    names = FMUS[:4]
     loader = None
     try:
         with log.open("a") as out:
@@ -128,11 +162,15 @@ def series_loop(variant: str, n: int, fmus: dict[str, Path], scratch: Path, log:
                 loaded = i >= n // 2
                 if loaded and loader is None:
                     loader = subprocess.Popen(["nice", "-n", "10", sys.executable, "-c", "while True: pass"])
-                res = run_loop(fmus, scratch)
-                ok = res.returncode == 0 and len(res.rows) == 41
-                out.write(json.dumps({"host": "loop", "variant": variant, "fmu": "paper loop", "loaded": loaded,
+                if host == "loop":
+                    name, res, want = "paper loop", run_loop(fmus, scratch, variant), 41
+                else:
+                    name = names[i % len(names)]
+                    res, want = run_fmpy_as_issued(fmus[name], scratch, variant), 800  # FMPy: every 0.1 s
+                ok = res.returncode == 0 and len(res.rows) >= want
+                out.write(json.dumps({"host": host, "variant": variant, "fmu": name, "loaded": loaded,
                                       "rc": res.returncode, "signal": res.signal_name, "ok": ok,
-                                      "message": res.message[:160], "s": round(res.seconds, 2)}) + "\n")
+                                      "message": _tidy(res.message, scratch), "s": round(res.seconds, 2)}) + "\n")
                 out.flush()
     finally:
         if loader is not None:
@@ -161,22 +199,28 @@ def summarise(log: Path) -> dict:
 
 
 TITLES = {"fmpy": "FMPy CLI", "libcosim": "libcosim", "ecos": "`ecos simulate`", "chost": "C host (dlclose)",
-          "loop": "our master, `sys.exit`"}
+          "loop": "our master, `sys.exit`", "fmpy-default": "FMPy CLI, 80 s"}
 VARIANTS = {"before-bare": "PythonFMU's binary, nothing preloaded", "before": "PythonFMU's binary",
+            "python-fix": "PythonFMU's binary + the Python-side fix (built without a compiler)",
             "after": "ours (loader shim)"}
 
 
 def render(summary: dict) -> str:
     """The markdown table of a summary: per host and variant, failed / processes, quiet and loaded, and why."""
     lines = ["| host | FMUs | failed / processes | quiet | loaded | what failed |", "|---|---|---|---|---|---|"]
-    hosts = [h for h in (*HOSTS, "loop") if any(k.startswith(h + "/") for k in summary)]
+    hosts = [h for h in (*HOSTS, "fmpy-default", "loop") if any(k.startswith(h + "/") for k in summary)]
     for h in hosts:
-        for v in ("before-bare", "before", "after"):
+        for v in ("before-bare", "before", "python-fix", "after"):
             s = summary.get(f"{h}/{v}")
             if not s:
                 continue
-            why = "; ".join(f"{n}× {k[:60].rstrip(': ')}" for k, n in s["failures"].items()) or "–"
-            what = VARIANTS[v] + (", libpython preloaded" if v == "before" and h in ("chost", "ecos") else "")
+            kinds: dict[str, list[str]] = {}
+            for key, count in s["failures"].items():
+                fmu, _, what = key.partition(": ")
+                kinds.setdefault(what[:48].rstrip(": "), []).extend([fmu.removesuffix(".fmu")] * count)
+            why = "; ".join(f"{len(f)}× {k} ({', '.join(dict.fromkeys(f))})" for k, f in kinds.items()) or "–"
+            what = VARIANTS[v] + (", libpython preloaded" if v in ("before", "python-fix") and h in ("chost", "ecos")
+                                  else "")
             lines.append(f"| {TITLES[h]} | {what} | **{s['failed']} / {s['processes']}** | "
                          f"{s['quiet']['failed']} / {s['quiet']['processes']} | "
                          f"{s['loaded']['failed']} / {s['loaded']['processes']} | {why} |")
@@ -187,10 +231,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m interop.hosts.exits", description=__doc__.splitlines()[0])
     ap.add_argument("--after", type=int, default=500, help="processes per host with the shipped FMUs (default 500)")
     ap.add_argument("--before", type=int, default=100, help="processes per host without the shim (default 100)")
+    ap.add_argument("--python-fix", type=int, default=0,
+                    help="processes per host of PythonFMU's binary with the Python-side fix (no compiler's build)")
     ap.add_argument("--before-bare", type=int, default=0,
                     help="processes per C host without the shim and without LD_PRELOAD (default 0)")
     ap.add_argument("--hosts", default=",".join(HOSTS),
-                    help=f"comma-separated, of {','.join(HOSTS)},loop (default {','.join(HOSTS)})")
+                    help=f"comma-separated, of {','.join(HOSTS)},fmpy-default,loop (default {','.join(HOSTS)})")
     ap.add_argument("--fmus", type=Path, default=REPO / "fmus")
     ap.add_argument("--log", type=Path, default=None, help="JSON lines, one per process (default: a temp file)")
     ap.add_argument("--summary", type=Path, default=SUMMARY)
@@ -208,9 +254,10 @@ def main(argv: list[str] | None = None) -> int:
         before = {f: without_shim(p, scratch / f"before_{p.name}") for f, p in after.items()}
         for host in args.hosts.split(","):
             for variant, n, fmus in (("after", args.after, after), ("before", args.before, before),
+                                     ("python-fix", args.python_fix, before),
                                      ("before-bare", args.before_bare if host in ("chost", "ecos") else 0, before)):
                 if n:
-                    series(host, variant if variant != "before-bare" else "before-bare", n, fmus, scratch, log)
+                    series(host, variant, n, fmus, scratch, log)
                     print(f"{host} {variant}: {n} processes, {time.time() - t0:.0f} s so far", flush=True)
     finally:
         summary = summarise(log) if log.is_file() else {}

@@ -231,15 +231,16 @@ RUNNERS: dict[str, Callable[[Exercise, Path, Mapping[str, str]], Ran]] = {
     "fmpy": run_fmpy, "libcosim": run_libcosim, "ecos": run_ecos, "chost": run_chost}
 
 
-def run(host: str, ex: Exercise, scratch: Path, preload: bool = False) -> HostRun:
-    """Run ``ex`` in ``host`` with a fresh TMPDIR (and work folder) under ``scratch``; both are removed after."""
+def run(host: str, ex: Exercise, scratch: Path, preload: bool = False, env: Mapping[str, str] | None = None) -> HostRun:
+    """Run ``ex`` in ``host`` with a fresh TMPDIR (and work folder) under ``scratch``; both are removed after.
+    ``env``: more environment variables for the host."""
     scratch.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix=f"{host}_", dir=scratch))
     tmpdir = work / "tmp"
     tmpdir.mkdir()
     t0 = time.perf_counter()
     try:
-        res, (times, rows) = RUNNERS[host](ex, work, host_env(tmpdir, preload))
+        res, (times, rows) = RUNNERS[host](ex, work, {**host_env(tmpdir, preload), **(env or {})})
         rc, err = res.returncode, res.stderr
     except (OSError, subprocess.SubprocessError, RuntimeError, ValueError) as exc:
         rc, err, times, rows = None, f"{type(exc).__name__}: {exc}", [], []

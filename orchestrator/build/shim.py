@@ -85,6 +85,13 @@ def site_packages() -> list[str]:
     return list(dict.fromkeys(p for p in (paths["purelib"], paths["platlib"]) if p and os.path.isdir(p)))
 
 
+def build_python() -> str:
+    """The build interpreter as the shim records it: ``<prefix>/bin/python3`` when that exists (one name for a venv
+    whatever link started the build: ``iqv-build``'s ``python3``, ``.venv/bin/python``), else ``sys.executable``."""
+    canonical = Path(sys.prefix) / "bin" / f"python{sys.version_info.major}"
+    return str(canonical) if canonical.exists() else sys.executable
+
+
 def config_text(hint: str) -> str:
     """``resources/pythonfmu_shim.cfg``: where the build interpreter is (paths of this machine), and ``hint``,
     the end of the one line a host gets when that Python is missing (what to use instead)."""
@@ -96,7 +103,7 @@ def config_text(hint: str) -> str:
                                    "shim cannot record it")
     lines = ["# iqv-cosim: the Python this FMU was built with (absolute paths of the build machine; on another",
              "# machine set IQV_LIBPYTHON and IQV_PYTHON, or use the native build). Read by its binary, the shim.",
-             f"libpython={lib or ''}", f"executable={sys.executable}", f"home={sys.base_prefix}",
+             f"libpython={lib or ''}", f"executable={build_python()}", f"home={sys.base_prefix}",
              *(f"site={s}" for s in sites), f"version={sys.version_info.major}.{sys.version_info.minor}",
              f"hint={' '.join(hint.split())}"]
     return "\n".join(lines) + "\n"

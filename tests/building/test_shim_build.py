@@ -7,6 +7,7 @@ import shutil
 import subprocess
 import sys
 import zipfile
+from pathlib import Path
 
 import pytest
 
@@ -46,7 +47,8 @@ def test_another_venv_a_shim_change_or_a_lost_compiler_changes_the_build_hash(mo
     t2, t3, native = targets.TARGETS["cranger"], fmi3.FMI3_TARGETS["fmi3/cranger"], targets.TARGETS["cranger_me"]
     before = (targets.source_hash(t2), fmi3.source_hash(t3), targets.source_hash(native))
     stamp = targets._fingerprint(t2, fmus / "cranger.fmu")
-    monkeypatch.setattr(sys, "executable", "/another/venv/bin/python")        # another venv: its paths in the cfg
+    monkeypatch.setattr(sys, "prefix", "/another/venv")                       # another venv: its paths in the cfg
+    monkeypatch.setattr(sys, "executable", "/another/venv/bin/python")
     assert targets.source_hash(t2) != before[0] and fmi3.source_hash(t3) != before[1]
     assert targets._fingerprint(t2, fmus / "cranger.fmu") != stamp            # the stat stamp does not hide it
     assert targets.source_hash(native) == before[2]                           # a native FMU needs no Python
@@ -62,7 +64,9 @@ def test_another_venv_a_shim_change_or_a_lost_compiler_changes_the_build_hash(mo
 def test_the_configuration_names_this_machines_python_and_the_way_out():
     text = shim.config_text("use its native build cranger_me.fmu (no Python needed)")
     values = dict(ln.split("=", 1) for ln in text.splitlines() if "=" in ln and not ln.startswith("#"))
-    assert values["executable"] == sys.executable
+    assert Path(values["executable"]).resolve() == Path(sys.executable).resolve()
+    # one name whichever link of the venv runs the build (iqv-build's python3, .venv/bin/python): one hash
+    assert values["executable"] == f"{sys.prefix}/bin/python{sys.version_info[0]}"
     assert values["version"] == f"{sys.version_info[0]}.{sys.version_info[1]}"
     assert values["libpython"] == str(shim.find_libpython()) and "libpython3" in values["libpython"]
     assert values["hint"].startswith("use its native build cranger_me.fmu")

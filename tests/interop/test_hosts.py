@@ -1,9 +1,9 @@
 """Our FMUs in third-party hosts: FMPy's command line, libcosim, ``ecos simulate`` (no Python in it) and our C
 hosts, which free, ``dlclose`` and exit as the common importers do (docs/design.md, traps F11, F12, F14).
 
-* PythonFMU's own binary (what the build made before the loader shim, and makes without a C compiler) aborts
-  a C host at exit ("free(): corrupted unsorted chunks"); the shimmed FMU runs in the same host with nothing
-  preloaded, exits 0 and gives the same numbers;
+* PythonFMU's own binary (what the build made before the loader shim) aborts a C host at exit ("free():
+  corrupted unsorted chunks"); built without a C compiler, the FMU fixes that from its Python code, and the
+  shimmed FMU runs in the same host with nothing preloaded; both exit 0 with the same numbers;
 * without the FMU's Python, a host gets a failed instantiation and one line, never a signal;
 * every FMU we build runs in every host like our master (the README's hosts table, ``interop/hosts/table.py``),
   except FMI 3.0 in libcosim, which has none (the Reference FMU segfaults there too).
@@ -77,17 +77,22 @@ def test_without_a_c_compiler_the_build_warns_once_and_python_hosts_still_run_it
 def test_pythonfmus_own_binary_aborts_a_c_host_at_exit_and_the_shimmed_fmu_does_not(pythonfmu_built, fmus, tmp_path):
     # the old recipe (libpython preloaded, the venv on PYTHONPATH) loads PythonFMU's binary, runs it right,
     # and then exit() corrupts the heap: PythonFMU releases its static shared_ptr<PyState> again from an ELF
-    # destructor after exit() freed it (trap F12); one output keeps the heap layout that detects it here
+    # destructor after exit() freed it (trap F12); one output keeps the heap layout that detects it here.
+    # The build without a compiler carries the Python-side fix (plant_fmu/exit_order.py): switched off, the
+    # FMU is PythonFMU's as it was before this fix
     old = exercise(pythonfmu_built[0])
     old = dataclasses.replace(old, outputs=old.outputs[:1])
-    before = [runners.run("chost", old, tmp_path, preload=True) for _ in range(3)]
+    off = {"IQV_PYTHONFMU_EXIT_FIX": "0"}
+    before = [runners.run("chost", old, tmp_path, preload=True, env=off) for _ in range(3)]
     assert all(len(r.rows) == old.steps + 1 for r in before)                     # the results came out first
     aborted = [r for r in before if r.signal_name == "SIGABRT"]
     assert aborted and all("corrupted" in r.message for r in aborted), [(r.returncode, r.message) for r in before]
+    fixed = [runners.run("chost", old, tmp_path, preload=True) for _ in range(3)]  # the build without a compiler
+    assert [r.returncode for r in fixed] == [0, 0, 0], [r.message for r in fixed]
     new = dataclasses.replace(old, fmu=(fmus / "cranger.fmu").resolve(), shimmed=True)
-    after = [runners.run("chost", new, tmp_path) for _ in range(3)]               # nothing preloaded
+    after = [runners.run("chost", new, tmp_path, env=off) for _ in range(3)]      # nothing preloaded
     assert [r.returncode for r in after] == [0, 0, 0], [r.message for r in after]
-    assert all(r.rows == before[0].rows and r.leftovers == [] for r in after)    # the same numbers, bit for bit
+    assert all(r.rows == before[0].rows and r.leftovers == [] for r in after + fixed)  # the same numbers, bit for bit
 
 
 def _without_python(src: Path, dst: Path) -> Path:
@@ -119,8 +124,9 @@ def test_without_the_fmus_python_a_host_gets_a_failed_instantiation_and_one_line
     # site= lines of the configuration)
     lib = shim.find_libpython()
     env = {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", "PYTHONPATH")}
-    again = run_fmu(ex.fmu, 40, outputs=("x",), env={**env, "IQV_LIBPYTHON": str(lib)}, build_dir=tmp_path / "bin")
-    assert again["returncode"] == 0 and len(again["rows"]) == 41
+    for extra in ({"IQV_LIBPYTHON": str(lib)}, {"IQV_LIBPYTHON": str(lib), "IQV_PYTHON": sys.executable}):
+        again = run_fmu(ex.fmu, 40, outputs=("x",), env={**env, **extra}, build_dir=tmp_path / "bin")
+        assert again["returncode"] == 0 and len(again["rows"]) == 41, (extra, again["stderr"])
     # ecos logs the line (at debug level) and carries on with the FMU's start values, exit status 0: its choice
     ecos = runners.run("ecos", ex, tmp_path)
     assert ecos.returncode == 0 and not ecos.signal_name
