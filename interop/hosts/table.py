@@ -29,7 +29,7 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
-from .exercise import Exercise, exercise
+from .exercise import STEPS, Exercise, exercise
 from .runners import HOSTS, REPO, TITLES, HostRun, run, run_master
 
 HERE = Path(__file__).resolve().parent
@@ -60,7 +60,7 @@ class Cell:
         """ok, deviates, incomplete, left-files or fails."""
         if self.returncode != 0:
             return "fails"
-        if self.deviation is None or self.steps < 40:
+        if self.deviation is None or self.steps < STEPS:
             return "incomplete"
         if self.deviation > TOLERANCE[self.host]:
             return "deviates"
