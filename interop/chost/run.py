@@ -132,11 +132,11 @@ def host_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
 
 def _variables(root: ElementTree.Element) -> dict[str, tuple[int, str]]:
     """name -> (value reference, "Real" or "Integer"...) of an FMI 2.0 or 3.0 model description."""
-    out = {}
+    out: dict[str, tuple[int, str]] = {}
     if root.get("fmiVersion", "").startswith("3"):
         kinds = {"Float64": "Real", "Int32": "Integer"}
-        for v in root.find("ModelVariables"):
-            out[v.get("name")] = (int(v.get("valueReference")), kinds.get(v.tag, v.tag))
+        for v in root.find("ModelVariables") or ():
+            out[xml_attr(v, "name", v.tag)] = (int(xml_attr(v, "valueReference", v.tag)), kinds.get(v.tag, v.tag))
         return out
     for sv in root.iter("ScalarVariable"):
         typ = next(iter(sv)).tag

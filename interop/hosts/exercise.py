@@ -15,6 +15,7 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
 
+from interop.chost.run import xml_attr
 from orchestrator.fmu.identity import read_identity
 
 #: start values by kind, set before initialisation (those the FMU has): inputs stay constant over the run
@@ -62,13 +63,13 @@ def exercise(fmu: Path) -> Exercise:
     variables: dict[str, tuple[int, str, str]] = {}
     if fmi == 3:
         types = {"Float64": "Real", "Int32": "Integer"}
-        for v in root.find("ModelVariables"):
-            variables[v.get("name")] = (int(v.get("valueReference")), v.get("causality", "local"),
-                                        types.get(v.tag, v.tag))
+        for v in root.find("ModelVariables") or ():
+            variables[xml_attr(v, "name", v.tag)] = (int(xml_attr(v, "valueReference", v.tag)),
+                                                     v.get("causality", "local"), types.get(v.tag, v.tag))
     else:
         for sv in root.iter("ScalarVariable"):
-            variables[sv.get("name")] = (int(sv.get("valueReference")), sv.get("causality", "local"),
-                                         next(iter(sv)).tag)
+            variables[xml_attr(sv, "name", sv.tag)] = (int(xml_attr(sv, "valueReference", sv.tag)),
+                                                       sv.get("causality", "local"), next(iter(sv)).tag)
     start = {n: v for n, v in START_VALUES.get(kind, {}).items()
              if n in variables and variables[n][1] in ("input", "parameter")}
     outputs = tuple(n for n, (_, c, t) in variables.items() if c == "output" and t == "Real")

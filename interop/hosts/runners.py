@@ -176,19 +176,19 @@ def run_ecos(ex: Exercise, work: Path, env: Mapping[str, str]) -> Ran:
 
 def run_chost(ex: Exercise, work: Path, env: Mapping[str, str]) -> Ran:
     """``interop/chost`` (FMI 2.0) or ``chost3`` (FMI 3.0): load, instantiate, step, free, dlclose, exit."""
-    from interop.chost.run import build_host
+    from interop.chost.run import build_host, xml_attr
 
     exe = build_host(work.parent / "bin", fmi=ex.fmi)
     unzipped = work / "fmu"
     with zipfile.ZipFile(ex.fmu) as z:
         z.extractall(unzipped)
     root = ElementTree.parse(unzipped / "modelDescription.xml").getroot()
-    ident = root.find("CoSimulation").get("modelIdentifier")
+    ident = xml_attr(root.find("CoSimulation"), "modelIdentifier", f"{ex.fmu.name}: CoSimulation")
     if ex.fmi == 3:
-        cmd = [str(exe), str(unzipped / "binaries" / "x86_64-linux" / f"{ident}.so"), root.get("instantiationToken"),
-               str(unzipped / "resources") + os.sep]
+        cmd = [str(exe), str(unzipped / "binaries" / "x86_64-linux" / f"{ident}.so"),
+               xml_attr(root, "instantiationToken", ex.fmu.name), str(unzipped / "resources") + os.sep]
     else:
-        cmd = [str(exe), str(unzipped / "binaries" / "linux64" / f"{ident}.so"), root.get("guid"),
+        cmd = [str(exe), str(unzipped / "binaries" / "linux64" / f"{ident}.so"), xml_attr(root, "guid", ex.fmu.name),
                (unzipped / "resources").as_uri()]
     cmd += [str(ex.steps), repr(ex.h)]
     for n, v in ex.start.items():

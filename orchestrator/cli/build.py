@@ -26,10 +26,10 @@ def main(argv: list[str] | None = None) -> int:
         epilog=f"targets:\n{listing}\n\nThe PythonFMU FMUs (FMI 2.0 Co-Simulation; fmi3/*: FMI 3.0) run in a Python "
                "host's interpreter or,\nin a host without Python, in this venv's Python, which their binary (a loader "
                "shim compiled here) finds by itself.\nThe *_me FMUs are native C (FMI 2.0 Model Exchange + "
-               "Co-Simulation, no Python at run time),\nand native/* are the native C twins of the PythonFMU FMUs (FMI 2.0 "
-               "Co-Simulation, translated from the same Python;\nchoose them with iqv-cosim --native or iqv-sweep "
-               "--native); both are compiled here with $CC or cc/gcc/clang\nand FMPy's FMI 2.0 headers. Without a C "
-               "compiler the default build leaves them out and says so.")
+               "Co-Simulation, no Python at run time),\nand native/* are the native C twins of the PythonFMU FMUs "
+               "(FMI 2.0 Co-Simulation, translated from the same Python;\nchoose them with iqv-cosim --native or "
+               "iqv-sweep --native); both are compiled here with $CC or cc/gcc/clang\nand FMPy's FMI 2.0 headers. "
+               "Without a C compiler the default build leaves them out and says so.")
     ap.add_argument("names", nargs="*", help="targets (default all; see below)")
     ap.add_argument("--dest", type=Path, default=None, help="output folder (default: fmus/)")
     ap.add_argument("--force", action="store_true", help="rebuild even if up to date")
