@@ -7,6 +7,13 @@ into ``fmi2Fatal`` and the instance can then not be freed (docs/design.md, trap 
 (:meth:`orchestrator.cosim.master.CoSimulation.run`) looks at :data:`PENDING` once per step and ends the run
 at the next communication point, with the rows computed so far kept and marked.  The entry points
 then write what they have, free every FMU and exit with 128 + the signal number (130, 143).
+
+A second signal escalates, even while the main thread is inside a C function that does not return (an
+FMU spinning in ``fmi2GetDerivatives`` never lets Python run its handler): :func:`deferred_signals`
+also gives the signals a wake-up descriptor (:func:`signal.set_wakeup_fd`, written by the C-level handler
+whatever the main thread does) that a watchdog thread reads.  At the second signal the watchdog runs the
+escalation hooks registered with :func:`escalation` (a run writes the rows it has; a campaign stops its
+worker processes), prints one line and ends the process (:func:`exit_process`, 128 + the signal).
 """
 
 from __future__ import annotations
@@ -15,7 +22,8 @@ import contextlib
 import os
 import signal
 import sys
-from collections.abc import Iterator
+import threading
+from collections.abc import Callable, Iterator
 from typing import Any
 
 #: signal numbers received inside :func:`deferred_signals`, oldest first (the stepping loop reads it)
@@ -26,7 +34,14 @@ HANDLED = (signal.SIGINT, signal.SIGTERM)
 #: ``immediate``: outside FMU code a signal raises :class:`Interrupted` at once (a command-line tool
 #: that can be stopped anywhere else: reading a file, waiting for a build); ``held``: how many
 #: co-simulations have FMUs loaded (then a signal is only recorded, and the stepping loop acts on it)
-_STATE = {"immediate": False, "held": 0}
+_STATE = {"immediate": False, "held": 0, "deferring": 0}
+#: the watchdog of the second signal: the wake-up pipe, how many deferred blocks are open, the signals it saw
+_WATCH: dict[str, Any] = {"depth": 0, "pipe": None, "thread": None, "seen": 0, "previous_fd": -1}
+_WATCH_LOCK = threading.Lock()
+#: escalation hooks (a function of the signal number returning what it kept, one phrase, or None), last first
+_HOOKS: list[Callable[[int], str | None]] = []
+#: the program named in the escalation's line (set by the console scripts' start path)
+PROGRAM = {"name": os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else "iqv"}
 
 
 class Interrupted(BaseException):
@@ -65,22 +80,138 @@ def release() -> None:
 
 @contextlib.contextmanager
 def deferred_signals() -> Iterator[list[int]]:
-    """Within the block, SIGINT and SIGTERM append to :data:`PENDING` instead of interrupting.
+    """Within the block, SIGINT and SIGTERM append to :data:`PENDING` instead of interrupting; a second
+    one escalates (see the module docstring).
 
-    Only the main thread can install handlers; elsewhere the block changes nothing.
+    Only the main thread can install handlers; elsewhere the block changes nothing.  Blocks may nest; the
+    state of :func:`stop_at_once` is restored when a block ends.
     """
     previous = {}
+    immediate = _STATE["immediate"]
     try:
         for sig in HANDLED:
             previous[sig] = signal.signal(sig, _record)
     except ValueError:  # not the main thread
         pass
+    watching = bool(previous) and _start_watch()
+    _STATE["deferring"] += bool(previous)
     try:
         yield PENDING
     finally:
+        _STATE["deferring"] -= bool(previous)
+        if watching:
+            _stop_watch()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        _STATE["immediate"] = False
+        _STATE["immediate"] = immediate
+
+
+def deferring() -> bool:
+    """Whether a :func:`deferred_signals` block is open (a console script; a library call has none)."""
+    return _STATE["deferring"] > 0
+
+
+def raise_pending() -> None:
+    """Raise :class:`Interrupted` for a signal recorded earlier (e.g. while FMUs were held during a set-up)."""
+    if PENDING:
+        raise Interrupted(PENDING[0])
+
+
+@contextlib.contextmanager
+def recorded_only() -> Iterator[None]:
+    """Within a :func:`stop_at_once` block: only record signals here (code that must not be cut anywhere,
+    e.g. while a cluster of worker processes starts or stops); the state is restored afterwards."""
+    immediate = _STATE["immediate"]
+    _STATE["immediate"] = False
+    try:
+        yield
+    finally:
+        _STATE["immediate"] = immediate
+
+
+@contextlib.contextmanager
+def escalation(hook: Callable[[int], str | None]) -> Iterator[None]:
+    """Within the block, a second signal runs ``hook(signum)`` before the process ends (from the watchdog
+    thread: the main thread may be stuck in a C call).  It returns what it kept, as a phrase for the line."""
+    _HOOKS.append(hook)
+    try:
+        yield
+    finally:
+        with contextlib.suppress(ValueError):
+            _HOOKS.remove(hook)
+
+
+def _start_watch() -> bool:
+    """Install the wake-up descriptor and start the watchdog (outermost block only); False if not possible."""
+    with _WATCH_LOCK:
+        _WATCH["depth"] += 1
+        if _WATCH["depth"] > 1:
+            return True
+        try:
+            r, w = os.pipe()
+            os.set_blocking(w, False)
+            _WATCH["previous_fd"] = signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+        except (OSError, ValueError, AttributeError):
+            _WATCH["depth"] -= 1
+            return False
+        _WATCH["pipe"], _WATCH["seen"] = (r, w), 0
+        thread = threading.Thread(target=_watch, args=(r,), name="iqv-signal-watchdog", daemon=True)
+        _WATCH["thread"] = thread
+        thread.start()
+        return True
+
+
+def _stop_watch() -> None:
+    with _WATCH_LOCK:
+        _WATCH["depth"] -= 1
+        if _WATCH["depth"] > 0:
+            return
+        with contextlib.suppress(OSError, ValueError):
+            signal.set_wakeup_fd(_WATCH["previous_fd"])
+        pipe, _WATCH["pipe"] = _WATCH["pipe"], None
+    if pipe is not None:
+        with contextlib.suppress(OSError):
+            os.close(pipe[1])  # the watchdog reads end-of-file and ends; it closes its end
+
+
+def _watch(fd: int) -> None:
+    """The watchdog: count the signals the C-level handler reports; escalate at the second one."""
+    try:
+        while True:
+            try:
+                data = os.read(fd, 64)
+            except InterruptedError:
+                continue
+            if not data:
+                return
+            for signum in data:
+                if signum in HANDLED:
+                    _WATCH["seen"] += 1
+                    if _WATCH["seen"] >= 2:
+                        escalate(signum)
+    except OSError:
+        return
+    finally:
+        with contextlib.suppress(OSError):
+            os.close(fd)
+
+
+def escalate(signum: int) -> None:
+    """The second signal: run the escalation hooks, print one line, end the process with 128 + ``signum``."""
+    kept = []
+    for hook in reversed(list(_HOOKS)):
+        try:
+            said = hook(signum)
+        except Exception as exc:  # noqa: BLE001  (the process ends anyway; say what could not be kept)
+            said = f"could not keep the rows ({type(exc).__name__}: {' '.join(str(exc).split())[:200]})"
+        if said:
+            kept.append(said)
+    tail = "; ".join(kept) if kept else "ended at once"
+    try:
+        sys.stderr.write(f"{PROGRAM['name']}: stopped by a second {describe(signum)}: {tail}\n")
+    except (OSError, ValueError):
+        pass
+    exit_process(exit_status(signum))
 
 
 def requested() -> int | None:
@@ -102,6 +233,7 @@ def exit_status(signum: int) -> int:
 def clear() -> None:
     """Forget the signals received (for a long-lived process that handled them)."""
     PENDING.clear()
+    _WATCH["seen"] = 0
 
 
 def exit_process(code: int) -> None:

@@ -13,6 +13,7 @@ Example::
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import shutil
 import time
@@ -22,7 +23,10 @@ from typing import Any
 
 from .. import interrupt
 from ..cosim.outputs import lock_folder, unlock_folder
+from ..errors import IqvError
+from ..safe_write import write_atomic
 from .cases import CampaignCase
+from .checks import DEFAULT_CASE_TIMEOUT
 from .engine import EngineSettings, open_client, run_cases
 from .expand import expand
 from .factors import DEFAULT_MAX_CASES, CampaignError
@@ -114,6 +118,9 @@ def run_cases_to_table(cases: Sequence[CampaignCase], out_dir: str | Path, setti
     removed again if it fails before any case has finished.
     """
     out_dir = Path(out_dir)
+    if not interrupt.deferring():  # a library call: a signal handled before this call is history
+        interrupt.clear()
+    interrupt.raise_pending()      # a console script: one that came during the set-up stops it here
     if out_dir.exists() and not out_dir.is_dir():
         raise CampaignError(f"output folder {out_dir} is a file; choose another --out")
     opened = client is None and settings.scheduler is not None
@@ -148,12 +155,13 @@ def _no_rows(out_dir: Path) -> bool:
 def _run_locked(cases: Sequence[CampaignCase], out_dir: Path, settings: EngineSettings, camp: Campaign | None,
                 retry_failed: bool, on_row: Callable[[dict[str, Any]], None] | None, client: Any,
                 extra_manifest: dict[str, Any] | None, overwrite: bool) -> Any:
+    interrupt.raise_pending()
     if camp is not None:
         claim_folder(out_dir, camp, overwrite)
     else:
         prepare(out_dir)
     if camp is not None and camp.source:
-        (out_dir / "campaign.toml").write_text(camp.source)
+        write_atomic(out_dir, "campaign.toml", camp.source.encode("utf-8"))
     started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     t0 = time.perf_counter()
     done = load_rows(out_dir)
@@ -164,12 +172,13 @@ def _run_locked(cases: Sequence[CampaignCase], out_dir: Path, settings: EngineSe
     mark_incomplete(out_dir, "campaign in progress (or killed before it could say why)")
     write_manifest(out_dir, _manifest(camp, cases, settings, started, 0.0, None, table(rows.values()),
                                       extra_manifest))
-    interrupt.clear()
     try:
         run = run_cases(todo, out_dir, settings, total=len(cases), on_row=on_row, client=client)
     except BaseException as exc:
-        mark_incomplete(out_dir, f"stopped by an error before every case ran: {type(exc).__name__}: "
-                                 f"{' '.join(str(exc).split())[:300]}")
+        why = (f"stopped by {interrupt.describe(exc.signum)}" if isinstance(exc, interrupt.Interrupted) else
+               f"stopped by an error before every case ran: {type(exc).__name__}: {' '.join(str(exc).split())[:300]}")
+        with contextlib.suppress(IqvError):  # a full disk: the journal says what finished
+            mark_incomplete(out_dir, why)
         raise
     rows.update({r["key"]: r for r in run.rows})
     frame = table(rows.values())
@@ -193,7 +202,8 @@ def run_campaign(campaign: Campaign | str | Path, out_dir: str | Path, workers: 
                  scheduler: str | None = None, engine: str | None = None, keep_timeseries: bool | None = None,
                  retry_failed: bool = False, progress: bool = False, batch: int | None = None,
                  client: Any = None, on_row: Callable[[dict[str, Any]], None] | None = None,
-                 overwrite: bool = False, max_cases: int = DEFAULT_MAX_CASES) -> Any:
+                 overwrite: bool = False, max_cases: int = DEFAULT_MAX_CASES,
+                 case_timeout: float | None = DEFAULT_CASE_TIMEOUT) -> Any:
     """Run a campaign (a :class:`Campaign` or a campaign file) into ``out_dir``; return the results table.
 
     Cases already finished in ``out_dir`` (same scenario, engine and FMU builds) are skipped.
@@ -226,6 +236,9 @@ def run_campaign(campaign: Campaign | str | Path, out_dir: str | Path, workers: 
         Replace another campaign found in ``out_dir`` (otherwise refused).
     max_cases : int, optional
         Refuse a larger campaign before any case is made.
+    case_timeout : float or None, optional
+        A case stepping longer than this [s] is stopped and becomes a failed row with reason ``timeout``
+        (None: no limit; default :data:`~orchestrator.campaign.checks.DEFAULT_CASE_TIMEOUT`).
 
     Returns
     -------
@@ -241,7 +254,7 @@ def run_campaign(campaign: Campaign | str | Path, out_dir: str | Path, workers: 
     """
     import dataclasses
 
-    from .checks import check_batch, check_workers
+    from .checks import check_batch, check_case_timeout, check_workers
 
     if client is None:
         check_workers(workers, scheduler)
@@ -252,5 +265,6 @@ def run_campaign(campaign: Campaign | str | Path, out_dir: str | Path, workers: 
     camp = dataclasses.replace(camp, **changes)
     cases = expand(camp, max_cases)
     settings = EngineSettings(engine=camp.engine, workers=workers, scheduler=scheduler, batch=batch,
-                              progress=progress)
+                              progress=progress,
+                              case_timeout=None if case_timeout is None else check_case_timeout(case_timeout))
     return run_cases_to_table(cases, out_dir, settings, camp, retry_failed, on_row, client, overwrite=overwrite)

@@ -21,7 +21,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import math
 from collections.abc import Callable, Mapping, Sequence
 from functools import lru_cache
 from pathlib import Path
@@ -29,12 +28,15 @@ from typing import Any
 
 from plant_fmu.vehicles import DRAG_NAMES, INERTIA_NAMES
 
+from ..errors import ScenarioError
 from ..model.overrides import format_override
 from ..model.scenario import Scenario
+from ..suggest import near_names
 from .design import DesignPoint
 from .factors import STATE_COMPONENTS, Factor
 
 SCALED_BY_MODEL_ERROR = INERTIA_NAMES + DRAG_NAMES
+_FIELDS = dataclasses.fields(Scenario)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,23 +61,30 @@ class CampaignCase:
         return Scenario(**data)
 
 
-def explicit_x0(sc: Scenario) -> Any:
+def explicit_x0(sc: Scenario, law_of: Callable[[str], str | None] | None = None) -> Any:
     """The scenario's x0, or the paper's start of its controller's law when it gives none (an InitialState).
 
     A case always carries its x0 as numbers, so that its key changes with the calibration of psi0.
+    ``law_of(controller)``: the law of a controller FMU (default :func:`orchestrator.cosim.plan.controller_law`,
+    which checks that our FMU is built and fresh: an expansion passes one that asks once per campaign).
     """
     from ..cosim.plan import controller_law
     from ..paper.start import resolve_x0
 
-    return resolve_x0(sc.x0, None if sc.x0 is not None else controller_law(sc.controller))
+    if sc.x0 is not None:
+        return resolve_x0(sc.x0, None)
+    return resolve_x0(None, (law_of or controller_law)(sc.controller))
 
 
 def scenario_dict(sc: Scenario) -> dict[str, Any]:
     """The JSON-able fields of a scenario (x0 as a list; the paper's start of its law if it gives none)."""
     if sc.x0 is None:
         sc = dataclasses.replace(sc, x0=explicit_x0(sc).x0)
-    data = dataclasses.asdict(sc)
+    # dataclasses.asdict's deep copy, by hand: the fields are numbers, text, x0, overrides and alias lines
+    data = {f.name: getattr(sc, f.name) for f in _FIELDS}
     data["x0"] = list(data["x0"])
+    data["overrides"] = dict(data["overrides"])
+    data["alias_lines"] = list(data["alias_lines"])
     return data
 
 
@@ -98,10 +107,15 @@ def flatten(factors: Sequence[Factor], values: Mapping[str, Any]) -> dict[str, A
 
 
 def apply_factors(base: Scenario, factors: Sequence[Factor], values: Mapping[str, Any], nominal_model: str,
-                  plant_starts: Callable[[str], Mapping[str, float]]) -> Scenario:
-    """The scenario of one design point (``values``: factor name -> value; see the module docstring)."""
+                  plant_starts: Callable[[str], Mapping[str, float]],
+                  law_of: Callable[[str], str | None] | None = None) -> Scenario:
+    """The scenario of one design point (``values``: factor name -> value; see the module docstring).
+
+    ``law_of``: as for :func:`explicit_x0`.
+    """
     by_name = {f.name: f for f in factors}
-    values = flatten(factors, values)
+    # -0.0 is 0.0 (one scenario, one key: json would write the two apart)
+    values = {k: (0.0 if isinstance(v, float) and v == 0.0 else v) for k, v in flatten(factors, values).items()}
     by_name.update({m.name: m for f in factors for m in f.members})
     fields: dict[str, Any] = {}
     overrides = dict(base.overrides)  # a factor's value replaces the base's override of the same name
@@ -112,13 +126,12 @@ def apply_factors(base: Scenario, factors: Sequence[Factor], values: Mapping[str
             fields[name] = value
         elif f.kind == "scenario":
             fields[name] = float(value)
-    sc = dataclasses.replace(base, **fields)
-    x0 = list(explicit_x0(sc).x0)
+    plant = fields.get("plant", base.plant)
+    x0 = list(explicit_x0(base if "controller" not in fields else dataclasses.replace(base, **fields), law_of).x0)
     for name, value in values.items():
         if by_name[name].kind == "x0":
             x0[STATE_COMPONENTS.index(by_name[name].targets[0])] = float(value)
-    sc = dataclasses.replace(sc, x0=tuple(x0))
-    starts = plant_starts(sc.plant)
+    starts = plant_starts(plant)
     changed: list[str] = []
     for name, value in values.items():
         f = by_name[name]
@@ -127,9 +140,11 @@ def apply_factors(base: Scenario, factors: Sequence[Factor], values: Mapping[str
         elif f.kind == "scale":
             for target in f.targets:
                 var = target.split(".", 1)[1]
-                overrides[target] = starts[var] * float(value) if var in starts else math.nan
+                if var not in starts:
+                    raise _no_parameter(f.name, plant, var, starts)
+                overrides[target] = starts[var] * float(value)
         changed += [p for p in f.plant_parameters if p not in changed]
-    scale = 1.0 + sc.model_error
+    scale = 1.0 + fields.get("model_error", base.model_error)
     if nominal_model == "keeps":
         for p in changed:
             if p in starts:
@@ -139,10 +154,19 @@ def apply_factors(base: Scenario, factors: Sequence[Factor], values: Mapping[str
         f = by_name[name]
         if f.kind == "error":
             p = f.targets[0]
-            used = starts[p] if (nominal_model == "keeps" and p in changed) else plant_now.get(p, float("nan"))
+            if p not in plant_now:
+                raise _no_parameter(f.name, plant, p, plant_now)
+            used = starts[p] if (nominal_model == "keeps" and p in changed) else plant_now[p]
             nominal = used * scale if p in SCALED_BY_MODEL_ERROR else used
             overrides[f"controller.{p}"] = nominal * (1.0 + float(value))
-    return dataclasses.replace(sc, overrides=overrides)
+    return dataclasses.replace(base, **fields, x0=tuple(x0), overrides=overrides)
+
+
+def _no_parameter(factor: str, plant: str, name: str, known: Mapping[str, float]) -> ScenarioError:
+    near = near_names(name, known)
+    hint = f"; did you mean {', '.join(near)}?" if near else ""
+    return ScenarioError(f"factor {factor!r}: the plant {Path(plant).name} has no parameter {name!r} with a start "
+                         f"value{hint}")
 
 
 @lru_cache(maxsize=64)

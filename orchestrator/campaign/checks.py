@@ -20,11 +20,14 @@ import os
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from ..errors import IqvError
+from ..errors import IqvError, ScenarioError
 from ..model.overrides import OverrideValue
 from ..model.scenario import Scenario
 from .factors import DEFAULT_MAX_CASES, CampaignError, Factor
 
+#: a case running longer than this is stopped as a failed row with reason ``timeout`` [s] (``--case-timeout``);
+#: the paper's cases take 1-3 s, a first case on a fresh worker (FMUs extracted, numba compiling) up to a minute
+DEFAULT_CASE_TIMEOUT = 600.0
 #: a LocalCluster may have at most this many worker processes per core (more only on a cluster of your own)
 WORKERS_PER_CORE = 4
 #: Scenario fields that only the FMU engine honours (Model Exchange integration), with their iqv-cosim option
@@ -104,8 +107,15 @@ def check_workers(workers: Any, scheduler: str | None) -> None:
 
 def check_values(sc: Scenario, where: str) -> None:
     """A case's scenario values, checked before the first case runs: :meth:`Scenario.check` (types, h > 0,
-    t_final > 0, model_error > -1, the ordering and the path by name); one line naming the first bad one."""
+    t_final > 0, model_error > -1, the ordering and the path by name) and the step dividing the horizon, as
+    every engine requires (:func:`orchestrator.cosim.master.step_count`); one line naming the first bad one."""
+    from ..cosim.master import step_count
+
     sc.check(where)
+    try:
+        step_count(sc.final_time, sc.h)
+    except IqvError as exc:
+        raise ScenarioError(f"{where}: {exc}") from None
 
 
 def check_set_values(overrides: Mapping[str, OverrideValue], views: Any) -> None:
@@ -121,6 +131,9 @@ def check_set_values(overrides: Mapping[str, OverrideValue], views: Any) -> None
         for comp, values in resolve_overrides({name: raw}, views).items():
             for var, value in values.items():
                 v = views[comp].variables[var]
+                if v.causality not in ("parameter", "input") or v.variability == "constant":
+                    raise CampaignError(f"{comp}.{var} is {v.causality} ({v.variability}): only parameters and "
+                                        "inputs can be set, so a case cannot vary it")
                 if v.type in ("Integer", "Enumeration") and not (math.isfinite(value) and value.is_integer()):
                     raise CampaignError(f"{comp}.{var} = {value!r}: {comp}.{var} is an {v.type} variable; "
                                         "give a whole number")
@@ -134,6 +147,13 @@ def check_set_values(overrides: Mapping[str, OverrideValue], views: Any) -> None
                     if math.isfinite(value) and (value < b if side == "min" else value > b):
                         raise CampaignError(f"{comp}.{var} = {value!r}: outside the FMU's declared range "
                                             f"({side} = {b:g})")
+
+
+def check_case_timeout(seconds: Any) -> float | None:
+    """The wall-time limit of one case [s] (None for ``inf``: no limit); one line unless a positive number."""
+    if isinstance(seconds, bool) or not isinstance(seconds, (int, float)) or not seconds > 0:
+        raise CampaignError(f"--case-timeout {seconds!r}: a positive number of seconds (inf: no limit)")
+    return None if math.isinf(seconds) else float(seconds)
 
 
 def check_batch(batch: Any) -> None:

@@ -15,7 +15,18 @@
   first.  The client keeps only one task per worker thread in flight, so no worker holds a queued case
   that its death would take with it.
 * SIGINT/SIGTERM (:func:`orchestrator.interrupt.deferred_signals`): no new case starts, queued tasks are
-  cancelled, the cluster is closed (its worker processes end) and every finished case is kept.
+  cancelled, the cluster is closed (its worker processes end) and every finished case is kept; a signal
+  while the cluster starts stops the campaign as soon as it stands.  A second signal kills our
+  LocalCluster's worker processes and ends the process at once (the journal already holds every row).
+* A hung case (an FMU spinning in C never returns): a case stepping longer than ``case_timeout`` seconds
+  (:data:`~orchestrator.campaign.checks.DEFAULT_CASE_TIMEOUT`; counted from the worker's announcement
+  that it is stepping, its FMUs initialised and its first step taken, or from its submission plus
+  :data:`LOAD_ALLOWANCE` when none came) becomes a failed row with reason ``timeout``, and its worker
+  process is killed (a process of our LocalCluster: its nanny starts a new one) or restarted through its
+  nanny; a batch of several in-process cases gets ``case_timeout`` per case from its submission and,
+  when late, is split and its cases run again one by one, so that only the hung one times out.
+* Under ``progress=False`` (``iqv-sweep -q``) Dask's own log lines (a worker died, a connection closed
+  while the cluster stopped) are not printed: what they report is in the rows.
 * Scratch files: our LocalCluster's workers keep Dask's local directory and their temporary files (the
   extracted FMUs, ``iqv_fmu_*``) in one temporary folder of ours (:class:`ScratchCluster`), removed
   when the cluster closes, after a signal too; nothing is left in the working directory or in TMPDIR.
@@ -24,6 +35,7 @@
 from __future__ import annotations
 
 import collections
+import contextlib
 import dataclasses
 import importlib.util
 import logging
@@ -38,10 +50,13 @@ from pathlib import Path
 from typing import Any
 
 from .. import interrupt
+from ..cosim.master import StopReason
+from ..errors import OutputError
 from .cases import CampaignCase
+from .checks import DEFAULT_CASE_TIMEOUT
 from .factors import CampaignError
 from .progress import CampaignProgress
-from .store import RowWriter
+from .store import OUTPUT_ERROR, RowWriter
 
 #: what a client waits for a scheduler before giving up [s]
 CONNECT_TIMEOUT = 10
@@ -52,6 +67,13 @@ CLUSTER_CONFIG = {"distributed.scheduler.allowed-failures": 0, "distributed.sche
 REFRESH_S = 5.0
 #: the in-process engine aims at tasks of about this many cases (fewer when there are few cases)
 INPROCESS_BATCH = 64
+#: how long the restart of a worker that runs a hung case may take [s]
+RESTART_TIMEOUT = 30.0
+#: how long a case may take to load and initialise its FMUs and take its first step on a worker before its
+#: time limit counts from its submission [s] (a fresh worker: 5-10 s here, numba compiling on a cold cache)
+LOAD_ALLOWANCE = 120.0
+#: the loggers that Dask (and the event loop under it) prints through
+DASK_LOGGERS = ("distributed", "asyncio", "tornado")
 
 
 @dataclasses.dataclass
@@ -64,6 +86,7 @@ class EngineSettings:
     batch: int | None = None            #: cases per task (default: 1 for fmu, see INPROCESS_BATCH)
     progress: bool = True
     log_every: int = 50
+    case_timeout: float | None = DEFAULT_CASE_TIMEOUT  #: wall-time limit of one case [s]; None: none
 
 
 @dataclasses.dataclass
@@ -81,7 +104,7 @@ def dashboard_available() -> bool:
     return importlib.util.find_spec("bokeh") is not None
 
 
-def _scratch_cluster(n: int) -> Any:
+def _scratch_cluster(n: int, log_level: int = logging.ERROR) -> Any:
     """A :class:`distributed.LocalCluster` of ``n`` one-thread worker processes whose scratch files (Dask's
     local directory, the workers' TMPDIR) live in a temporary folder that :meth:`close` removes."""
     import dask
@@ -103,7 +126,7 @@ def _scratch_cluster(n: int) -> Any:
     try:
         with dask.config.set({**CLUSTER_CONFIG, "temporary-directory": scratch}):
             cluster = ScratchCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                                     silence_logs=logging.ERROR, local_directory=scratch,
+                                     silence_logs=log_level, local_directory=scratch,
                                      env={"TMPDIR": scratch, "TEMP": scratch, "TMP": scratch})
     except BaseException:
         shutil.rmtree(scratch, ignore_errors=True)
@@ -122,20 +145,45 @@ def open_client(settings: EngineSettings) -> tuple[Any, Any]:
     from .checks import check_workers
 
     if settings.scheduler:
-        try:
-            return Client(settings.scheduler, timeout=CONNECT_TIMEOUT, set_as_default=False), None
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise CampaignError(f"cannot reach the Dask scheduler at {settings.scheduler}: "
-                                f"{' '.join(str(exc).split()) or type(exc).__name__}") from None
+        return _connect(settings.scheduler), None
     check_workers(settings.workers, None)
     n = settings.workers if settings.workers is not None else (os.cpu_count() or 1)
     use_compiled_path()
-    cluster = _scratch_cluster(n)
+    cluster = _scratch_cluster(n, logging.ERROR if settings.progress else logging.CRITICAL)
     try:
         return Client(cluster, set_as_default=False), cluster
     except BaseException:
         cluster.close()
         raise
+
+
+def _connect(address: str) -> Any:
+    """A client of the scheduler at ``address``; one line if it cannot be reached or does not speak Dask.
+
+    Something else listening there (an HTTP server, Dask's own dashboard port) answers Dask's handshake
+    with bytes that Dask reads as a frame length of exabytes: that and every other failure of the
+    handshake is the same one line, and Dask's log lines about it are not printed.
+    """
+    from distributed import Client
+
+    saved = {name: logging.getLogger(name).level for name in DASK_LOGGERS}
+    for name in DASK_LOGGERS:
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+    try:
+        return Client(address, timeout=CONNECT_TIMEOUT, set_as_default=False)
+    except Exception as exc:  # noqa: BLE001  (OSError, TimeoutError, a MemoryError of a bogus frame, ...)
+        what = " ".join(str(exc).split())[:200] or type(exc).__name__
+        raise CampaignError(f"cannot reach the Dask scheduler at {address}: {what} (is it the scheduler's address, "
+                            "tcp://HOST:8786, and not e.g. its dashboard?)") from None
+    finally:
+        for name, level in saved.items():
+            logging.getLogger(name).setLevel(level)
+
+
+def quiet_dask_logs() -> None:
+    """Print none of Dask's log lines in this process (``iqv-sweep -q``: the rows say what they say)."""
+    for name in DASK_LOGGERS:
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
 
 
 def use_compiled_path() -> None:
@@ -182,6 +230,19 @@ def _died_rows(batch: Sequence[CampaignCase], exc: BaseException, attempts: int)
     return rows
 
 
+def _timeout_rows(batch: Sequence[CampaignCase], limit: float, attempts: int) -> list[dict[str, Any]]:
+    from .worker import base_row
+
+    rows = []
+    for case in batch:
+        row = base_row(case)
+        row.update(status="failed", reason=StopReason.TIMEOUT.value, worker=None, pid=None, attempts=attempts,
+                   error=f"the case ran longer than the case time limit of {limit:g} s (--case-timeout); its "
+                         "worker process was stopped")
+        rows.append(row)
+    return rows
+
+
 def _error_rows(batch: Sequence[CampaignCase], exc: BaseException) -> list[dict[str, Any]]:
     from .worker import base_row
 
@@ -203,11 +264,15 @@ class _Driver:
     """
 
     def __init__(self, client: Any, fn: Callable[..., Any], out_root: str, writer: RowWriter,
-                 progress: CampaignProgress, on_row: Callable[[dict[str, Any]], None] | None) -> None:
+                 progress: CampaignProgress, on_row: Callable[[dict[str, Any]], None] | None,
+                 case_timeout: float | None = None) -> None:
         self.client, self.fn, self.out_root = client, fn, out_root
         self.writer, self.progress, self.on_row = writer, progress, on_row
+        self.case_timeout = case_timeout
         self.done: queue.Queue[Any] = queue.Queue()
         self.live: dict[Any, tuple[list[CampaignCase], int]] = {}
+        self.started: dict[Any, float] = {}
+        self.stepping: dict[str, float] = {}  # case key -> when its worker said it starts stepping (monotonic)
         self.rows: list[dict[str, Any]] = []
         self.token = uuid.uuid4().hex[:8]  # task keys unique per run (a client may run a campaign twice)
         self.pending: collections.deque[tuple[list[CampaignCase], int]] = collections.deque()
@@ -231,10 +296,13 @@ class _Driver:
         fut = self.client.submit(self.fn, batch, self.out_root, pure=False,
                                  key=f"iqv-{batch[0].key}-{len(batch)}-a{attempt}-{self.token}")
         self.live[fut] = (batch, attempt)
+        self.started[fut] = time.monotonic()
         fut.add_done_callback(self.done.put)
 
     def record(self, rows: list[dict[str, Any]], attempt: int) -> None:
         for row in rows:
+            if row.get("reason") == OUTPUT_ERROR:  # the campaign's own files cannot be written: stop, unjournaled
+                raise OutputError(row.get("error") or "cannot write the case's run folder")
             row.setdefault("attempts", attempt)
             self.writer.write(row)
             self.rows.append(row)
@@ -246,6 +314,7 @@ class _Driver:
         from distributed import KilledWorker
 
         batch, attempt = self.live.pop(fut)
+        self.started.pop(fut, None)
         if fut.status == "finished":
             self.record(fut.result(), attempt)
             return
@@ -263,10 +332,77 @@ class _Driver:
             self.record(_error_rows(batch, exc), attempt)
         fut.release()
 
+    def expire(self) -> None:
+        """Stop the tasks that ran longer than ``case_timeout`` per case (see the module docstring)."""
+        if self.case_timeout is None:
+            return
+        now = time.monotonic()
+        late = [f for f, (batch, _) in self.live.items() if not f.done() and now > self._deadline(f, batch)]
+        if not late:
+            return
+        where = self.client.processing()
+        for fut in late:
+            batch, attempt = self.live.pop(fut)
+            self.started.pop(fut, None)
+            if len(batch) > 1:  # which case hangs is not known: each runs again on its own
+                self.pending.extendleft(([case], attempt) for case in reversed(batch))
+            else:
+                self.record(_timeout_rows(batch, self.case_timeout, attempt), attempt)
+            workers = [w for w, keys in where.items() if fut.key in keys]
+            fut.release()
+            for worker in workers:  # the only way to stop a task that does not return: its worker process goes
+                self.stop_worker(worker)
+            self.refreshed = 0.0
+
+    def stop_worker(self, address: str) -> None:
+        """End a worker that runs a hung task: kill it when it is a process of ours (its nanny starts a new
+        one), else restart it through its nanny."""
+        import multiprocessing
+        import signal
+
+        ours = {c.pid for c in multiprocessing.active_children()}
+        try:
+            pid = self.client.run(os.getpid, workers=[address]).get(address)
+        except Exception:  # noqa: BLE001  (a worker too busy to answer: restart it)
+            pid = None
+        if pid in ours:
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
+            return
+        with contextlib.suppress(Exception):
+            self.client.restart_workers([address], timeout=RESTART_TIMEOUT, raise_for_error=False)
+
+    def _deadline(self, fut: Any, batch: list[CampaignCase]) -> float:
+        assert self.case_timeout is not None
+        if len(batch) > 1:
+            return self.started[fut] + self.case_timeout * len(batch)
+        began = self.stepping.get(batch[0].key)
+        if began is None or began < self.started[fut]:  # not announced (yet) by this attempt
+            return self.started[fut] + self.case_timeout + LOAD_ALLOWANCE
+        return began + self.case_timeout
+
+    def on_start(self, event: tuple[float, Any]) -> None:
+        """A worker's announcement that a case starts stepping (called in the client's event loop)."""
+        msg = event[1]
+        if isinstance(msg, dict) and isinstance(msg.get("key"), str):
+            self.stepping[msg["key"]] = time.monotonic()
+
     def run(self, tasks: list[list[CampaignCase]]) -> int | None:
+        from .worker import CASE_STARTED
+
+        if self.case_timeout is not None:
+            self.client.subscribe_topic(CASE_STARTED, self.on_start)
+        try:
+            return self._run(tasks)
+        finally:
+            if self.case_timeout is not None:
+                with contextlib.suppress(Exception):
+                    self.client.unsubscribe_topic(CASE_STARTED)
+
+    def _run(self, tasks: list[list[CampaignCase]]) -> int | None:
         self.pending.extend((batch, 1) for batch in tasks)
         self.fill()
-        while self.live:
+        while self.live or self.pending:
             if interrupt.PENDING:
                 self.pending.clear()
                 self.client.cancel(list(self.live))
@@ -274,9 +410,10 @@ class _Driver:
             try:
                 fut = self.done.get(timeout=0.2)
             except queue.Empty:
-                continue
-            if fut in self.live:
+                fut = None
+            if fut is not None and fut in self.live:
                 self.collect(fut)
+            self.expire()
             self.fill()
         return None
 
@@ -287,37 +424,66 @@ def run_cases(cases: Sequence[CampaignCase], out_dir: Path, settings: EngineSett
     """Run ``cases`` (those not yet finished) and append their rows to ``out_dir/cases.jsonl``.
 
     ``client``: an existing ``distributed.Client`` to use instead of ``settings.scheduler`` / a
-    LocalCluster (it is left open).  ``total``: the campaign's size for the progress line.
+    LocalCluster (it is left open).  ``total``: the campaign's size for the progress line.  Signals
+    are only recorded here (the cluster is never cut half-way through its start or its close); one that
+    came before the cases start stops the run before the first is submitted.
     """
     own = client is None
     cluster = None
-    if own:
-        client, cluster = open_client(settings)
     progress = CampaignProgress(total or len(cases), (total or len(cases)) - len(cases), settings.progress,
                                 settings.log_every)
-    writer = RowWriter(out_dir)
-    info: dict[str, Any] = {}
-    try:
-        from .worker import WarmWorkers
+    with interrupt.deferred_signals(), interrupt.recorded_only():
+        writer = RowWriter(out_dir)  # a link planted for the journal is refused before a cluster starts
+        try:
+            if own:
+                client, cluster = open_client(settings)
+            with interrupt.escalation(_stop_workers(cluster)):
+                return _run_on(client, cluster, cases, out_dir, settings, writer, progress, on_row)
+        finally:
+            try:
+                progress.close()
+                writer.close()
+            finally:
+                if own and client is not None:
+                    with contextlib.suppress(Exception):
+                        client.close()
+                if cluster is not None:
+                    cluster.close()
 
-        client.register_plugin(WarmWorkers())
-        n_workers = len(client.scheduler_info(n_workers=-1)["workers"]) or 1
-        dashboard = client.dashboard_link if (cluster is None or dashboard_available()) else None
-        info = {"scheduler": client.scheduler.address, "workers": n_workers,
-                "local_cluster": cluster is not None, "engine": settings.engine}
-        if settings.progress:
-            progress.note(f"{len(cases)} case(s) to run on {n_workers} worker(s) ({settings.engine} engine); "
-                          + (f"dashboard: {dashboard}" if dashboard else
-                             "dashboard: not available (pip install bokeh for Dask's dashboard)"))
-        driver = _Driver(client, _task_function(settings.engine), str(Path(out_dir).resolve()), writer, progress,
-                         on_row)
-        with interrupt.deferred_signals():
-            signum = driver.run(batches(cases, settings, n_workers)) if cases else None
-        return EngineRun(driver.rows, signum, dashboard, info)
-    finally:
-        progress.close()
-        writer.close()
-        if own:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+
+def _run_on(client: Any, cluster: Any, cases: Sequence[CampaignCase], out_dir: Path, settings: EngineSettings,
+            writer: RowWriter, progress: CampaignProgress,
+            on_row: Callable[[dict[str, Any]], None] | None) -> EngineRun:
+    from .worker import WarmWorkers
+
+    info: dict[str, Any] = {}
+    dashboard = None
+    if interrupt.PENDING:  # while the cluster started
+        return EngineRun([], interrupt.PENDING[0], dashboard, info)
+    client.register_plugin(WarmWorkers())
+    n_workers = len(client.scheduler_info(n_workers=-1)["workers"]) or 1
+    dashboard = client.dashboard_link if (cluster is None or dashboard_available()) else None
+    info = {"scheduler": client.scheduler.address, "workers": n_workers,
+            "local_cluster": cluster is not None, "engine": settings.engine}
+    if settings.progress:
+        progress.note(f"{len(cases)} case(s) to run on {n_workers} worker(s) ({settings.engine} engine); "
+                      + (f"dashboard: {dashboard}" if dashboard else
+                         "dashboard: not available (pip install bokeh for Dask's dashboard)"))
+    driver = _Driver(client, _task_function(settings.engine), str(Path(out_dir).resolve()), writer, progress,
+                     on_row, settings.case_timeout)
+    signum = driver.run(batches(cases, settings, n_workers)) if cases else None
+    return EngineRun(driver.rows, signum, dashboard, info)
+
+
+def _stop_workers(cluster: Any) -> Callable[[int], str | None]:
+    """The escalation of a second signal: kill our LocalCluster's worker processes, remove its scratch folder."""
+    def stop(signum: int) -> str | None:
+        import multiprocessing
+
+        for child in multiprocessing.active_children():
+            with contextlib.suppress(Exception):
+                child.kill()
+        if cluster is not None and getattr(cluster, "scratch", ""):
+            shutil.rmtree(cluster.scratch, ignore_errors=True)
+        return "the finished cases are in the journal (cases.jsonl); the worker processes were killed"
+    return stop

@@ -12,7 +12,7 @@ from collections.abc import Iterable, Mapping
 from functools import lru_cache
 from typing import Any
 
-from ..cosim.plan import plan_scenario, resolve_fmu
+from ..cosim.plan import controller_law, plan_scenario, resolve_fmu
 from ..errors import IqvError, ModelValueError
 from ..model.overrides import OverrideError
 from ..model.roles import ROLES
@@ -108,23 +108,30 @@ def expand(camp: Campaign, max_cases: int = DEFAULT_MAX_CASES) -> list[CampaignC
     points = design_points(camp.factors, camp.design, camp.samples, camp.seed)
     keep = "timeseries" if camp.keep_timeseries else "none"
     builds: dict[tuple[str, ...], dict[str, str]] = {}
+    laws: dict[str, str | None] = {}
+
+    def law_of(controller: str) -> str | None:  # the FMU's freshness is checked once per campaign, not per case
+        if controller not in laws:
+            laws[controller] = controller_law(controller)
+        return laws[controller]
+
     cases = []
+    seen: dict[str, int] = {}
     for i, point in enumerate(points):
         try:
-            sc = apply_factors(camp.base, camp.factors, point.values, camp.nominal_model, _plant_starts)
+            sc = apply_factors(camp.base, camp.factors, point.values, camp.nominal_model, _plant_starts, law_of)
             check_values(sc, "scenario")
             fmus = tuple(getattr(sc, r) for r in ROLES)
             if fmus not in builds:
                 builds[fmus] = builds_of(sc)
         except IqvError as exc:
             raise CampaignError(f"case {i} ({_describe(flatten(camp.factors, point.values))}): {exc}") from None
-        cases.append(make_case(i, sc, camp.engine, builds[fmus], flatten(camp.factors, point.values), point,
-                               keep=keep))
-    keys = [c.key for c in cases]
-    if len(set(keys)) != len(keys):
-        dup = next(c for c in cases if keys.count(c.key) > 1)
-        raise CampaignError(f"two cases are the same scenario (e.g. case {dup.index}: {_describe(dup.factors)}); "
-                            "remove the repeated levels")
+        case = make_case(i, sc, camp.engine, builds[fmus], flatten(camp.factors, point.values), point, keep=keep)
+        if case.key in seen:
+            raise CampaignError(f"two cases are the same scenario (cases {seen[case.key]} and {case.index}: "
+                                f"{_describe(case.factors)}); remove the repeated levels")
+        seen[case.key] = case.index
+        cases.append(case)
     check_cases(cases, camp.engine, set_origins(camp.factors))
     return cases
 

@@ -18,11 +18,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import shutil
+import os
 from pathlib import Path
 from typing import Any
 
 from ..cosim.outputs import LOCK_NAME
+from ..errors import IqvError
+from ..safe_write import check_no_link, remove, write_atomic
 from .factors import CampaignError
 from .spec import Campaign
 from .store import CSV_FILE, MANIFEST_FILE, ROWS_FILE, TABLE_FILE, prepare, read_manifest
@@ -87,44 +89,77 @@ def _difference(old: dict[str, Any], new: dict[str, Any]) -> str | None:
     return None
 
 
+def _checked(manifest: dict[str, Any], path: Path) -> dict[str, Any] | None:
+    """The definition a manifest records, its shape checked (one line naming ``campaign.json`` if it is not
+    one a campaign wrote); None if it records none."""
+    def refuse(why: str) -> CampaignError:
+        return CampaignError(f"{path}: not a campaign manifest ({why}); --overwrite starts the campaign afresh "
+                             "there")
+
+    for key in ("definition", "campaign"):
+        if key in manifest and not isinstance(manifest[key], dict):
+            raise refuse(f"'{key}' is a {type(manifest[key]).__name__}, not an object")
+    old = recorded_definition(manifest) if isinstance(manifest.get("definition"), dict) else None
+    if old is None:
+        head = manifest.get("campaign", {})
+        factors = head.get("factors") or []
+        if not isinstance(factors, list) or not all(isinstance(f, dict) for f in factors):
+            raise refuse("'campaign.factors' is not a list of objects")
+        old = recorded_definition(manifest)
+    if old is None:
+        return None
+    if not isinstance(old.get("factors", []), list) or not all(isinstance(f, dict) for f in old.get("factors", [])):
+        raise refuse("'definition.factors' is not a list of objects")
+    if "base" in old and not isinstance(old["base"], dict):
+        raise refuse("'definition.base' is not an object")
+    return old
+
+
 def claim_folder(out_dir: Path, camp: Campaign, overwrite: bool = False) -> None:
     """Make sure ``out_dir`` may hold ``camp``: refuse another campaign or foreign files unless ``overwrite``,
-    in which case the earlier campaign's files are removed first."""
+    in which case the earlier campaign's files are removed first.
+
+    A symbolic link under one of the campaign's names is refused (one line naming it) unless
+    ``overwrite``, which removes the link itself; nothing outside the folder is read or changed.
+    """
     if out_dir.is_dir():
+        ours = [n for n in (*CAMPAIGN_FILES, *CAMPAIGN_DIRS, LOCK_NAME) if os.path.lexists(out_dir / n)]
+        if not overwrite:
+            check_no_link(out_dir, *ours)
+            if "cases" in ours:  # the kept run folders' names (case keys) are known in advance
+                check_no_link(out_dir / "cases", *(e.name for e in os.scandir(out_dir / "cases")))
+        manifest: dict[str, Any] | None
         try:
             manifest = read_manifest(out_dir)
-        except (ValueError, OSError):
-            manifest = None
-        if manifest is not None and not isinstance(manifest, dict):
-            manifest = None
-        ours = [n for n in (*CAMPAIGN_FILES, *CAMPAIGN_DIRS) if (out_dir / n).exists()]
-        if manifest is None and not overwrite:
-            raise CampaignError(f"--out {out_dir}: {MANIFEST_FILE} is not readable JSON; --overwrite starts the "
-                                "campaign afresh there")
-        old = recorded_definition(manifest or {})
+            old = _checked(manifest, out_dir / MANIFEST_FILE)
+        except IqvError as exc:
+            if not overwrite:
+                raise CampaignError(str(exc) if "--overwrite" in str(exc) else
+                                    f"{exc}; --overwrite starts the campaign afresh there") from None
+            manifest, old = None, None
         why = _difference(old, definition(camp)) if old is not None else None
+        ours = [n for n in ours if n != LOCK_NAME]
         foreign = not ours and any(p.name != LOCK_NAME for p in out_dir.iterdir())
         if not overwrite:
             if why is not None:
-                name = (manifest or {}).get("campaign", {}).get("name", "?")
+                head = (manifest or {}).get("campaign")
+                name = head.get("name", "?") if isinstance(head, dict) else "?"
                 raise CampaignError(f"--out {out_dir} holds another campaign ({name!r}: {why}); choose another "
                                     "folder, or --overwrite to replace it")
             if foreign:
                 raise CampaignError(f"--out {out_dir} is not empty and holds no campaign; choose a new or empty "
                                     "folder, or --overwrite to write the campaign's files into it")
-        elif ours:
-            for n in CAMPAIGN_FILES:
-                (out_dir / n).unlink(missing_ok=True)
-            for n in CAMPAIGN_DIRS:
-                shutil.rmtree(out_dir / n, ignore_errors=True)
+        else:
+            for n in ours:
+                remove(out_dir, n)
     prepare(out_dir)
 
 
 def mark_incomplete(out_dir: Path, reason: str) -> None:
-    """Write ``DIR/INCOMPLETE`` with the reason (one line)."""
-    (out_dir / INCOMPLETE).write_text(reason.rstrip("\n") + "\n", encoding="utf-8")
+    """Write ``DIR/INCOMPLETE`` with the reason (one line), whole (temporary name, then rename)."""
+    write_atomic(out_dir, INCOMPLETE, (reason.rstrip("\n") + "\n").encode("utf-8"))
 
 
 def mark_complete(out_dir: Path) -> None:
     """Remove ``DIR/INCOMPLETE``."""
-    (out_dir / INCOMPLETE).unlink(missing_ok=True)
+    remove(out_dir, INCOMPLETE)

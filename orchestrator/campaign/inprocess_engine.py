@@ -20,14 +20,18 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from ..cosim.inprocess import DIST_COLUMNS, PLANT_COLUMNS, REF_COLUMNS
+from ..cosim.master import check_recorder, step_count
 from ..cosim.plan import Plan, plan_scenario
 from ..errors import IqvError, ScenarioError
 from ..model.roles import STATE0_NAMES
 from ..results.metrics import late_window_statistics, tracking_metrics
 from .cases import CampaignCase
-from .worker import base_row
+from .worker import OUT_OF_MEMORY, base_row, failure_reason
 
 REFERENCE_DEFAULTS = ("t_start", "x_off", "y_off")
+#: the columns every in-process run records besides time and the law's monitors
+INPROCESS_COLUMNS = PLANT_COLUMNS + REF_COLUMNS + DIST_COLUMNS + ("tau_u", "tau_r")
 
 
 class InprocessInputs(NamedTuple):
@@ -115,8 +119,30 @@ def _metrics_row(row: dict[str, Any], data: dict[str, np.ndarray], limits: tuple
     row["complete"] = bool(finite.all())
 
 
+def check_engine_contract(inputs: InprocessInputs) -> None:
+    """What the FMU engine refuses, refused here with the same words and reasons, before anything is
+    allocated: a step that does not divide the horizon (:func:`orchestrator.cosim.master.step_count`) and a
+    recorder beyond the master's memory cap (:func:`orchestrator.cosim.master.check_recorder`: step-limit)."""
+    n_steps = step_count(inputs.t_final, inputs.h)
+    check_recorder(n_steps, 1 + len(INPROCESS_COLUMNS) + len(inputs.law.MONITORS))
+
+
+def _fail(row: dict[str, Any], exc: BaseException) -> None:
+    """A case that could not run: the same reasons as the FMU engine's (README lists them)."""
+    if isinstance(exc, MemoryError):
+        row.update(status="failed", reason=OUT_OF_MEMORY, error=f"MemoryError: {' '.join(str(exc).split())[:300]}")
+    elif isinstance(exc, IqvError):
+        row.update(status="failed", reason=failure_reason(exc), error=str(exc))
+    else:
+        row.update(status="failed", reason="setup", error=str(exc))
+
+
 def run_inprocess_batch(cases: list[CampaignCase], out_root: str | None = None) -> list[dict[str, Any]]:
-    """Plan every case, run the batch through :func:`simulate_batch` and return one row per case."""
+    """Plan every case, run the batch through :func:`simulate_batch` and return one row per case.
+
+    Never raises for a case: one that cannot be planned or run (a value, the engine contract, memory, an
+    unexpected error) is a failed row with its reason.
+    """
 
     t0 = time.perf_counter()
     rows, inputs, runnable = [], [], []
@@ -124,15 +150,28 @@ def run_inprocess_batch(cases: list[CampaignCase], out_root: str | None = None) 
         row = base_row(case)
         rows.append(row)
         try:
-            inputs.append(inprocess_inputs(plan_scenario(case.to_scenario(), build_missing=False)))
+            inp = inprocess_inputs(plan_scenario(case.to_scenario(), build_missing=False))
+            check_engine_contract(inp)
+            inputs.append(inp)
             runnable.append(row)
-        except (IqvError, ValueError) as exc:
-            row.update(status="failed", reason="setup", error=str(exc))
+        except (IqvError, ValueError, MemoryError) as exc:
+            _fail(row, exc)
     t1 = time.perf_counter()
-    results = simulate_batch(inputs)
+    try:
+        results = simulate_batch(inputs)
+    except Exception:  # noqa: BLE001  (one failure of a batch: run its cases one by one)
+        results = []
+        for row, inp in zip(runnable, inputs):
+            try:
+                results.extend(simulate_batch([inp]))
+            except Exception as one:  # noqa: BLE001
+                _fail(row, one if isinstance(one, MemoryError) else
+                      IqvError(f"the in-process engine failed: {type(one).__name__}: {one}"))
+                results.append({})
     t2 = time.perf_counter()
     for row, data, inp in zip(runnable, results, inputs):
-        _metrics_row(row, data, inp.limits)
+        if data:
+            _metrics_row(row, data, inp.limits)
     share = (time.perf_counter() - t0) / max(1, len(cases))
     ran = {id(r) for r in runnable}
     for row in rows:

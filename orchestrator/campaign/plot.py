@@ -26,6 +26,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..paper.start import calibrated_psi0
+from ..safe_write import real_folder, write_atomic
 from .factors import CampaignError
 from .folder import INCOMPLETE
 from .store import FIRST_COLUMNS, read_manifest, read_table
@@ -271,10 +272,12 @@ def plot_campaign(out_dir: str | Path, metrics: list[str] | None = None) -> list
 
     written = []
     for name, fig in campaign_figures(out_dir, metrics):
-        name.parent.mkdir(exist_ok=True)
-        fig.savefig(name, dpi=90, bbox_inches="tight")
-        plt.close(fig)
-        written.append(name)
+        try:  # plots/ must be a real folder and each file is written whole, never through a link
+            folder = real_folder(name.parent.parent, name.parent.name)
+            written.append(write_atomic(folder, name.name,
+                                        lambda fh, fig=fig: fig.savefig(fh, format="png", dpi=90, bbox_inches="tight")))
+        finally:
+            plt.close(fig)
     return written
 
 

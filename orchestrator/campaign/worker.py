@@ -20,6 +20,7 @@ import collections
 import math
 import os
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -27,10 +28,11 @@ from distributed.diagnostics.plugin import WorkerPlugin
 
 from ..cosim.master import CoSimulation, RecorderLimitError, StopReason
 from ..cosim.plan import Plan, plan_scenario
-from ..errors import FmuError, IqvError
+from ..errors import FmuError, IqvError, OutputError, PlanError, ScenarioError
 from ..model.roles import ROLES
 from ..results.metrics import late_window_statistics
 from .cases import CampaignCase
+from .store import OUTPUT_ERROR
 
 #: CoSimulations kept per worker process (distinct FMU sets)
 MAX_WARM = 8
@@ -113,11 +115,18 @@ def compiled_path() -> bool:
     return bool(compiled.ENABLED)
 
 
+#: the reason of a case that ran out of memory
+OUT_OF_MEMORY = "out-of-memory"
+
+
 def failure_reason(exc: IqvError) -> str:
     """The reason of a case whose run raised ``exc`` once planned: step-limit (the recorder's memory cap),
-    diverged (an FMU said so) or fmu-error.  A run that returns its result says why in ``stop_reason``."""
+    setup (a plan the master refuses, e.g. a step that does not divide the horizon), diverged (an FMU said
+    so) or fmu-error.  A run that returns its result says why in ``stop_reason``."""
     if isinstance(exc, RecorderLimitError):
         return "step-limit"
+    if isinstance(exc, (PlanError, ScenarioError)):
+        return "setup"
     if isinstance(exc, FmuError) and exc.diverged:
         return StopReason.DIVERGED.value
     return StopReason.FMU_ERROR.value
@@ -157,13 +166,36 @@ def keep_outputs(case: CampaignCase, outcome: Any, out_root: str | None) -> None
         return
     from ..cosim.outputs import RunFolder, write_outputs
 
-    folder = RunFolder(Path(out_root) / "cases" / case.label, overwrite=True).claim()
+    folder = RunFolder(Path(out_root) / "cases" / case.label, overwrite=True, inside=Path(out_root)).claim()
     outcome.out_dir = folder.path
     outcome.info["title"] = case.label
     try:
         write_outputs(outcome, folder, case.keep == "figures", ["iqv-sweep", "case", case.key])
     finally:
         folder.release()
+
+
+#: the Dask event topic on which a worker announces that a case is stepping (its FMUs loaded, instantiated
+#: and initialised); the client's case time limit counts from there (:mod:`orchestrator.campaign.engine`)
+CASE_STARTED = "iqv-case-started"
+
+
+def announcer(case: CampaignCase) -> Callable[[float, float], None]:
+    """A run's progress callback that tells the client, at its first call (the FMUs instantiated and
+    initialised, the first step taken), that ``case`` is stepping (nothing outside a Dask worker)."""
+    said: list[bool] = []
+
+    def progress(t: float, t_final: float) -> None:
+        if said:
+            return
+        said.append(True)
+        try:
+            from distributed import get_worker
+
+            get_worker().log_event(CASE_STARTED, {"key": case.key})
+        except (ImportError, ValueError):
+            pass
+    return progress
 
 
 def run_fmu_case(case: CampaignCase, out_root: str | None = None) -> dict[str, Any]:
@@ -177,12 +209,16 @@ def run_fmu_case(case: CampaignCase, out_root: str | None = None) -> dict[str, A
         plan = plan_scenario(case.to_scenario(), build_missing=False)
         cosim = warm_cosimulation(plan)
         row["instance_runs"] = cosim.runs  # runs these instances made before this case (0: fresh)
-        outcome = run_plan(plan, cosim=cosim)
+        outcome = run_plan(plan, cosim=cosim, progress=announcer(case))
         outcome_row(row, outcome)
         keep_outputs(case, outcome, out_root)
+    except OutputError as exc:  # the case ran, its run folder could not be written: not a result (store.py)
+        row.update(status="failed", reason=OUTPUT_ERROR, error=str(exc))
     except IqvError as exc:
         reason = "setup" if plan is None else failure_reason(exc)
         row.update(status="failed", reason=reason, error=str(exc))
+    except MemoryError as exc:
+        row.update(status="failed", reason=OUT_OF_MEMORY, error=f"MemoryError: {exc}")
     except (OSError, ValueError, ArithmeticError) as exc:  # e.g. a full disk while keeping outputs
         row.update(status="failed", reason="error", error=f"{type(exc).__name__}: {exc}")
     if row["status"] != "ok" and plan is not None:

@@ -88,6 +88,9 @@ def guarded(prog: str, body: Callable[[], int], argv: Sequence[str] | None = Non
         return 130
     except OSError as exc:  # a file or the disk: the user can mend it, and it names the file
         return _unexpected(prog, exc, argv, "error")
+    except MemoryError as exc:  # the machine, or a limit (ulimit -v): not a bug of ours
+        print(f"{prog}: error: out of memory ({' '.join(str(exc).split())[:300] or 'MemoryError'})", file=sys.stderr)
+        return 1
     except Exception as exc:  # noqa: BLE001 - the last line of defence: still one line
         return _unexpected(prog, exc, argv, "internal error")
 
@@ -101,6 +104,29 @@ def _unexpected(prog: str, exc: BaseException, argv: Sequence[str] | None, label
     return 1
 
 
+#: the smallest address-space limit a command starts under [bytes]: the default iqv-cosim run needs
+#: 220-240 MiB on 2 cores (measured under ulimit -v: at 200 MiB OpenBLAS gives up with its own line, at 150
+#: MiB lxml cannot map its library, at 220 MiB an FMU cannot start a thread), plus a third of margin
+MIN_ADDRESS_SPACE = 320 * 2**20
+
+
+def short_of_memory(prog: str) -> str | None:
+    """The one line refusing to start under an address-space limit (``ulimit -v``) too small to run; else None.
+
+    Below it the failures are not ours to word: OpenBLAS prints its own line and exits, an import fails
+    half-way, a thread cannot start.
+    """
+    try:
+        import resource
+    except ImportError:  # Windows
+        return None
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    if soft == resource.RLIM_INFINITY or soft >= MIN_ADDRESS_SPACE:
+        return None
+    return (f"{prog}: error: the address-space limit (ulimit -v) is {soft / 2**20:.0f} MiB, below the "
+            f"{MIN_ADDRESS_SPACE / 2**20:.0f} MiB {prog} needs to run; raise it")
+
+
 def launch(name: str | Command, argv: list[str] | None = None) -> None:
     """Start command ``name`` of :data:`COMMANDS` (or a :class:`Command`): defer signals, import it, run
     ``main(argv)``, exit.
@@ -109,11 +135,20 @@ def launch(name: str | Command, argv: list[str] | None = None) -> None:
     docs/design.md, trap F14).
     """
     command = COMMANDS[name] if isinstance(name, str) else name
+    interrupt.PROGRAM["name"] = command.prog
+    refused = short_of_memory(command.prog)
+    if refused is not None:
+        print(refused, file=sys.stderr)
+        exit_process(1)
     with interrupt.deferred_signals():
         try:
             main = importlib.import_module(command.module).main
         except KeyboardInterrupt:  # pragma: no cover - only without deferred signals
             exit_process(130)
+        except (MemoryError, ImportError, OSError) as exc:  # e.g. a library that cannot map its code (ulimit -v)
+            print(f"{command.prog}: error: cannot start: {type(exc).__name__}: {' '.join(str(exc).split())[:300]}"
+                  f"{' (out of memory?)' if not isinstance(exc, MemoryError) else ''}", file=sys.stderr)
+            exit_process(1)
         signum = interrupt.requested()
         if signum is not None:
             print(f"{command.prog}: interrupted by {interrupt.describe(signum)} while starting; nothing was run",

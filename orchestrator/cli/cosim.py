@@ -54,7 +54,9 @@ LIMIT_FLAGS = (("--max-description-mb", "IQV_FMU_MAX_DESCRIPTION_MB", "modelDesc
                 ArchiveLimits.max_description_bytes / 2**20),
                ("--max-extracted-mb", "IQV_FMU_MAX_EXTRACTED_MB", "members would extract to more, in MiB",
                 ArchiveLimits.max_extracted_bytes / 2**20),
-               ("--max-members", "IQV_FMU_MAX_MEMBERS", "archive has more members", ArchiveLimits.max_members))
+               ("--max-members", "IQV_FMU_MAX_MEMBERS", "archive has more members", ArchiveLimits.max_members),
+               ("--max-variables", "IQV_FMU_MAX_VARIABLES", "modelDescription.xml declares more variables",
+                ArchiveLimits.max_variables))
 NOT_WITH_SYSTEM = {"plant": "--plant", "controller": "--controller", "reference": "--reference",
                    "disturbance": "--disturbance", "write_system": "--write-system", "scenario": "--scenario",
                    "trajectory": "--trajectory", "x0": "--x0", "no_disturbance": "--no-disturbance",
@@ -121,6 +123,9 @@ def parser() -> argparse.ArgumentParser:
                    help="run an OspSystemStructure.xml, a SystemStructure.ssd or an .ssp archive as written; of the "
                         "options below only the solver options, "
                         "--t-final, --step, --ordering and the output options apply (others are an error)")
+    g.add_argument("--fmu-dir", type=path_argument, metavar="DIR", dest="fmu_dirs", action="append", default=[],
+                   help="with --system: FMUs from DIR may be loaded too (by default only those in the system file's "
+                        "folder, iqv-cosim's built FMUs, or an .ssp's own members); repeatable")
     g.add_argument("--write-system", type=path_argument, metavar="DIR|FILE.ssp", dest="write_system",
                    help="write the scenario as OspSystemStructure.xml and SystemStructure.ssd into DIR, or as one "
                         "SSP archive (SSD + FMUs) when the name ends in .ssp, and exit")
@@ -327,6 +332,9 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
             return 0
         if args.system:
             return _run_system(args, command, progress)
+        if args.fmu_dirs:
+            raise ScenarioError("--fmu-dir says where the FMUs of a system file may come from; it applies to "
+                                "--system FILE only")
         return _run_scenario(args, command, progress)
     finally:
         progress.close()
@@ -343,7 +351,7 @@ def _run_system(args: argparse.Namespace, command: list[str], progress: Progress
     solver = Scenario(solver=args.solver, rtol=args.rtol, atol=args.atol, substeps=args.substeps).solver_options()
     outcome = run_system(args.system, out, t_final=args.t_final, h=args.h, ordering=args.ordering or "gauss-seidel",
                          plots=figure_options(args), overwrite=args.overwrite, progress=progress, command=command,
-                         solver=solver)
+                         solver=solver, fmu_dirs=args.fmu_dirs)
     progress.close()
     if not args.quiet:
         print(f"{args.system}: {_seconds(outcome.metrics.get('t_end'))}; results in {out}")

@@ -109,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
     from ..campaign.api import CampaignInterrupted
-    from ..interrupt import describe, exit_status
+    from ..interrupt import Interrupted, describe, exit_status
     from ..suite.report import write_report
 
     if args.calibrate:
@@ -124,7 +124,7 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
             payload = json.loads(store.read_text())
         else:
             payload = _run(args, argv)
-    except CampaignInterrupted as exc:
+    except (CampaignInterrupted, Interrupted) as exc:  # Interrupted: one that came while the suite set up
         print(f"iqv-paper: stopped by {describe(exc.signum)}; no report written (finished runs are in "
               f"{args.out / 'cases.jsonl'})", file=sys.stderr)
         return exit_status(exc.signum)

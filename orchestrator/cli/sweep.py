@@ -30,13 +30,14 @@ from . import guarded
 
 #: iqv-cosim options that iqv-sweep refuses (one line) instead of ignoring: they act on one run's folder
 #: or are iqv-cosim's own commands
-NOT_TAKEN = {"system": "--system", "write_system": "--write-system",
+NOT_TAKEN = {"system": "--system", "write_system": "--write-system", "fmu_dirs": "--fmu-dir",
              "fmt": "--format", "panels": "--panels", "animate": "--animate", "list_params": "--list-params",
              "explain": "--explain"}
 
 
 def parser() -> argparse.ArgumentParser:
     """iqv-cosim's scenario options plus the campaign's."""
+    from ..campaign.checks import DEFAULT_CASE_TIMEOUT
     from ..version import __version__
     from .cosim import parser as cosim_parser
 
@@ -77,6 +78,9 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--workers", type=int, help="LocalCluster worker processes, 1 to 4 per core [one per core]")
     g.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster, e.g. tcp://HOST:8786")
     g.add_argument("--batch", type=int, help="cases per Dask task [1 for fmu, up to 64 for inprocess]")
+    g.add_argument("--case-timeout", type=float, dest="case_timeout", metavar="S", default=DEFAULT_CASE_TIMEOUT,
+                   help="a case running longer is stopped (its worker restarted) and becomes a failed row with "
+                        f"reason timeout; inf: no limit [{DEFAULT_CASE_TIMEOUT:g}]")
     g.add_argument("--keep-timeseries", action="store_true", dest="keep_timeseries",
                    help="write a run folder (timeseries.csv, metrics.json, manifest.json) per case under DIR/cases/")
     g.add_argument("--retry-failed", action="store_true", dest="retry_failed",
@@ -147,8 +151,9 @@ def apply_limits(args: argparse.Namespace) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from .. import interrupt
     from ..campaign.api import CampaignInterrupted, run_cases_to_table
-    from ..campaign.checks import check_batch, check_workers
+    from ..campaign.checks import check_batch, check_case_timeout, check_workers
     from ..campaign.engine import EngineSettings
     from ..campaign.expand import expand
 
@@ -156,7 +161,13 @@ def _run(args: argparse.Namespace) -> int:
         raise CampaignError(f"--max-cases {args.max_cases}: a positive number of cases")
     check_workers(args.workers, args.scheduler)
     check_batch(args.batch)
+    case_timeout = check_case_timeout(args.case_timeout)
     apply_limits(args)
+    if args.quiet:  # the rows say what Dask's own log lines would (a worker died, a connection closed)
+        from ..campaign.engine import quiet_dask_logs
+
+        quiet_dask_logs()
+    interrupt.stop_at_once()  # while it sets up (expands, checks, claims the folder) a signal stops it at once
     camp = campaign_from_args(args)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", CampaignWarning)
@@ -173,16 +184,24 @@ def _run(args: argparse.Namespace) -> int:
             print(f"{len(cases)} case(s); nothing run (--dry-run)")
         return 0
     settings = EngineSettings(engine=camp.engine, workers=args.workers, scheduler=args.scheduler,
-                              batch=args.batch, progress=not args.quiet)
+                              batch=args.batch, progress=not args.quiet, case_timeout=case_timeout)
     try:
         frame = run_cases_to_table(cases, args.out, settings, camp, args.retry_failed, overwrite=args.overwrite)
-    except CampaignInterrupted as exc:
-        from .. import interrupt
+    except (CampaignInterrupted, interrupt.Interrupted) as exc:
+        if isinstance(exc, CampaignInterrupted):
+            n = int((exc.table["status"] == "ok").sum()) if len(exc.table) else 0
+        else:  # stopped at once (while it set up, or wrote the table): the journal says what finished
+            from ..campaign.store import load_rows
 
-        n = int((exc.table["status"] == "ok").sum()) if len(exc.table) else 0
-        print(f"iqv-sweep: stopped by {interrupt.describe(exc.signum)}: {n} finished case(s) kept in {args.out}; "
-              "run the same command again to go on", file=sys.stderr)
+            n = sum(r["status"] == "ok" for r in load_rows(args.out).values()) if args.out.is_dir() else 0
+        if not args.out.is_dir():  # stopped before any case finished: the folder it made is gone again
+            print(f"iqv-sweep: stopped by {interrupt.describe(exc.signum)} before any case finished; nothing was "
+                  "kept", file=sys.stderr)
+        else:
+            print(f"iqv-sweep: stopped by {interrupt.describe(exc.signum)}: {n} finished case(s) kept in "
+                  f"{args.out}; run the same command again to go on", file=sys.stderr)
         return interrupt.exit_status(exc.signum)
+    interrupt.stop_at_once(False)  # the campaign is written: a signal now only cuts the summary and the maps short
     ok = int((frame["status"] == "ok").sum())
     if not args.quiet:
         print(f"{len(frame)} case(s): {ok} ok, {len(frame) - ok} failed; table: {args.out / 'results.parquet'} "
@@ -191,14 +210,27 @@ def _run(args: argparse.Namespace) -> int:
         from ..campaign.plot import plot_campaign
 
         for p in plot_campaign(args.out):
+            if interrupt.requested() is not None:
+                break
             if not args.quiet:
                 print(p)
+    if interrupt.requested() is not None:
+        print(f"iqv-sweep: interrupted by {interrupt.describe(interrupt.requested())} after the campaign; its "
+              f"{len(frame)} case(s) are complete in {args.out}", file=sys.stderr)
+        return interrupt.exit_status(interrupt.requested())
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .. import interrupt
+
     argv = list(sys.argv[1:] if argv is None else argv)
-    return guarded("iqv-sweep", lambda: _main(argv), argv)
+    try:
+        return guarded("iqv-sweep", lambda: _main(argv), argv)
+    except interrupt.Interrupted as exc:  # while it set up: nothing was run, nothing half-written
+        print(f"iqv-sweep: stopped by {interrupt.describe(exc.signum)} while setting up the campaign; no case "
+              "was run", file=sys.stderr)
+        return interrupt.exit_status(exc.signum)
 
 
 def _main(argv: list[str]) -> int:

@@ -62,7 +62,8 @@ from ..model.connections import Connection, check_connections, match_by_name
 from ..model.mapping import ComponentView
 from ..model.scenario import ORDERINGS
 
-__all__ = ["ORDERINGS", "Connection", "CoSimulation", "RecorderLimitError", "SimulationResult", "StopReason"]
+__all__ = ["ORDERINGS", "Connection", "CoSimulation", "RecorderLimitError", "SimulationResult", "StopReason",
+           "check_recorder", "step_count"]
 
 #: the recorder is preallocated: (steps + 1) x columns x 8 bytes must stay below this [bytes]
 MAX_RECORD_BYTES = 2 * 1024 ** 3
@@ -72,6 +73,31 @@ class RecorderLimitError(PlanError):
     """The run's recorder would need more memory than :data:`MAX_RECORD_BYTES` (raised before it starts)."""
 
 
+def step_count(t_final: float, h: float, t0: float = 0.0) -> int:
+    """The number of steps from ``t0`` to ``t_final`` [s]; :class:`PlanError` unless h > 0 divides the horizon.
+
+    The one rule of every engine (the master, the in-process twin): a run ends exactly at t_final.
+    """
+    if not (h > 0 and math.isfinite(h)):
+        raise PlanError(f"step size h = {h!r} must be a positive number")
+    if not (math.isfinite(t_final) and math.isfinite(t0)):
+        raise PlanError(f"start and final time must be finite numbers (t0 = {t0!r}, t_final = {t_final!r})")
+    n_steps = int(round((t_final - t0) / h))
+    if n_steps < 1 or abs(t0 + n_steps * h - t_final) > 1e-9 * max(1.0, abs(t_final)):
+        raise PlanError(f"t_final - t0 = {t_final - t0:g} s must be a positive multiple of h = {h:g} s")
+    return n_steps
+
+
+def check_recorder(n_steps: int, n_columns: int) -> None:
+    """:class:`RecorderLimitError` if ``n_steps`` + 1 rows of ``n_columns`` float64 (time included) would need
+    more than :data:`MAX_RECORD_BYTES`; checked before anything is allocated."""
+    need = (n_steps + 1) * n_columns * 8
+    if need > MAX_RECORD_BYTES:
+        raise RecorderLimitError(f"the run would record {n_steps + 1:,} rows x {n_columns} columns = "
+                                 f"{need / 2**30:.2f} GiB, more than the {MAX_RECORD_BYTES / 2**30:.0f} GiB this "
+                                 "master keeps in memory; use a larger step, a shorter run or record fewer variables")
+
+
 class StopReason(str, enum.Enum):
     """Why a run ended where it did (a campaign's failure reason reads this, never the error's words)."""
 
@@ -79,6 +105,7 @@ class StopReason(str, enum.Enum):
     INTERRUPTED = "interrupted"  #: SIGINT or SIGTERM (``interrupted_by`` says which)
     DIVERGED = "diverged"        #: a recorded value became non-finite, or an FMU said it diverged
     FMU_ERROR = "fmu-error"      #: an FMU returned an error status while stepping
+    TIMEOUT = "timeout"          #: the run went on longer than its wall-time limit (a campaign's --case-timeout)
 
 
 @dataclasses.dataclass
@@ -251,6 +278,8 @@ class CoSimulation:
                  solver: SolverOptions | None = None, limits: ArchiveLimits | None = None) -> None:
         self.fmus: dict[str, FmuParticipant] = {}
         self.runs = 0
+        self._live: tuple[np.ndarray, list[str], np.ndarray] | None = None  # the stepping run (partial_result)
+        self._recorded = 0
         descriptions = descriptions or {}
         # from the first FMU loaded until close(), a signal is only recorded (an exception raised inside a
         # PythonFMU callback, e.g. while it instantiates, would be fmi2Fatal); the stepping loop stops at the next
@@ -335,14 +364,7 @@ class CoSimulation:
     def _check_run(self, t_final: float, h: float, t0: float, ordering: str) -> int:
         if ordering not in ORDERINGS:
             raise PlanError(f"ordering must be one of {', '.join(ORDERINGS)}, not {ordering!r}")
-        if not (h > 0 and math.isfinite(h)):
-            raise PlanError(f"step size h = {h!r} must be a positive number")
-        if not (math.isfinite(t_final) and math.isfinite(t0)):
-            raise PlanError(f"start and final time must be finite numbers (t0 = {t0!r}, t_final = {t_final!r})")
-        n_steps = int(round((t_final - t0) / h))
-        if n_steps < 1 or abs(t0 + n_steps * h - t_final) > 1e-9 * max(1.0, abs(t_final)):
-            raise PlanError(f"t_final - t0 = {t_final - t0:g} s must be a positive multiple of h = {h:g} s")
-        return n_steps
+        return step_count(t_final, h, t0)
 
     def _record_plan(self, record: Mapping[str, Sequence[str]] | None) -> dict[str, list[str]]:
         if record is None:  # every Real output (the recorder is float64; Integer outputs are discrete states)
@@ -374,11 +396,7 @@ class CoSimulation:
         n_steps = self._check_run(t_final, h, t0, ordering)
         plan = self._record_plan(record)
         columns = [f"{n}.{v}" for n, vs in plan.items() for v in vs]
-        need = (n_steps + 1) * (len(columns) + 1) * 8
-        if need > MAX_RECORD_BYTES:
-            raise RecorderLimitError(f"the run would record {n_steps + 1:,} rows x {len(columns) + 1} columns = "
-                            f"{need / 2**30:.2f} GiB, more than the {MAX_RECORD_BYTES / 2**30:.0f} GiB this master "
-                            "keeps in memory; use a larger step, a shorter run or record fewer variables")
+        check_recorder(n_steps, len(columns) + 1)
         settings = {"t0": t0, "t_final": t_final, "h": h, "ordering": ordering, "order": self.order,
                     "record_after": self.record_after, "parameters": self.parameters}
         if self.runs:
@@ -390,7 +408,13 @@ class CoSimulation:
         rows = np.empty((n_steps + 1, len(columns)))
         times = t0 + h * np.arange(n_steps + 1)
         wall0 = _time.perf_counter()
-        k, error, signum, reason = self._step_loop(bus, rows, n_steps, t0, h, ordering == "gauss-seidel", progress)
+        self._live = (times, columns, rows)
+        self._recorded = 0
+        try:
+            k, error, signum, reason = self._step_loop(bus, rows, n_steps, t0, h, ordering == "gauss-seidel",
+                                                       progress)
+        finally:
+            self._live = None
         wall = _time.perf_counter() - wall0
         values = rows[:k]
         bad = ~np.isfinite(values)
@@ -402,6 +426,21 @@ class CoSimulation:
         columns, values = self._alias_columns(columns, values)
         return SimulationResult(times[:k], columns, values, error is None, error, list(self.connections),
                                 list(self.unconnected), settings, wall, signum, reason)
+
+    def partial_result(self) -> SimulationResult | None:
+        """While :meth:`run` steps (from another thread: the escalation of a second signal), the rows recorded
+        so far, finite ones only, as an incomplete result; None when no run is stepping."""
+        live = self._live
+        if live is None:
+            return None
+        times, columns, rows = live
+        values = rows[:self._recorded].copy()
+        finite = np.isfinite(values).all(axis=1)
+        k = len(values) if finite.all() else int(np.argmin(finite))
+        cols, values = self._alias_columns(list(columns), values[:k])
+        return SimulationResult(times[:k], cols, values, False, "stopped while an FMU did not return",
+                                list(self.connections), list(self.unconnected), {}, 0.0, None,
+                                StopReason.INTERRUPTED)
 
     def _step_loop(self, bus: _Bus, rows: np.ndarray, n_steps: int, t0: float, h: float, gauss_seidel: bool,
                    progress: Callable[[float, float], None] | None
@@ -428,14 +467,14 @@ class CoSimulation:
                         step(t, h)
                         read()
                     np.take(values, index, out=rows[k])
-                    recorded = k + 1
+                    recorded = self._recorded = k + 1
                     for write, step, read in post:
                         write()
                         step(t, h)
                         read()
                 else:
                     np.take(values, index, out=rows[k])
-                    recorded = k + 1
+                    recorded = self._recorded = k + 1
                     for write, _, _ in steps:
                         write()
                     for _, step, read in steps:

@@ -23,6 +23,7 @@ import math
 import os
 import platform
 import sys
+import uuid
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -30,6 +31,7 @@ import numpy as np
 
 from .. import interrupt
 from ..errors import OutputError, ScenarioError
+from ..safe_write import NOFOLLOW, link_refused, real_folder
 
 if TYPE_CHECKING:
     from ..results.plots import FigureOptions
@@ -85,9 +87,11 @@ def lock_folder(folder: Path) -> int:
     """
     lock = Path(folder) / LOCK_NAME
     while True:
-        try:
-            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        try:  # never through a link planted under the lock's name (it would create a file elsewhere)
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT | NOFOLLOW, 0o644)
         except OSError as exc:
+            if os.path.islink(lock):
+                raise link_refused(lock) from None
             raise ScenarioError(f"cannot create output folder {lock.parent}: {exc.strerror or exc}") from None
         try:
             _lock_exclusive(fd)
@@ -96,7 +100,7 @@ def lock_folder(folder: Path) -> int:
             raise ScenarioError(f"output folder {lock.parent} is being written by another run; "
                                 "choose another --out") from None
         try:
-            if os.stat(lock).st_ino == os.fstat(fd).st_ino:
+            if os.stat(lock, follow_symlinks=False).st_ino == os.fstat(fd).st_ino:
                 return fd          # the file we locked is still the folder's lock file
         except FileNotFoundError:
             pass
@@ -122,18 +126,30 @@ class RunFolder:
       :class:`~orchestrator.errors.OutputError` naming the file and the reason.
     """
 
-    def __init__(self, path: Path, overwrite: bool = False) -> None:
+    def __init__(self, path: Path, overwrite: bool = False, inside: Path | None = None) -> None:
         self.path = Path(path)
         self.overwrite = overwrite
+        self.inside = Path(inside) if inside is not None else None
         self.created = False
         self._lock: int | None = None
 
     def claim(self) -> RunFolder:
-        """Create (if needed), lock and check the folder; mark it INCOMPLETE (run in progress)."""
+        """Create (if needed), lock and check the folder; mark it INCOMPLETE (run in progress).
+
+        With ``inside`` (a campaign's folder holding this one, e.g. ``cases/<key>``), every folder from
+        there down to this one must be a real folder, made here if missing: a link planted on the way is
+        refused in one line and nothing is written through it.
+        """
         out = self.path
-        if out.exists() and not out.is_dir():
+        if self.inside is not None:
+            self.created = not os.path.lexists(out)
+            cur = self.inside
+            for part in out.relative_to(self.inside).parts:
+                cur = real_folder(cur, part)
+        elif out.exists() and not out.is_dir():
             raise ScenarioError(f"output folder {out} is a file; choose another --out")
-        self.created = not out.exists()
+        else:
+            self.created = not out.exists()
         try:
             out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
@@ -152,9 +168,9 @@ class RunFolder:
 
     def _write(self, name: str, write: Any) -> Path:
         final = self.path / name
-        tmp = self.path / f".{name}.{os.getpid()}.part"
-        try:
-            with open(tmp, "w", encoding="utf-8", newline="") as fh:
+        tmp = self.path / f".{name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.part"
+        try:  # "x": a new file (O_EXCL), never one a link planted under that name points to
+            with open(tmp, "x", encoding="utf-8", newline="") as fh:
                 write(fh)
             os.replace(tmp, final)
         except OSError as exc:

@@ -13,10 +13,11 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
+from .. import interrupt
 from ..model.context import RunContext
 from ..model.scenario import Scenario
 from ..results.metrics import tracking_metrics
-from ..results.summary import assess
+from ..results.summary import assess, event_warnings
 from .master import CoSimulation, SimulationResult
 from .outcome import RunOutcome
 from .outputs import RunFolder, write_outputs
@@ -123,9 +124,15 @@ def fmu_label(plan: Plan, role: str) -> str:
 def run_cosimulation(cosim: CoSimulation, run: RunContext, info: dict[str, Any], stepping: Stepping,
                      folder: RunFolder | None, plots: bool | FigureOptions,
                      progress: Callable[[float, float], None] | None, command: list[str] | None) -> RunOutcome:
-    """Run ``cosim`` once, close it, and write the run folder (when ``folder``); the outcome."""
+    """Run ``cosim`` once, close it, and write the run folder (when ``folder``); the outcome.
+
+    While it steps, a second signal (:func:`orchestrator.interrupt.escalation`: an FMU that does not return
+    from a call holds the main thread) writes the rows recorded so far and marks the folder INCOMPLETE
+    before the process ends.
+    """
     try:
-        outcome = simulate(cosim, run, info, stepping, progress)
+        with interrupt.escalation(_salvage(cosim, folder)):
+            outcome = simulate(cosim, run, info, stepping, progress)
     except BaseException:
         if folder is not None:
             folder.abandon()
@@ -141,6 +148,20 @@ def run_cosimulation(cosim: CoSimulation, run: RunContext, info: dict[str, Any],
     return outcome
 
 
+def _salvage(cosim: CoSimulation, folder: RunFolder | None) -> Callable[[int], str | None]:
+    """The escalation hook of a run: its rows so far into ``timeseries.csv``, the folder marked INCOMPLETE."""
+    def salvage(signum: int) -> str | None:
+        part = cosim.partial_result()
+        if folder is None or part is None:
+            return None
+        folder.write_rows("timeseries.csv", ["time", *part.columns], np.column_stack([part.time, part.values]))
+        t_end = f"t = {part.time[-1]:.6g} s" if len(part.time) else "the start"
+        folder.write_text("INCOMPLETE", f"stopped by a second {interrupt.describe(signum)} while an FMU did not "
+                                        f"return; timeseries.csv holds the rows up to {t_end}\n")
+        return f"the rows up to {t_end} are in {folder.path}, marked INCOMPLETE"
+    return salvage
+
+
 def simulate(cosim: CoSimulation, run: RunContext, info: dict[str, Any], stepping: Stepping,
              progress: Callable[[float, float], None] | None = None) -> RunOutcome:
     """Run ``cosim`` once (it stays open: a warm worker runs it again) and compute the metrics.
@@ -152,8 +173,10 @@ def simulate(cosim: CoSimulation, run: RunContext, info: dict[str, Any], steppin
     parts = roles(cosim)
     result = cosim.run(stepping.t_final, stepping.h, t0=stepping.t0, ordering=stepping.ordering, progress=progress)
     data = plant_view(result, parts)
+    events = {n: int(f.events) for n, f in cosim.fmus.items() if isinstance(getattr(f, "events", None), int)}
     info = dict(info, roles=parts, participants={
-        n: {"fmi_version": f.description.fmi_version, "interface": f.interface, "integration": f.integration}
+        n: {"fmi_version": f.description.fmi_version, "interface": f.interface, "integration": f.integration,
+            **({"events": events[n]} if n in events else {})}
         for n, f in cosim.fmus.items()})
     metrics: dict[str, Any] = {"complete": result.complete, "error": result.error,
                                "t_end": float(result.time[-1]) if len(result.time) else None}
@@ -161,6 +184,7 @@ def simulate(cosim: CoSimulation, run: RunContext, info: dict[str, Any], steppin
                                                           "tau_r_applied")):
         metrics.update(tracking_metrics(data, run.limits["tau_u_max"], run.limits["tau_r_max"]).as_dict())
     metrics.update(assess(data, metrics, run).as_metrics(metrics))  # warnings, heading, paper comparison
+    metrics["warnings"] += [dataclasses.asdict(w) for w in event_warnings(events, max(0, len(result.time) - 1))]
     info.update(started=started.isoformat(timespec="seconds"),
                 finished=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                 wall_time_s=result.wall_time)

@@ -12,13 +12,17 @@ An FMU is a zip archive written by somebody else.  Before anything is read or wr
   letters, digits and ``_``, not starting with a digit), since it names the shared library that is
   loaded from ``binaries/<platform>/``;
 * ``modelDescription.xml`` is parsed with entity expansion off, no network and no DTD loading, and a
-  description that carries a DOCTYPE at all is refused (an FMU's description needs none).
+  description that carries a DOCTYPE at all is refused (an FMU's description needs none);
+* it may declare at most ``max_variables`` variables, counted while it is parsed (a 5 MB archive can
+  declare 850,000 of them in a 64 MiB description, which FMPy then takes minutes and gigabytes to read,
+  in every campaign worker again): the parse stops at the first one beyond the limit.
 
 Every refusal is an :class:`~orchestrator.errors.FmuError` with one line naming the file and the problem.
 
 The limits default to :data:`DEFAULT_LIMITS` and can be changed per process with the environment
-variables ``IQV_FMU_MAX_DESCRIPTION_MB``, ``IQV_FMU_MAX_EXTRACTED_MB`` (MiB, decimals allowed) and
-``IQV_FMU_MAX_MEMBERS`` (:meth:`ArchiveLimits.from_env`), or per call with an :class:`ArchiveLimits`.
+variables ``IQV_FMU_MAX_DESCRIPTION_MB``, ``IQV_FMU_MAX_EXTRACTED_MB`` (MiB, decimals allowed),
+``IQV_FMU_MAX_MEMBERS`` and ``IQV_FMU_MAX_VARIABLES`` (:meth:`ArchiveLimits.from_env`), or per call with an
+:class:`ArchiveLimits`.
 """
 
 from __future__ import annotations
@@ -43,7 +47,8 @@ __all__ = ["DEFAULT_LIMITS", "ArchiveLimits", "FmuArchive", "check_identifier", 
 
 MIB = 2**20
 _ENV = {"max_description_bytes": "IQV_FMU_MAX_DESCRIPTION_MB", "max_extracted_bytes": "IQV_FMU_MAX_EXTRACTED_MB",
-        "max_members": "IQV_FMU_MAX_MEMBERS"}
+        "max_members": "IQV_FMU_MAX_MEMBERS", "max_variables": "IQV_FMU_MAX_VARIABLES"}
+_COUNTS = ("max_members", "max_variables")
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 _FORBIDDEN_CHARS = re.compile(r"[\x00-\x1f\x7f:]")
 _CHUNK = MIB
@@ -61,11 +66,15 @@ class ArchiveLimits:
         Largest total size of all members, i.e. of the extraction folder (default 1024 MiB).
     max_members : int
         Most members (files and folders) in the archive (default 20,000).
+    max_variables : int
+        Most variables ``modelDescription.xml`` may declare (default 100,000; ours declare about 100, large
+        tool-exported models some 10,000; FMPy reads about 8,000 a second into some 2.5 kB each).
     """
 
     max_description_bytes: int = 64 * MIB
     max_extracted_bytes: int = 1024 * MIB
     max_members: int = 20_000
+    max_variables: int = 100_000
 
     @classmethod
     def from_env(cls, environ: Mapping[str, str] | None = None) -> ArchiveLimits:
@@ -83,7 +92,7 @@ class ArchiveLimits:
             if not (number > 0 and number < 2**53):
                 raise FmuError(f"environment variable {var}={text!r}: expected a positive number"
                                + (" of MiB" if var.endswith("_MB") else ""))
-            values[field] = int(number) if field == "max_members" else int(number * MIB)
+            values[field] = int(number) if field in _COUNTS else int(number * MIB)
         return cls(**values)
 
 
@@ -253,16 +262,21 @@ def _parser() -> etree.XMLParser:
                            attribute_defaults=False, huge_tree=False, remove_pis=True, remove_comments=True)
 
 
-def parse_untrusted_xml(path: Path | str, data: bytes, what: str) -> Any:
+def parse_untrusted_xml(path: Path | str, data: bytes, what: str, max_variables: int | None = None) -> Any:
     """Parse XML from somebody else (``what`` names it in messages); returns the root element.
 
     Entity expansion off, no network, no DTD loading, no processing instructions, no huge trees; a
-    document that declares a DTD at all is refused with one :class:`FmuError` line.
+    document that declares a DTD at all is refused with one :class:`FmuError` line.  ``max_variables``:
+    refuse a document with more children of ``<ModelVariables>`` (counted as it is parsed; the parse stops
+    at the first one beyond).
     """
     refused = FmuError(f"{path}: {what} declares a DTD (<!DOCTYPE ...>); DTDs and entities are not allowed, "
                        "refused")
     try:
-        root = etree.fromstring(data, parser=_parser())
+        if max_variables is None:
+            root = etree.fromstring(data, parser=_parser())
+        else:
+            root = _parse_counting(path, data, what, max_variables)
     except etree.XMLSyntaxError as exc:
         if b"<!DOCTYPE" in data:  # e.g. an attribute that names an external entity: lxml stops there
             raise refused from None
@@ -273,6 +287,33 @@ def parse_untrusted_xml(path: Path | str, data: bytes, what: str) -> Any:
     return root
 
 
-def parse_description(path: Path | str, data: bytes) -> Any:
-    """Parse ``modelDescription.xml`` safely (:func:`parse_untrusted_xml`); returns the root element."""
-    return parse_untrusted_xml(path, data, "modelDescription.xml")
+def _parse_counting(path: Path | str, data: bytes, what: str, max_variables: int) -> Any:
+    """:func:`parse_untrusted_xml`'s parse, counting the children of ``<ModelVariables>`` as they start."""
+    import io
+
+    events = etree.iterparse(io.BytesIO(data), events=("start", "end"), resolve_entities=False, no_network=True,
+                             load_dtd=False, dtd_validation=False, attribute_defaults=False, huge_tree=False,
+                             remove_pis=True, remove_comments=True)
+    depth, inside, count = 0, -1, 0
+    for event, el in events:
+        if event == "end":
+            depth -= 1
+            if depth == inside:
+                inside = -1
+            continue
+        depth += 1
+        if inside >= 0 and depth == inside + 2:
+            count += 1
+            if count > max_variables:
+                raise FmuError(f"{path}: {what} declares more than {max_variables:,} variables, the limit (set "
+                               f"{_ENV['max_variables']} or --max-variables to allow more)")
+        elif inside < 0 and el.tag == "ModelVariables":
+            inside = depth - 1
+    return events.root
+
+
+def parse_description(path: Path | str, data: bytes, limits: ArchiveLimits | None = None) -> Any:
+    """Parse ``modelDescription.xml`` safely (:func:`parse_untrusted_xml`), its variables counted against
+    ``limits.max_variables`` (default :data:`DEFAULT_LIMITS`); returns the root element."""
+    limits = limits if limits is not None else DEFAULT_LIMITS
+    return parse_untrusted_xml(path, data, "modelDescription.xml", limits.max_variables)

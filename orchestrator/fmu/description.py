@@ -122,7 +122,7 @@ def read_description(path: str | Path, limits: ArchiveLimits | None = None) -> F
     path = Path(path)
     archive = FmuArchive(path, limits)
     xml = archive.read_description()
-    root = parse_description(path, xml)
+    root = parse_description(path, xml, archive.limits)
     version = root.get("fmiVersion", "?")
     if version.startswith("1."):
         raise FmuError(f"{path}: FMI {version} FMU; only FMI 2.0 and 3.0 FMUs are supported")

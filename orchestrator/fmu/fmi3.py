@@ -30,6 +30,7 @@ from ..errors import FmuError
 from .base import INSTANCES, FmuParticipant, load_binary, register
 from .description import CS
 from .model_exchange import EventUpdate, ModelExchangeParticipant, _raw_access
+from .pythonfmu3_guard import guard_instance, is_pythonfmu3, take_error
 from .solvers import ModelAccess
 
 if TYPE_CHECKING:
@@ -264,6 +265,11 @@ class Fmu3ModelExchange(ModelExchangeParticipant, Fmi3Participant):
             raise self._instantiate_failed(exc) from None
         self._instantiated(start_time, stop_time)
         self._time = self._t_start = start_time
+        if is_pythonfmu3(self.md.generationTool):  # its binary does not survive an exception in the derivatives
+            self._guarded = guard_instance(self._unzipdir, len(self.md.derivatives))
+
+    def _model_error(self) -> str:
+        return take_error(getattr(self, "_guarded", []))
 
     def enter_initialization(self) -> None:
         self._enter_initialization(self.integration.get("rtol"))

@@ -18,8 +18,12 @@ hold), the way FMPy's ``simulate_fmu`` runs a Model Exchange FMU:
 
 A request to terminate, an event iteration that does not settle in :data:`MAX_EVENT_ITERATIONS`,
 more than :data:`MAX_EVENTS_PER_STEP` events in one communication step, and solver failures raise
-:class:`~orchestrator.errors.FmuError`.  The saved state (``get_state``) carries the participant's
-own time and next time event along with the FMU's state; ``serialize_state`` prefixes them.
+:class:`~orchestrator.errors.FmuError`.  A NaN or infinite derivative or state is this participant's
+divergence (``FmuError.diverged``), named with the variable and the time it appeared.  The events are
+counted (:attr:`ModelExchangeParticipant.events`: time, state and step events; the run's manifest
+records them, and the summary warns when they come at nearly every step).  The saved state
+(``get_state``) carries the participant's own time and next time event along with the FMU's state;
+``serialize_state`` prefixes them.
 
 :class:`ModelExchangeParticipant` is the version-independent part; :class:`Fmu2ModelExchange` adds
 the FMI 2.0 calls and :class:`orchestrator.fmu.fmi3.Fmu3ModelExchange` the FMI 3.0 ones.
@@ -42,7 +46,7 @@ from ..errors import FmuError
 from .base import FmuParticipant
 from .description import ME
 from .fmi2 import Fmi2Participant
-from .solvers import ModelAccess, SolverOptions, make_integrator
+from .solvers import ModelAccess, NonFiniteModel, SolverOptions, make_integrator
 
 if TYPE_CHECKING:
     from .archive import ArchiveLimits
@@ -107,6 +111,7 @@ class ModelExchangeParticipant(FmuParticipant):
         self._integrator: Any = None
         self._continuous = False
         self._inputs_changed = False
+        self.events = 0
 
     # -- version-specific primitives ---------------------------------------------
     def _enter_event_mode(self) -> None:
@@ -185,6 +190,7 @@ class ModelExchangeParticipant(FmuParticipant):
             self._integrator.close()
         self._integrator = make_integrator(self.solver, self._model_access(), self._time)
         self._inputs_changed = False
+        self.events = 0
 
     def do_step(self, t: float, h: float) -> None:
         """Integrate [t, t + h] with the inputs held, handling every event inside (see the module docstring)."""
@@ -214,7 +220,10 @@ class ModelExchangeParticipant(FmuParticipant):
                 target = max(nxt, now)
             state_event = step_event = False
             if target - now > eps:
-                end = integ.advance(now, target)
+                try:
+                    end = integ.advance(now, target)
+                except NonFiniteModel as exc:
+                    raise self._diverged(exc) from None
                 now, state_event = end.t, end.state_event
                 if needs_step_call:
                     step_event, terminate = self._completed_integrator_step()
@@ -224,11 +233,30 @@ class ModelExchangeParticipant(FmuParticipant):
                 time_event = time_event and now >= target - eps
             if time_event or state_event or step_event:
                 events += 1
+                self.events += 1
                 if events > MAX_EVENTS_PER_STEP:
                     raise FmuError(f"{self._where()}: more than {MAX_EVENTS_PER_STEP} events between t = {t:.9g} "
                                    f"and {t_end:.9g} s (chattering or Zeno behaviour)")
                 self._event(now)
         self._time = t_end
+
+    def _diverged(self, exc: NonFiniteModel) -> FmuError:
+        """This participant's divergence, naming the derivative or state (and what the FMU said, if anything)."""
+        names = [(u.variable.name, getattr(u.variable.derivative, "name", None) or f"state {i}")
+                 for i, u in enumerate(self.md.derivatives)]
+        if exc.index < len(names):
+            name = names[exc.index][0] if exc.what == "derivative" else names[exc.index][1]
+        else:
+            name = f"{exc.what} {exc.index}"
+        raised = self._model_error()
+        if raised:  # the FMU's own code failed (and said so); not a divergence of the model
+            return FmuError(f"{self._where()}: {raised} (at t = {exc.t:.9g} s)")
+        return FmuError(f"{self._where()}: non-finite {exc.what} {name} = {exc.value} at t = {exc.t:.9g} s: the "
+                        "model diverged", diverged=True)
+
+    def _model_error(self) -> str:
+        """What the FMU's own code reported for the last call, if anything ('' here; FMI 3 may say more)."""
+        return ""
 
     # -- inputs ----------------------------------------------------------------------
     def set(self, values: dict[str, float]) -> None:

@@ -23,6 +23,11 @@ for every stretch between two events or communication points, as FMPy's own ``si
     1e-12 s (at most 60 halvings), and the integration stops just past it.
 
 State events are sign changes of any indicator from <0 to >=0 or from >0 to <=0 (FMPy's rule).
+
+Every derivative the FMU returns and every state an integrator computes is checked: the first NaN or
+infinity raises :class:`NonFiniteModel` where it appears (which derivative or state, at which time), and
+the participant reports it as its own divergence (:mod:`orchestrator.fmu.model_exchange`), before a
+controller reads a NaN output or CVODE spends its steps on it.
 """
 
 from __future__ import annotations
@@ -37,7 +42,7 @@ import numpy as np
 
 from ..errors import FmuError, ScenarioError
 
-__all__ = ["METHODS", "ModelAccess", "SolverOptions", "StepEnd", "make_integrator"]
+__all__ = ["METHODS", "ModelAccess", "NonFiniteModel", "SolverOptions", "StepEnd", "make_integrator"]
 
 METHODS = ("cvode", "rk4", "euler")
 DEFAULT_RTOL = 1e-8
@@ -109,6 +114,20 @@ class ModelAccess:
     get_nominals: Callable[[Pointer, int], None]
 
 
+class NonFiniteModel(Exception):
+    """A derivative the FMU returned, or a state an integrator computed, is NaN or infinite."""
+
+    def __init__(self, what: str, index: int, value: float, t: float) -> None:
+        super().__init__(f"non-finite {what} {index} = {value} at t = {t:.9g} s")
+        self.what, self.index, self.value, self.t = what, index, value, t
+
+
+def _check_finite(values: np.ndarray, what: str, t: float) -> None:
+    if not np.isfinite(values).all():
+        i = int(np.argmin(np.isfinite(values)))
+        raise NonFiniteModel(what, i, float(values[i]), t)
+
+
 class StepEnd:
     """Where one ``advance`` ended: the time reached and whether a state event stopped it there."""
 
@@ -173,6 +192,7 @@ class FixedStepIntegrator:
         self._time(t)
         self.m.set_x(self.pxt, self.m.nx)
         self.m.get_dx(self.pk[out], self.m.nx)
+        _check_finite(self.k[out], "derivative", t)
 
     def _step(self, t: float, dt: float) -> None:
         """x := one step of length dt from x0 at t; the FMU is left at t + dt with x."""
@@ -184,6 +204,7 @@ class FixedStepIntegrator:
                     self.fmu_has_x0 = True
                 self._time(t)
                 m.get_dx(self.pk[0], m.nx)
+                _check_finite(k[0], "derivative", t)
                 self.k1_valid = True
             if self.method == "euler":
                 np.multiply(k[0], dt, out=self.x)
@@ -197,6 +218,7 @@ class FixedStepIntegrator:
                 self.tmp += k[3]
                 np.multiply(self.tmp, dt / 6.0, out=self.x)
             self.x += self.x0
+            _check_finite(self.x, "state", t + dt)
             m.set_x(self.px, m.nx)
             self.fmu_has_x0 = False
         self._time(t + dt)
@@ -330,6 +352,8 @@ class CVodeIntegrator:
             else:
                 self.m.set_x(self.NV_DATA_S(y), self.nx)
                 self.m.get_dx(self.NV_DATA_S(ydot), self.nx)
+                _check_finite(np.ctypeslib.as_array(self.NV_DATA_S(y), (self.nx,)), "state", t)
+                _check_finite(np.ctypeslib.as_array(self.NV_DATA_S(ydot), (self.nx,)), "derivative", t)
         except BaseException as exc:  # noqa: BLE001  (re-raised after CVode returns)
             self.error = exc
             return -1

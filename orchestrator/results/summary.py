@@ -258,6 +258,23 @@ def _ratio_warnings(metrics: Mapping[str, Any], paper: PaperComparison) -> list[
     return out
 
 
+#: a Model Exchange participant with more events than this per communication step is warned about
+EVENTS_PER_STEP = 1.0
+
+
+def event_warnings(events: Mapping[str, int], n_steps: int) -> list[RunWarning]:
+    """A warning per participant whose events (time, state and step events) came at nearly every step or
+    more often: an event indicator that changes sign at every evaluation makes a run many times slower."""
+    out = []
+    for name, n in events.items():
+        rate = n / max(1, n_steps)
+        if n and rate > EVENTS_PER_STEP:
+            out.append(RunWarning(f"events_{name}", f"{name}: {n:,} events in {n_steps:,} steps ({rate:.3g} a step); "
+                                  "an event indicator that changes sign at every evaluation (chattering) makes the run "
+                                  "slow: check the FMU's event indicators", rate, EVENTS_PER_STEP, "1/step"))
+    return out
+
+
 def _vehicle_warnings(run: RunContext) -> list[RunWarning]:
     """``--vehicle`` naming another vehicle than the plant FMU says it is: its gains tune another hull."""
     vehicle, plant = run.vehicle, run.plant_identity

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -24,10 +24,13 @@ SYSTEM_DURATION = 80.0
 def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | None = None,
                h: float | None = None, ordering: str = "gauss-seidel", plots: bool | FigureOptions = True,
                overwrite: bool = False, progress: Callable[[float, float], None] | None = None,
-               command: list[str] | None = None, solver: SolverOptions | None = None) -> RunOutcome:
+               command: list[str] | None = None, solver: SolverOptions | None = None,
+               fmu_dirs: Sequence[str | Path] = (), archive: str | None = None) -> RunOutcome:
     """Run an ``OspSystemStructure.xml`` or ``SystemStructure.ssd`` as written (connections, values, step).
 
     ``solver`` integrates the Model Exchange FMUs among the components (:mod:`orchestrator.fmu.solvers`).
+    ``fmu_dirs``: folders the user allows the file's FMUs to come from, besides its own folder and our
+    built FMUs (an ``.ssp``: besides its own members only; :func:`orchestrator.systems.structure.read_system`).
 
     The Gauss-Seidel order puts the controller(s) first, then the plant, then the
     rest, as for a scenario; components are recognised by their variable names.  An ``.ssp`` archive
@@ -70,11 +73,11 @@ def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | N
         tmp = tempfile.mkdtemp(prefix="iqv_ssp_")
         try:
             return run_system(unpack_ssp(path, tmp), out_dir, t_final, h, ordering, plots, overwrite, progress,
-                              command, solver)
+                              command, solver, fmu_dirs, archive=str(path))
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
 
-    spec = read_system(path)
+    spec = read_system(path, fmu_dirs, own_fmus=archive is None, archive=archive)
     folder = RunFolder(out_dir, overwrite).claim() if out_dir is not None else None
     try:
         cosim = CoSimulation(spec.components, spec.connections, spec.parameters, solver=solver)

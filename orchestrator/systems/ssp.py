@@ -15,6 +15,7 @@ import shutil
 import tempfile
 import zipfile
 import zlib
+from collections.abc import Sequence
 from pathlib import Path
 
 from ..errors import ScenarioError
@@ -104,12 +105,14 @@ def unpack_ssp(ssp: str | Path, dest: str | Path) -> Path:
     return dest / SSD_NAME
 
 
-def read_ssp(ssp: str | Path, dest: str | Path | None = None) -> SystemSpec:
+def read_ssp(ssp: str | Path, dest: str | Path | None = None, extra_dirs: Sequence[str | Path] = ()) -> SystemSpec:
     """The :class:`SystemSpec` of an archive, extracted into ``dest`` (component paths point there).
 
-    Without ``dest`` only the structure is read (the component paths then do not exist).
+    Without ``dest`` only the structure is read (the component paths then do not exist).  Every component
+    must be a member of the archive (an SSD naming ``../../x.fmu`` or an absolute path is refused) unless
+    its FMU lies in one of ``extra_dirs`` (folders the user allowed).
     """
     if dest is not None:
-        return read_system(unpack_ssp(ssp, dest))
+        return read_system(unpack_ssp(ssp, dest), extra_dirs, own_fmus=False, archive=str(ssp))
     with tempfile.TemporaryDirectory(prefix="iqv_ssp_") as tmp:
-        return read_system(unpack_ssp(ssp, tmp))
+        return read_system(unpack_ssp(ssp, tmp), extra_dirs, own_fmus=False, archive=str(ssp))

@@ -12,6 +12,12 @@ linear transformation), parameter values, and the fixed step.  It can be
 
 FMU sources are written relative to the file's folder.  OSP's format has no
 per-connection linear transformation; a spec that needs one must use SSD.
+
+What a system file names is held to where it came from: every component's FMU must lie in the file's
+own folder (or below it), or in iqv-cosim's folder of built FMUs (what ``--write-system`` refers to),
+or in a folder the user gives (``extra_dirs``, ``iqv-cosim --fmu-dir DIR``); an ``.ssp`` archive's
+components must be its own members (:mod:`orchestrator.systems.ssp`).  Two components of one name, a
+value without a name, or one value given twice are refused, each in one line.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree as ET
@@ -27,15 +34,15 @@ from ..cosim.master import Connection
 from ..errors import FmuError, ScenarioError
 from ..fmu import describe_fmu, inspect_fmu
 from ..fmu.archive import parse_untrusted_xml
-from ..user_files import read_user_bytes
+from ..user_files import MAX_USER_FILE_BYTES, read_user_bytes
 
 OSP_NS = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 OSPA_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
-#: a system-structure file larger than this is refused before it is parsed [bytes]
-MAX_SYSTEM_FILE_BYTES = 16 * 2**20
+#: a system-structure file larger than this is refused before it is parsed [bytes] (as every file a user gives)
+MAX_SYSTEM_FILE_BYTES = MAX_USER_FILE_BYTES
 #: the one name of every component's parameter set in a written SSD: ecos applies the values of one
 #: named set only (``ecos simulate --parameterSet iqv-cosim``), libcosim applies them all
 PARAMETER_SET = "iqv-cosim"
@@ -231,13 +238,55 @@ def _attr(e: ET.Element, name: str, where: str) -> str:
     return val
 
 
-def read_system(path: str | Path) -> SystemSpec:
+class _Sources:
+    """Where a system file's FMUs may come from (see the module docstring) and the check of each one."""
+
+    def __init__(self, path: Path, extra_dirs: Sequence[str | Path], own_fmus: bool, archive: str | None) -> None:
+        from ..build.paths import fmu_dir
+
+        self.path, self.archive = path, archive
+        self.roots = [path.parent.resolve()]
+        if own_fmus:
+            self.roots.append(fmu_dir().resolve())
+        self.roots += [Path(d).resolve() for d in extra_dirs]
+        self.names: set[str] = set()
+
+    def component(self, name: str, source: str) -> Path:
+        """The resolved FMU of component ``name``; one line for a second component of that name or a
+        source outside the allowed folders."""
+        if name in self.names:
+            raise ScenarioError(f"{self.path}: two components are named {name!r}; each component needs its own "
+                                "name")
+        self.names.add(name)
+        resolved = (self.path.parent / source).resolve()
+        if not any(resolved.is_relative_to(root) for root in self.roots):
+            where = (f"the archive {self.archive}" if self.archive else
+                     f"{self.roots[0]}" + (" and iqv-cosim's built FMUs" if len(self.roots) > 1 else ""))
+            raise ScenarioError(f"{self.path}: component {name}'s FMU {source} is outside {where}; an FMU from "
+                                "another folder is loaded only if you allow it (iqv-cosim --fmu-dir DIR)")
+        return resolved
+
+
+def _named_value(values: dict[str, Any], var: str, value: Any, where: str) -> None:
+    if var in values:
+        raise ScenarioError(f"{where}: {var} is given twice; give each value once")
+    values[var] = value
+
+
+def read_system(path: str | Path, extra_dirs: Sequence[str | Path] = (), own_fmus: bool = True,
+                archive: str | None = None) -> SystemSpec:
     """Read an ``OspSystemStructure.xml`` or a ``SystemStructure.ssd`` (file or its folder).
 
     Parameters
     ----------
     path : str or Path
         The file, or a folder holding one of the two.
+    extra_dirs : sequence of str or Path, optional
+        Folders its FMUs may come from besides the file's own (see the module docstring).
+    own_fmus : bool, optional
+        Whether iqv-cosim's built FMUs may be named too (not for an ``.ssp``).
+    archive : str, optional
+        The ``.ssp`` the file was unpacked from: its FMUs must be members.
 
     Returns
     -------
@@ -262,26 +311,25 @@ def read_system(path: str | Path) -> SystemSpec:
         root = parse_untrusted_xml(path, data, "system-structure file")
     except FmuError as exc:
         raise ScenarioError(str(exc)) from None
-    base = path.parent
+    sources = _Sources(path, extra_dirs, own_fmus, archive)
     kind = _local(root.tag)
     if kind in ("OspSystemStructure", "SystemStructureDescription"):
-        spec = (_read_osp if kind == "OspSystemStructure" else _read_ssd)(root, base, path)
+        spec = (_read_osp if kind == "OspSystemStructure" else _read_ssd)(root, sources, path)
         check_system(spec, path)
         return spec
     raise ScenarioError(f"{path}: root element <{kind}> is neither OspSystemStructure nor SystemStructureDescription")
 
 
-def _read_osp(root: ET.Element, base: Path, path: Path) -> SystemSpec:
+def _read_osp(root: ET.Element, sources: _Sources, path: Path) -> SystemSpec:
     h_el, t0_el = _child(root, "BaseStepSize"), _child(root, "StartTime")
     comps: dict[str, Path] = {}
     params: dict[str, dict[str, float]] = {}
     for sim in _grandchildren(root, "Simulators", "Simulator"):
         name = _attr(sim, "name", str(path))
-        comps[name] = (base / _attr(sim, "source", f"{path}: simulator {name}")).resolve()
+        comps[name] = sources.component(name, _attr(sim, "source", f"{path}: simulator {name}"))
         for v in _grandchildren(sim, "InitialValues", "InitialValue"):
-            # known gap (left as it is): without a variable attribute the key is None (no one-line error)
-            params.setdefault(name, {})[v.get("variable")] = (  # type: ignore[index]
-                _value(v, f"{path}: {name}.{v.get('variable')}"))
+            var = _attr(v, "variable", f"{path}: simulator {name}")
+            _named_value(params.setdefault(name, {}), var, _value(v, f"{path}: {name}.{var}"), f"{path}: {name}")
     conns = []
     cs = _child(root, "Connections")
     for vc in _grandchildren(root, "Connections", "VariableConnection"):
@@ -333,7 +381,7 @@ def check_system(spec: SystemSpec, path: str | Path) -> None:
                             "connect or remove them")
 
 
-def _read_ssd(root: ET.Element, base: Path, path: Path) -> SystemSpec:
+def _read_ssd(root: ET.Element, sources: _Sources, path: Path) -> SystemSpec:
     system = _child(root, "System")
     if system is None:
         raise ScenarioError(f"{path}: no <ssd:System>")
@@ -341,7 +389,7 @@ def _read_ssd(root: ET.Element, base: Path, path: Path) -> SystemSpec:
     params: dict[str, dict[str, float]] = {}
     for comp in _grandchildren(system, "Elements", "Component"):
         name = _attr(comp, "name", str(path))
-        comps[name] = (base / _attr(comp, "source", f"{path}: component {name}")).resolve()
+        comps[name] = sources.component(name, _attr(comp, "source", f"{path}: component {name}"))
         for pb in _grandchildren(comp, "ParameterBindings", "ParameterBinding"):
             if pb.get("source"):
                 raise ScenarioError(f"{path}: external parameter files ({pb.get('source')}) are not supported; "
@@ -350,9 +398,8 @@ def _read_ssd(root: ET.Element, base: Path, path: Path) -> SystemSpec:
             ps = _child(pv, "ParameterSet") if pv is not None else None
             plist = _child(ps, "Parameters") if ps is not None else None
             for p in (_children(plist, "Parameter") if plist is not None else []):
-                # known gap (left as it is): without a name attribute the key is None (no one-line error)
-                params.setdefault(name, {})[p.get("name")] = (  # type: ignore[index]
-                    _value(p, f"{path}: {name}.{p.get('name')}"))
+                var = _attr(p, "name", f"{path}: component {name}")
+                _named_value(params.setdefault(name, {}), var, _value(p, f"{path}: {name}.{var}"), f"{path}: {name}")
     conns = []
     for c in _grandchildren(system, "Connections", "Connection"):
         lt = _child(c, "LinearTransformation")

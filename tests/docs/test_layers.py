@@ -14,7 +14,7 @@ REPO = Path(__file__).resolve().parents[2]
 
 #: the layers of docs/design.md, "Architecture", first to last (a package imports only from earlier rows)
 LAYERS = (
-    ("errors", "interrupt", "suggest", "user_files", "version"),
+    ("errors", "interrupt", "safe_write", "suggest", "user_files", "version"),
     ("fmu",), ("model",), ("build",), ("paper",), ("results",), ("cosim",), ("systems",), ("campaign",),
     ("suite",), ("cli",),
 )

@@ -1,0 +1,37 @@
+"""Fixtures of the red-team tests (issue 22): the hostile FMUs, built once per session."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+HERE = Path(__file__).resolve().parent
+
+
+@pytest.fixture(scope="session")
+def hostile_dir(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("hostile_fmus")
+
+
+@pytest.fixture(scope="session")
+def hostile(hostile_dir, fmus) -> Path:
+    """The hostile third-party Model Exchange vessel (redteam_assets/model_hostile_vessel.h)."""
+    from redteam_fmus import hostile_vessel_fmu
+
+    return hostile_vessel_fmu(hostile_dir)
+
+
+@pytest.fixture(scope="session")
+def raising_fmi3(hostile_dir) -> Path:
+    """A third-party pythonfmu3 ME vessel whose derivative function raises (redteam_assets/raising_vessel3.py)."""
+    dest = hostile_dir / "fmi3"
+    fmu = dest / "RaisingVessel3.fmu"
+    if not fmu.exists():
+        dest.mkdir(exist_ok=True)
+        res = subprocess.run([sys.executable, "-m", "pythonfmu3", "build", "-f", str(HERE / "redteam_assets" /
+                              "raising_vessel3.py"), "-d", str(dest)], capture_output=True, text=True, cwd=dest)
+        assert fmu.exists(), res.stdout + res.stderr
+    return fmu
