@@ -155,8 +155,8 @@ def remove(folder: Path, name: str) -> None:
         except FileNotFoundError:
             return
         try:
-            if stat.S_ISDIR(st.st_mode):
-                shutil.rmtree(name, dir_fd=fd)
+            if stat.S_ISDIR(st.st_mode):  # rmtree never follows a link inside (it avoids symlink attacks)
+                shutil.rmtree(folder / name)
             else:
                 os.unlink(name, dir_fd=fd)
         except FileNotFoundError:

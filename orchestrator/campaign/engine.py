@@ -483,7 +483,8 @@ def _stop_workers(cluster: Any) -> Callable[[int], str | None]:
         for child in multiprocessing.active_children():
             with contextlib.suppress(Exception):
                 child.kill()
-        if cluster is not None and getattr(cluster, "scratch", ""):
-            shutil.rmtree(cluster.scratch, ignore_errors=True)
+        scratch = str(getattr(cluster, "scratch", "") or "")
+        if scratch:
+            shutil.rmtree(scratch, ignore_errors=True)
         return "the finished cases are in the journal (cases.jsonl); the worker processes were killed"
     return stop

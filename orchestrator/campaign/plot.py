@@ -272,10 +272,11 @@ def plot_campaign(out_dir: str | Path, metrics: list[str] | None = None) -> list
 
     written = []
     for name, fig in campaign_figures(out_dir, metrics):
+        def save(fh: Any, fig: Any = fig) -> None:
+            fig.savefig(fh, format="png", dpi=90, bbox_inches="tight")
+
         try:  # plots/ must be a real folder and each file is written whole, never through a link
-            folder = real_folder(name.parent.parent, name.parent.name)
-            written.append(write_atomic(folder, name.name,
-                                        lambda fh, fig=fig: fig.savefig(fh, format="png", dpi=90, bbox_inches="tight")))
+            written.append(write_atomic(real_folder(name.parent.parent, name.parent.name), name.name, save))
         finally:
             plt.close(fig)
     return written

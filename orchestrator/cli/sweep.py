@@ -214,10 +214,11 @@ def _run(args: argparse.Namespace) -> int:
                 break
             if not args.quiet:
                 print(p)
-    if interrupt.requested() is not None:
-        print(f"iqv-sweep: interrupted by {interrupt.describe(interrupt.requested())} after the campaign; its "
-              f"{len(frame)} case(s) are complete in {args.out}", file=sys.stderr)
-        return interrupt.exit_status(interrupt.requested())
+    late = interrupt.requested()
+    if late is not None:
+        print(f"iqv-sweep: interrupted by {interrupt.describe(late)} after the campaign; its {len(frame)} case(s) "
+              f"are complete in {args.out}", file=sys.stderr)
+        return interrupt.exit_status(late)
     return 0
 
 

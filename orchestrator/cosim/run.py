@@ -173,7 +173,7 @@ def simulate(cosim: CoSimulation, run: RunContext, info: dict[str, Any], steppin
     parts = roles(cosim)
     result = cosim.run(stepping.t_final, stepping.h, t0=stepping.t0, ordering=stepping.ordering, progress=progress)
     data = plant_view(result, parts)
-    events = {n: int(f.events) for n, f in cosim.fmus.items() if isinstance(getattr(f, "events", None), int)}
+    events = {n: ev for n, f in cosim.fmus.items() if isinstance(ev := getattr(f, "events", None), int)}
     info = dict(info, roles=parts, participants={
         n: {"fmi_version": f.description.fmi_version, "interface": f.interface, "integration": f.integration,
             **({"events": events[n]} if n in events else {})}
