@@ -12,6 +12,20 @@ HERE = Path(__file__).resolve().parent
 
 
 @pytest.fixture(scope="session")
+def client(fmus):
+    """One LocalCluster of 2 worker processes for every red-team module (tests/conftest.py's, per session)."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
+    c = Client(cluster, set_as_default=False)
+    yield c
+    c.close()
+    cluster.close()
+
+
+@pytest.fixture(scope="session")
 def hostile_dir(tmp_path_factory) -> Path:
     return tmp_path_factory.mktemp("hostile_fmus")
 

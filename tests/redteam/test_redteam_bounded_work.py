@@ -2,9 +2,9 @@
 
 Each test failed on the code of issue 22 (f6d82aa):
 
-* an FMU that declares 850,000 variables (a 4.5 MB zip, a 63.8 MiB description: under every size limit)
-  is refused in one line (was: loaded and run, 49 s and 2.1 GB here, 108 s in the issue, in every
-  campaign worker again);
+* an FMU that declares more variables than the limit (the issue's 850,000: a 4.5 MB zip, a 63.8 MiB
+  description, under every size limit; here 150,000) is refused in one line (was: loaded and run, 850,000
+  in 49 s and 2.1 GB here, 108 s in the issue, in every campaign worker again);
 * expanding a campaign without ``--x0`` costs about what it costs with one (was: a freshness walk of the
   source tree per case, 4.4 ms a case against 0.4 ms here, 15 ms in the issue: 10^6 cases = hours);
 * the refusal of repeated levels is not quadratic (was: ``keys.count`` per case: 8,000 cases with the
@@ -24,10 +24,12 @@ from orchestrator.campaign import Campaign, make_factor
 from orchestrator.campaign.factors import CampaignError
 from orchestrator.model.scenario import Scenario
 
-DECLARED = 850_000
+#: the issue's FMU declared 850,000 (a 63.8 MiB description); just above the default limit of 100,000 shows
+#: the same: no size limit stops it, and the old code loaded it all
+DECLARED = 150_000
 
 
-def test_an_fmu_declaring_850000_variables_is_refused_in_one_line(hostile_dir, hostile, tmp_path):
+def test_an_fmu_declaring_more_variables_than_the_limit_is_refused_in_one_line(hostile_dir, hostile, tmp_path):
     from redteam_fmus import many_variables_fmu
 
     big = many_variables_fmu(hostile_dir, DECLARED)
@@ -41,7 +43,7 @@ def test_an_fmu_declaring_850000_variables_is_refused_in_one_line(hostile_dir, h
     except subprocess.TimeoutExpired:
         proc.kill()
         proc.communicate()
-        pytest.fail(f"still loading {DECLARED:,} variables after 20 s (was: 49 s, 2.1 GB, then run with exit 0)")
+        pytest.fail(f"still loading {DECLARED:,} variables after 20 s (was: loaded and run with exit 0)")
     res = subprocess.CompletedProcess(cmd, proc.returncode, "", err)
     assert_one_line(res, 1, "iqv-cosim: error: ", "variables")
     assert time.monotonic() - t0 < 20

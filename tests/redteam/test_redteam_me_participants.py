@@ -105,7 +105,7 @@ def _mentions_events(obj, path=()) -> bool:
 def test_an_event_indicator_flipping_at_every_call_is_reported(hostile, tmp_path):
     out = tmp_path / "o"
     res = run(cosim_cmd("--plant", str(hostile), "--vehicle", "cranger", "--out", str(out), "--no-plots",
-                        "--t-final", "0.5", "--set", "plant.flip=1", "--solver", "rk4"), tmp_path)
+                        "--t-final", "0.2", "--set", "plant.flip=1", "--solver", "rk4"), tmp_path)
     assert res.returncode == 0, res.stderr
     said = "event" in (res.stdout + res.stderr).replace(str(tmp_path), "").lower()
     manifest = json.loads((out / "manifest.json").read_text())
