@@ -126,7 +126,7 @@ def claim_folder(out_dir: Path, camp: Campaign, overwrite: bool = False) -> None
         ours = [n for n in (*CAMPAIGN_FILES, *CAMPAIGN_DIRS, LOCK_NAME) if os.path.lexists(out_dir / n)]
         if not overwrite:
             check_no_link(out_dir, *ours)
-            if "cases" in ours:  # the kept run folders' names (case keys) are known in advance
+            if "cases" in ours and (out_dir / "cases").is_dir():  # kept run folders: their names are known in advance
                 check_no_link(out_dir / "cases", *(e.name for e in os.scandir(out_dir / "cases")))
         manifest: dict[str, Any] | None
         try:

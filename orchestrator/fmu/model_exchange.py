@@ -42,6 +42,8 @@ from typing import TYPE_CHECKING, Any
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Model
 
+from plant_fmu import DIVERGED_LOG_CATEGORY
+
 from ..errors import FmuError
 from .base import FmuParticipant
 from .description import ME
@@ -251,8 +253,11 @@ class ModelExchangeParticipant(FmuParticipant):
         raised = self._model_error()
         if raised:  # the FMU's own code failed (and said so); not a divergence of the model
             return FmuError(f"{self._where()}: {raised} (at t = {exc.t:.9g} s)")
-        return FmuError(f"{self._where()}: non-finite {exc.what} {name} = {exc.value} at t = {exc.t:.9g} s: the "
-                        "model diverged", diverged=True)
+        head = f"{self._where()}: non-finite {exc.what} {name} = {exc.value} at t = {exc.t:.9g} s"
+        entry = self._last_error_entry()
+        if entry is not None:  # the FMU logged why (e.g. a bad input it latched): its words, its category
+            return FmuError(f"{head}: {' '.join(entry.text.split())}", diverged=entry.category == DIVERGED_LOG_CATEGORY)
+        return FmuError(f"{head}: the model diverged", diverged=True)
 
     def _model_error(self) -> str:
         """What the FMU's own code reported for the last call, if anything ('' here; FMI 3 may say more)."""

@@ -1,4 +1,5 @@
-"""A guard for Model Exchange FMUs built by PythonFMU3, whose binary crashes the host when the model raises.
+"""A guard for Model Exchange FMUs built by PythonFMU3, whose binary crashes the host when the model raises
+(docs/design.md, trap F20).
 
 PythonFMU3 (0.3.4) runs the FMU's Python class in the importing process.  When the class's
 ``get_continuous_state_derivatives`` raises, its binary prints the traceback (``PyErr_Print``, which

@@ -1,10 +1,10 @@
-"""Time the expansion of a campaign (orchestrator.campaign.expand.expand) at N cases: the "before" figures
-of issue 22, item 6.  Not a test (pytest does not collect it); run it as
+"""Time the expansion of a campaign (orchestrator.campaign.expand.expand) at N cases: the figures of issue 22,
+item 6, before and after.  Not a test (pytest does not collect it); run it as
 
     nice -n 10 .venv/bin/python tests/redteam/bench_expansion.py 1e3:nox0 1e4:nox0 1e5:nox0 1e5:x0 1e5:x0dup
 
 ``nox0``: no x0 in the base (each case gets the paper's start of its law, the path that walks the source
-tree per case); ``x0``: an explicit x0; ``dup``: the last two levels of the outer factor are equal, so the
+tree per case before issue 22); ``x0``: an explicit x0; ``dup``: the last two levels of the outer factor are equal, so the
 first repeated case is near the end (the duplicate check's worst case).  The grid is plant.m13 (N / 100
 levels, outer) x plant.m23 (100 levels).  One JSON line per run.
 """
