@@ -105,16 +105,18 @@ class EcosResult:
 
 
 def run_ecos(system: str | Path, n_steps: int, record: Mapping[str, Sequence[str]],
-             h: float | None = None) -> EcosResult:
+             h: float | None = None, fmu_dirs: Sequence[str | Path] = ()) -> EcosResult:
     """Step an SSP system ``n_steps`` times under ecos, recording ``record`` (component -> variables).
 
     ``h`` defaults to the system's ``baseStepSize``.  The rows are the values after steps 1..n,
     like :func:`orchestrator.systems.libcosim.run_libcosim`.  Parameter values: the file's single
     parameter-set name if it has one, else each value set through ecospy before initialisation.
+    The system's FMUs must lie where :func:`orchestrator.systems.structure.read_system` allows (its folder,
+    our built FMUs, an archive's members) or in ``fmu_dirs``; it is read, and refused, before ecos loads any.
     """
     ecospy = _ecospy()
     location = ssp_location(system)
-    spec, ssd, types = _read(location)
+    spec, ssd, types = _read(location, fmu_dirs)
     h = spec.h if h is None else h
     sets = parameter_set_names(ssd)
     ecospy.EcosLib.set_log_level("err")
@@ -161,7 +163,7 @@ def _ssd_bytes(location: Path) -> bytes:
     return (location / SSD_NAME).read_bytes()
 
 
-def _read(location: Path) -> tuple[Any, bytes, dict[str, dict[str, str]]]:
+def _read(location: Path, fmu_dirs: Sequence[str | Path] = ()) -> tuple[Any, bytes, dict[str, dict[str, str]]]:
     """(SystemSpec, SSD bytes, {component: {variable: FMI type}}) of a folder or an ``.ssp`` archive."""
     from ..fmu import describe_fmu
     from .ssp import SSD_NAME, read_ssp
@@ -173,9 +175,9 @@ def _read(location: Path) -> tuple[Any, bytes, dict[str, dict[str, str]]]:
 
     if location.suffix == ".ssp":
         with tempfile.TemporaryDirectory(prefix="iqv_ecos_") as tmp, zipfile.ZipFile(location) as z:
-            spec = read_ssp(location, tmp)
+            spec = read_ssp(location, tmp, fmu_dirs)
             return spec, z.read(SSD_NAME), types(spec)
-    spec = read_system(location / SSD_NAME)
+    spec = read_system(location / SSD_NAME, fmu_dirs)
     return spec, (location / SSD_NAME).read_bytes(), types(spec)
 
 

@@ -97,7 +97,8 @@ def native_system(fmus, tmp_path_factory) -> Path:
 
 
 def test_ecos_runs_native_fmus_like_our_master(native_system):
-    res = probe("ecos_probe", "native_system_vs_master", {"ssd": str(native_system), "t_final": 20.0})
+    res = probe("ecos_probe", "native_system_vs_master", {"ssd": str(native_system), "t_final": 20.0,
+                                                       "fmu_dirs": [str(native_system.parent.parent / "fmus")]})
     assert res["ecos_vs_master"] <= 1e-12
     assert res["master"]["thruster.t_switch_u"][-1] > 0 and res["master"]["plant.x"][-1] > 5.0   # it moved
 
@@ -110,7 +111,9 @@ def test_the_ecos_program_runs_native_fmus_without_python(native_system, tmp_pat
     assert ldd.returncode == 0 and "libpython" not in ldd.stdout           # a host with no Python in it
     assert "LD_PRELOAD" not in os.environ or "python" not in os.environ["LD_PRELOAD"]
     cli = run_ecos_cli(native_system, 20.0, 0.05, tmp_path)
-    ref = probe("ecos_probe", "native_system_vs_master", {"ssd": str(native_system), "t_final": 20.0})["master"]
+    ref = probe("ecos_probe", "native_system_vs_master", {"ssd": str(native_system), "t_final": 20.0,
+                                                       "fmu_dirs": [str(native_system.parent.parent / "fmus")]})
+    ref = ref["master"]
     n = len(cli["time"])
     assert n >= 400
     for col in ("plant.x", "plant.y", "plant.psi", "plant.u", "thruster.tau_u", "thruster.thrust_r"):

@@ -56,9 +56,12 @@ def loop_vs_master(folder: str, t_final: float = 80.0, overrides: dict | None = 
             "first_x": float(per_component["plant.x"][0]), "time_end": float(per_component["time"][-1])}
 
 
-def native_system_vs_master(ssd: str, t_final: float) -> dict:
-    """A written system of native FMUs: ecospy in this process and our Jacobi master, all Real outputs."""
-    spec = read_system(ssd)
+def native_system_vs_master(ssd: str, t_final: float, fmu_dirs: tuple[str, ...] = ()) -> dict:
+    """A written system of native FMUs: ecospy in this process and our Jacobi master, all Real outputs.
+
+    ``fmu_dirs``: the folders outside the system's own that its FMUs may come from (read_system refuses others).
+    """
+    spec = read_system(ssd, fmu_dirs)
     n = int(round(t_final / spec.h))
     cosim = CoSimulation({k: str(v) for k, v in spec.components.items()}, spec.connections, spec.parameters)
     try:
@@ -66,7 +69,7 @@ def native_system_vs_master(ssd: str, t_final: float) -> dict:
         r = cosim.run(t_final, spec.h, ordering="jacobi", record=record)
     finally:
         cosim.close()
-    e = run_ecos(Path(ssd).parent, n, record)
+    e = run_ecos(Path(ssd).parent, n, record, fmu_dirs=fmu_dirs)
     cols = [c for c in e.columns if c != "time"]
     return {"master": {c: r[c].tolist() for c in cols}, "ecos_vs_master": max(float(np.abs(r[c][1:] - e[c]).max())
                                                                              for c in cols)}

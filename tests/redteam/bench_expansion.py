@@ -3,9 +3,9 @@ item 6, before and after.  Not a test (pytest does not collect it); run it as
 
     nice -n 10 .venv/bin/python tests/redteam/bench_expansion.py 1e3:nox0 1e4:nox0 1e5:nox0 1e5:x0 1e5:x0dup
 
-``nox0``: no x0 in the base (each case gets the paper's start of its law, the path that walks the source
-tree per case before issue 22); ``x0``: an explicit x0; ``dup``: the last two levels of the outer factor are equal, so the
-first repeated case is near the end (the duplicate check's worst case).  The grid is plant.m13 (N / 100
+``nox0``: no x0 in the base (each case gets the paper's start of its law, the path that walked the source
+tree per case before issue 22); ``x0``: an explicit x0; ``dup``: the last two levels of the outer factor are
+equal, so the first repeated case is near the end (the duplicate check's worst case).  The grid is plant.m13 (N / 100
 levels, outer) x plant.m23 (100 levels).  One JSON line per run.
 """
 
