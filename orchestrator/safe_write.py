@@ -37,6 +37,9 @@ from .errors import OutputError
 NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
 _DIRECTORY = getattr(os, "O_DIRECTORY", 0)
 _NONBLOCK = getattr(os, "O_NONBLOCK", 0)
+_BINARY = getattr(os, "O_BINARY", 0)  # Windows: no newline translation
+#: whether the calls take a folder's descriptor (POSIX); elsewhere (Windows) the helpers use plain paths
+_AT = all(f in os.supports_dir_fd for f in (os.open, os.stat, os.mkdir, os.unlink, os.rename))
 
 
 def link_refused(path: Path) -> OutputError:
@@ -49,10 +52,14 @@ def link_refused(path: Path) -> OutputError:
                        "or choose another folder")
 
 
+def _at(folder: Path, name: str, fd: int | None) -> str:
+    """What a call takes for ``folder/name``: the plain name with the folder's descriptor, else the path."""
+    return name if fd is not None else str(folder / name)
+
+
 def _is_link(folder: Path, name: str, fd: int | None = None) -> bool:
     try:
-        st = os.stat(name, dir_fd=fd, follow_symlinks=False) if fd is not None else \
-            os.lstat(folder / name)
+        st = os.stat(_at(folder, name, fd), dir_fd=fd, follow_symlinks=False)
     except FileNotFoundError:
         return False
     except OSError as exc:
@@ -61,8 +68,12 @@ def _is_link(folder: Path, name: str, fd: int | None = None) -> bool:
 
 
 @contextlib.contextmanager
-def folder_fd(folder: Path) -> Iterator[int]:
-    """A descriptor of ``folder`` (the folder itself may be a link the user chose), closed afterwards."""
+def folder_fd(folder: Path) -> Iterator[int | None]:
+    """A descriptor of ``folder`` (the folder itself may be a link the user chose), closed afterwards; None
+    where the platform's calls take no folder descriptor."""
+    if not _AT:
+        yield None
+        return
     try:
         fd = os.open(folder, os.O_RDONLY | _DIRECTORY)
     except OSError as exc:
@@ -86,13 +97,13 @@ def real_folder(folder: Path, name: str, create: bool = True) -> Path:
     with folder_fd(folder) as fd:
         if create:
             try:
-                os.mkdir(name, 0o777, dir_fd=fd)
+                os.mkdir(_at(folder, name, fd), 0o777, dir_fd=fd)
             except FileExistsError:
                 pass
             except OSError as exc:
                 raise OutputError(f"cannot create {path}: {exc.strerror or exc}") from None
         try:
-            st = os.stat(name, dir_fd=fd, follow_symlinks=False)
+            st = os.stat(_at(folder, name, fd), dir_fd=fd, follow_symlinks=False)
         except FileNotFoundError:
             return path
         except OSError as exc:
@@ -116,7 +127,8 @@ def write_atomic(folder: Path, name: str, data: bytes | Callable[[BinaryIO], Non
         if _is_link(folder, name, fd):
             raise link_refused(path)
         try:
-            out = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | NOFOLLOW, 0o644, dir_fd=fd)
+            out = os.open(_at(folder, tmp, fd), os.O_WRONLY | os.O_CREAT | os.O_EXCL | NOFOLLOW | _BINARY, 0o644,
+                          dir_fd=fd)
         except OSError as exc:
             raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
         try:
@@ -125,10 +137,10 @@ def write_atomic(folder: Path, name: str, data: bytes | Callable[[BinaryIO], Non
                     data(fh)
                 else:
                     fh.write(data)
-            os.replace(tmp, name, src_dir_fd=fd, dst_dir_fd=fd)
+            os.replace(_at(folder, tmp, fd), _at(folder, name, fd), src_dir_fd=fd, dst_dir_fd=fd)
         except BaseException as exc:
             with contextlib.suppress(OSError):
-                os.unlink(tmp, dir_fd=fd)
+                os.unlink(_at(folder, tmp, fd), dir_fd=fd)
             if isinstance(exc, OSError):
                 raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
             raise
@@ -140,7 +152,8 @@ def open_append(folder: Path, name: str) -> int:
     path = folder / name
     with folder_fd(folder) as fd:
         try:
-            return os.open(name, os.O_RDWR | os.O_APPEND | os.O_CREAT | NOFOLLOW, 0o644, dir_fd=fd)
+            return os.open(_at(folder, name, fd), os.O_RDWR | os.O_APPEND | os.O_CREAT | NOFOLLOW | _BINARY, 0o644,
+                           dir_fd=fd)
         except OSError as exc:
             if exc.errno == errno.ELOOP or _is_link(folder, name, fd):
                 raise link_refused(path) from None
@@ -151,14 +164,14 @@ def remove(folder: Path, name: str) -> None:
     """Remove ``folder/name`` if it is there: a file or a link (the link, not what it names) or a real folder."""
     with folder_fd(folder) as fd:
         try:
-            st = os.stat(name, dir_fd=fd, follow_symlinks=False)
+            st = os.stat(_at(folder, name, fd), dir_fd=fd, follow_symlinks=False)
         except FileNotFoundError:
             return
         try:
             if stat.S_ISDIR(st.st_mode):  # rmtree never follows a link inside (it avoids symlink attacks)
                 shutil.rmtree(folder / name)
             else:
-                os.unlink(name, dir_fd=fd)
+                os.unlink(_at(folder, name, fd), dir_fd=fd)
         except FileNotFoundError:
             pass
         except OSError as exc:
@@ -171,7 +184,8 @@ def read_bounded(folder: Path, name: str, max_bytes: int) -> bytes | None:
     path = folder / name
     with folder_fd(folder) as fd:
         try:
-            f = os.open(name, os.O_RDONLY | NOFOLLOW | _NONBLOCK, dir_fd=fd)
+            f = os.open(_at(folder, name, fd), os.O_RDONLY | NOFOLLOW | _NONBLOCK | _BINARY,
+                        dir_fd=fd)
         except FileNotFoundError:
             return None
         except OSError as exc:
