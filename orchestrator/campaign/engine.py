@@ -149,6 +149,7 @@ def open_client(settings: EngineSettings) -> tuple[Any, Any]:
     check_workers(settings.workers, None)
     n = settings.workers if settings.workers is not None else (os.cpu_count() or 1)
     use_compiled_path()
+    _quiet_resource_tracker()
     cluster = _scratch_cluster(n, logging.ERROR if settings.progress else logging.CRITICAL)
     try:
         return Client(cluster, set_as_default=False), cluster
@@ -476,7 +477,9 @@ def _run_on(client: Any, cluster: Any, cases: Sequence[CampaignCase], out_dir: P
 
 
 def _stop_workers(cluster: Any) -> Callable[[int], str | None]:
-    """The escalation of a second signal: kill our LocalCluster's worker processes, remove its scratch folder."""
+    """The escalation of a second signal: kill our LocalCluster's worker processes, remove its scratch folder
+    (the named semaphores they held are removed by multiprocessing's resource tracker, quietly:
+    :func:`_quiet_resource_tracker`)."""
     def stop(signum: int) -> str | None:
         import multiprocessing
 
@@ -488,3 +491,25 @@ def _stop_workers(cluster: Any) -> Callable[[int], str | None]:
             shutil.rmtree(scratch, ignore_errors=True)
         return "the finished cases are in the journal (cases.jsonl); the worker processes were killed"
     return stop
+
+
+def _quiet_resource_tracker() -> None:
+    """Start multiprocessing's resource tracker (if it is not running) with its leak warnings off.
+
+    It removes the named semaphores of processes that ended without removing them (worker processes
+    killed by a second signal or a case timeout, a process that ends with ``os._exit``) and says so with a
+    warning per kind, a few raw lines on stderr; the semaphores are removed either way.
+    """
+    from multiprocessing import resource_tracker
+
+    old = os.environ.get("PYTHONWARNINGS")
+    os.environ["PYTHONWARNINGS"] = ",".join(filter(None, [old, "ignore:resource_tracker:UserWarning"]))
+    try:
+        resource_tracker.ensure_running()
+    except Exception:  # noqa: BLE001  (no tracker: nothing to quiet)
+        pass
+    finally:
+        if old is None:
+            os.environ.pop("PYTHONWARNINGS", None)
+        else:
+            os.environ["PYTHONWARNINGS"] = old

@@ -10,7 +10,9 @@ moment is exact and no test sleeps.
   ``distributed.worker - ERROR``: too rare for a test here);
 * a stop before any case finished does not claim "0 finished case(s) kept in D" for a D it removed;
 * ``--case-timeout``: a case that hangs (an ME plant spinning in fmi2GetDerivatives) becomes a failed row
-  with reason ``timeout``, and the campaign ends (was: the option does not exist; the campaign never ends).
+  with reason ``timeout``, and the campaign ends (was: the option does not exist; the campaign never ends);
+* a second signal while the campaign's main thread is stuck ends it at once: the worker processes killed,
+  the scratch folder removed, one line (was: the second signal was recorded like the first).
 
 Not a test here: a SIGTERM to the process group while a case hangs ended the campaign (exit 143) but printed
 2-3 raw ``distributed.scheduler - ERROR - Task ... marked as failed because 1 workers died`` lines under -q
@@ -23,9 +25,10 @@ The hung single run (a second signal ends it, rows kept) is in test_me_participa
 from __future__ import annotations
 
 import signal
+import subprocess
 
 import pytest
-from redteam_util import assert_one_line, entry_cmd, run, sweep_cmd, tree, wait_for
+from redteam_util import assert_one_line, entry_cmd, env, run, sweep_cmd, tree, wait_for
 
 from orchestrator.campaign.store import load_rows
 
@@ -80,3 +83,25 @@ def test_a_hung_case_becomes_a_failed_row_with_reason_timeout(hostile, tmp_path)
     rows = {r["plant.t_spin"]: r for r in load_rows(out).values()}
     assert rows[1e300]["status"] == "ok"
     assert rows[0.52]["status"] == "failed" and rows[0.52]["reason"] == "timeout", rows[0.52]
+
+
+def test_a_second_signal_while_the_campaign_is_stuck_ends_it_at_once(fmus, tmp_path):
+    # two signals at the start of the cases, then the main thread stuck (as when the cluster's close waits for a
+    # worker that spins in C): only the second signal's watchdog can end the process
+    out = tmp_path / "camp"
+    hook = ("import os, signal, threading\nimport orchestrator.campaign.engine as m\n"
+            "def hooked(self, tasks):\n    os.kill(os.getpid(), signal.SIGTERM)\n"
+            "    os.kill(os.getpid(), signal.SIGTERM)\n    threading.Event().wait()\n"
+            "m._Driver.run = hooked")
+    proc = subprocess.Popen(entry_cmd("iqv_sweep", hook, *SMALL, "--out", str(out)), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=tmp_path, env=env(tmp_path), start_new_session=True)
+    try:
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    res = subprocess.CompletedProcess(proc.args, proc.returncode, "", err)
+    # was: the second signal was recorded like the first, and the process waited for the stuck thread for good
+    assert_one_line(res, 143, "iqv-sweep: ", "second SIGTERM", "worker processes were killed")
+    wait_for(lambda: tree(tmp_path / "tmp") == [], 10, what="TMPDIR emptied (the cluster's scratch folder)")
