@@ -92,18 +92,34 @@ def test_the_inprocess_engine_refuses_a_recorder_beyond_the_cap_before_allocatin
     assert "2 GiB" in got["error"], got["error"]
 
 
+MEMORY = """
+import json
+from orchestrator.campaign import Campaign, make_factor
+from orchestrator.campaign.expand import expand
+from orchestrator.campaign.inprocess_engine import run_inprocess_batch
+from orchestrator.model.scenario import Scenario
+rows = {}
+for t_final, h in ((5.0, 1e-9), (1.0, 1.0 / 6_500_000)):
+    cases = expand(Campaign(base=Scenario(t_final=t_final), factors=[make_factor("h", [h])], engine="inprocess"))
+    row = run_inprocess_batch(cases)[0]
+    rows[repr(h)] = {k: row.get(k) for k in ("status", "reason", "error")}
+print(json.dumps(rows))
+"""
+
+
 def test_a_memory_error_is_a_documented_reason_and_no_traceback(fmus, tmp_path):
-    out = tmp_path / "camp"
-    # h = 1e-9 over 5 s: a 1.35 TiB recorder, which no machine allocates
-    res = run(sweep_cmd("--engine", "inprocess", "--t-final", "5", "--vary", "h=1e-9", "--workers", "1",
-                        "--out", str(out), "-q", "--no-plots"), tmp_path, timeout=120)
+    # h = 1e-9 over 5 s: a 1.35 TiB recorder, which no machine allocates; h = 1/6.5e6 over 1 s: 1.79 GiB, under
+    # the 2 GiB cap but over what a 1.5 GiB address space leaves (a real MemoryError)
+    res = subprocess.run([sys.executable, "-c", MEMORY], capture_output=True, text=True, timeout=120,
+                         env=env(tmp_path, IQV_NUMBA="0"), cwd=tmp_path, preexec_fn=limit_address_space(3 * 2**29))
     assert res.returncode == 0, res.stderr[-2000:]
-    row = next(iter(load_rows(out).values()))
-    # was: reason "error" (not in README's list), "MemoryError: Unable to allocate 1.35 TiB ..."
-    assert row["reason"] in _documented_reasons(), (row["reason"], row["error"])
-    assert row["reason"] == "step-limit", (row["reason"], row["error"])   # what the FMU engine says for it
-    # was: "distributed.worker - ERROR - Compute Failed" and the task's traceback, 13 lines under -q
-    assert res.stderr == "", res.stderr[-2000:]
+    rows = json.loads(res.stdout.strip().splitlines()[-1])
+    cap, memory = rows[repr(1e-9)], rows[repr(1.0 / 6_500_000)]
+    # was: reason "error" (not in README's list), "MemoryError: Unable to allocate 1.35 TiB ...", raised out of
+    # the task ("distributed.worker - ERROR - Compute Failed" and its traceback, 13 lines under -q)
+    assert cap["reason"] == "step-limit", cap          # what the FMU engine says for it
+    assert memory["status"] == "failed" and memory["reason"] in _documented_reasons(), memory
+    assert memory["reason"] == "out-of-memory" and "MemoryError" in memory["error"], memory
 
 
 def test_iqv_cosim_under_a_tight_address_space_limit_is_one_line(fmus, tmp_path):
