@@ -34,8 +34,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from collections.abc import Callable
-from ctypes import POINTER, byref, c_double, c_int, c_void_p
+from ctypes import POINTER, byref, c_char_p, c_double, c_int, c_void_p
 from typing import Any
 
 import numpy as np
@@ -301,6 +302,7 @@ class CVodeIntegrator:
         self.ctx = SUNContext()
         self._check(SUNContext_Create(SUN_COMM_NULL, byref(self.ctx)), "SUNContext_Create")
         self._lib.clear_err_handlers(self.ctx)  # no messages on stderr: ours records them
+        self._lib.quiet_warnings(self.ctx)      # nor SUNDIALS's logger lines ("t + h = t on the next step")
         self.ehfun_ = SUNErrHandlerFn(self._on_error)
         SUNContext_PushErrHandler(self.ctx, self.ehfun_, None)
         self.xv = N_VNew_Serial(self.nx, self.ctx)
@@ -422,6 +424,18 @@ class _Sundials:
 
     def set_stop_time(self, mem: c_void_p | None, t: float) -> None:
         self._stop(mem, t)
+
+    def quiet_warnings(self, ctx: Any) -> None:
+        """Send the warning lines the context's logger prints on stderr to the null device (SUNDIALS 7)."""
+        get = getattr(self.core, "SUNContext_GetLogger", None)
+        set_file = getattr(self.core, "SUNLogger_SetWarningFilename", None)
+        if get is None or set_file is None:
+            return
+        get.argtypes, get.restype = [c_void_p, POINTER(c_void_p)], c_int
+        set_file.argtypes, set_file.restype = [c_void_p, c_char_p], c_int
+        logger = c_void_p()
+        if get(ctx, byref(logger)) == 0 and logger.value:  # "" leaves it as it is: the null device takes them
+            set_file(logger, os.devnull.encode())
 
     def clear_err_handlers(self, ctx: Any) -> None:
         self.core.SUNContext_ClearErrHandlers(ctx)
