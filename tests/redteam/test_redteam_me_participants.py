@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import signal
 import subprocess
+import sys
 
 import pytest
 from redteam_util import assert_one_line, cosim_cmd, env, lines, run, tree, wait_for
@@ -57,6 +58,25 @@ def test_nan_derivatives_in_a_campaign_are_reason_diverged(client, hostile, tmp_
     # was: reason fmu-error ("CVODE failed ..." / "controller ... input x = nan")
     assert (bad["status"], bad["reason"]) == ("failed", "diverged"), (bad["reason"], bad["error"])
     assert "plant" in bad["error"], bad["error"]
+
+
+SUNDIALS_UNCHECKED = """
+import sys
+import orchestrator.fmu.solvers as s
+s._check_finite = lambda *a: None    # CVODE gets the NaN derivatives, as it did before they were checked
+s.CVODE_MAX_STEPS = 100              # and gives up sooner (it warns within its first steps)
+from orchestrator.cli.cosim import main
+print("rc", main(sys.argv[1:]))
+"""
+
+
+def test_sundials_own_warning_lines_are_not_printed(hostile, tmp_path):
+    res = run([sys.executable, "-c", SUNDIALS_UNCHECKED, "--plant", str(hostile), "--vehicle", "cranger", "--out",
+               str(tmp_path / "o"), "--no-plots", "-q", "--t-final", "2", "--set", "plant.t_nan=1.02"], tmp_path)
+    # was: 10 lines "[WARNING][rank 0][.../cvode.c:1507][CVode] Internal t = 1.02 and h = ... are such that t + h
+    # = t on the next step" from SUNDIALS's logger (on stdout, under -q) besides our one line
+    assert "[WARNING]" not in res.stdout + res.stderr, (res.stdout + res.stderr)[:600]
+    assert len(lines(res)) == 1, res.stderr[-2000:]
 
 
 # 2. a plant that hangs in its derivatives
