@@ -5,8 +5,9 @@ The plant is assets/model_hostile_vessel.h (C, FMI 2.0 ME, our plant's names, no
 of issue 22 (f6d82aa):
 
 * NaN derivatives are found at the step they appear and blamed on the plant as diverged (was, CVODE: "CVODE
-  failed ... mxstep steps" naming neither the plant nor NaN, after 10 lines of SUNDIALS warnings on stderr
-  under -q; RK4: the controller blamed, "input x = nan"; in a campaign reason ``fmu-error``);
+  failed ... mxstep steps" naming neither the plant nor NaN, after 10 lines of SUNDIALS warnings under -q;
+  RK4: the controller blamed, "input x = nan"; in a campaign reason ``fmu-error``); SUNDIALS's own warning
+  lines are not printed even when CVODE does get NaN;
 * a plant spinning in fmi2GetDerivatives: the first signal is only recorded, the second ends the run with
   its rows kept (was: deaf to SIGINT twice and SIGTERM; only kill -9, which loses every row);
 * an event indicator that flips at every call is reported (a warning or an event count); was: 24x slower
