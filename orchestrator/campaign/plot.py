@@ -26,6 +26,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..paper.start import calibrated_psi0
+from ..safe_write import real_folder, write_atomic
 from .factors import CampaignError
 from .folder import INCOMPLETE
 from .store import FIRST_COLUMNS, read_manifest, read_table
@@ -278,14 +279,17 @@ def plot_campaign(out_dir: str | Path, metrics: list[str] | None = None) -> list
     """Draw the maps of a campaign folder into ``out_dir/plots``; return the files written."""
     import matplotlib.pyplot as plt
 
-    from ..results.stamp import save_figure
+    from ..results.stamp import stamp
 
     written = []
     for name, fig in campaign_figures(out_dir, metrics):
-        name.parent.mkdir(exist_ok=True)
-        save_figure(fig, name, (__name__,), dpi=90, bbox_inches="tight")
-        plt.close(fig)
-        written.append(name)
+        def save(fh: Any, fig: Any = fig) -> None:
+            fig.savefig(fh, format="png", dpi=90, bbox_inches="tight", metadata=stamp((__name__,)))
+
+        try:  # plots/ must be a real folder and each file is written whole, never through a link
+            written.append(write_atomic(real_folder(name.parent.parent, name.parent.name), name.name, save))
+        finally:
+            plt.close(fig)
     return written
 
 

@@ -72,7 +72,8 @@ from ..model.scenario import ORDERINGS
 from ..model.stop import StopCondition
 from .channels import TypedChannels, convert_value, on_real_bus
 
-__all__ = ["ORDERINGS", "Connection", "CoSimulation", "RecorderLimitError", "SimulationResult", "StopReason"]
+__all__ = ["ORDERINGS", "Connection", "CoSimulation", "RecorderLimitError", "SimulationResult", "StopReason",
+           "check_recorder", "step_count"]
 
 #: the recorder is preallocated: (steps + 1) x columns x 8 bytes must stay below this [bytes]
 MAX_RECORD_BYTES = 2 * 1024 ** 3
@@ -80,6 +81,31 @@ MAX_RECORD_BYTES = 2 * 1024 ** 3
 
 class RecorderLimitError(PlanError):
     """The run's recorder would need more memory than :data:`MAX_RECORD_BYTES` (raised before it starts)."""
+
+
+def step_count(t_final: float, h: float, t0: float = 0.0) -> int:
+    """The number of steps from ``t0`` to ``t_final`` [s]; :class:`PlanError` unless h > 0 divides the horizon.
+
+    The one rule of every engine (the master, the in-process twin): a run ends exactly at t_final.
+    """
+    if not (h > 0 and math.isfinite(h)):
+        raise PlanError(f"step size h = {h!r} must be a positive number")
+    if not (math.isfinite(t_final) and math.isfinite(t0)):
+        raise PlanError(f"start and final time must be finite numbers (t0 = {t0!r}, t_final = {t_final!r})")
+    n_steps = int(round((t_final - t0) / h))
+    if n_steps < 1 or abs(t0 + n_steps * h - t_final) > 1e-9 * max(1.0, abs(t_final)):
+        raise PlanError(f"t_final - t0 = {t_final - t0:g} s must be a positive multiple of h = {h:g} s")
+    return n_steps
+
+
+def check_recorder(n_steps: int, n_columns: int) -> None:
+    """:class:`RecorderLimitError` if ``n_steps`` + 1 rows of ``n_columns`` float64 (time included) would need
+    more than :data:`MAX_RECORD_BYTES`; checked before anything is allocated."""
+    need = (n_steps + 1) * n_columns * 8
+    if need > MAX_RECORD_BYTES:
+        raise RecorderLimitError(f"the run would record {n_steps + 1:,} rows x {n_columns} columns = "
+                                 f"{need / 2**30:.2f} GiB, more than the {MAX_RECORD_BYTES / 2**30:.0f} GiB this "
+                                 "master keeps in memory; use a larger step, a shorter run or record fewer variables")
 
 
 class StopReason(str, enum.Enum):
@@ -91,6 +117,7 @@ class StopReason(str, enum.Enum):
     FMU_ERROR = "fmu-error"      #: an FMU returned an error status while stepping
     ENDED_BY_FMU = "ended-by-fmu"  #: an FMU ended the simulation itself (``ended`` says which and when)
     STOP_CONDITION = "stop-condition"  #: the user's stop condition held (``--stop-on``; ``ended`` says when)
+    TIMEOUT = "timeout"          #: the run went on longer than its wall-time limit (a campaign's --case-timeout)
 
 
 @dataclasses.dataclass
@@ -287,6 +314,8 @@ class CoSimulation:
                  limits: ArchiveLimits | None = None) -> None:
         self.fmus: dict[str, FmuParticipant] = {}
         self.runs = 0
+        self._live: tuple[np.ndarray, list[str], np.ndarray] | None = None  # the stepping run (partial_result)
+        self._recorded = 0
         descriptions = descriptions or {}
         # from the first FMU loaded until close(), a signal is only recorded (an exception raised inside a
         # PythonFMU callback, e.g. while it instantiates, would be fmi2Fatal); the stepping loop stops at the next
@@ -387,14 +416,7 @@ class CoSimulation:
     def _check_run(self, t_final: float, h: float, t0: float, ordering: str) -> int:
         if ordering not in ORDERINGS:
             raise PlanError(f"ordering must be one of {', '.join(ORDERINGS)}, not {ordering!r}")
-        if not (h > 0 and math.isfinite(h)):
-            raise PlanError(f"step size h = {h!r} must be a positive number")
-        if not (math.isfinite(t_final) and math.isfinite(t0)):
-            raise PlanError(f"start and final time must be finite numbers (t0 = {t0!r}, t_final = {t_final!r})")
-        n_steps = int(round((t_final - t0) / h))
-        if n_steps < 1 or abs(t0 + n_steps * h - t_final) > 1e-9 * max(1.0, abs(t_final)):
-            raise PlanError(f"t_final - t0 = {t_final - t0:g} s must be a positive multiple of h = {h:g} s")
-        return n_steps
+        return step_count(t_final, h, t0)
 
     def _record_plans(self, record: Mapping[str, Sequence[str]] | None
                       ) -> tuple[dict[str, list[str]], dict[str, list[str]]]:
@@ -447,12 +469,7 @@ class CoSimulation:
             plan, typed_plan = self._with_stop_variable(stop_on, plan, typed_plan)
         columns = [f"{n}.{v}" for n, vs in plan.items() for v in vs]
         n_typed = sum(self._n_typed_columns(typed_plan).values())
-        need = (n_steps + 1) * (len(columns) + n_typed + 1) * 8
-        if need > MAX_RECORD_BYTES:
-            raise RecorderLimitError(f"the run would record {n_steps + 1:,} rows x {len(columns) + n_typed + 1} "
-                                     f"columns = {need / 2**30:.2f} GiB, more than the "
-                                     f"{MAX_RECORD_BYTES / 2**30:.0f} GiB this master keeps in memory; use a larger "
-                                     "step, a shorter run or record fewer variables")
+        check_recorder(n_steps, len(columns) + n_typed + 1)
         settings = {"t0": t0, "t_final": t_final, "h": h, "ordering": ordering, "order": self.order,
                     "record_after": self.record_after, "parameters": self.parameters}
         if self.runs:
@@ -470,8 +487,13 @@ class CoSimulation:
         times = t0 + h * np.arange(n_steps + 1)
         wall0 = _time.perf_counter()
         stop = self._stop_check(stop_on, bus, typed) if stop_on is not None else None
-        k, error, signum, reason, ended = self._step_loop(bus, typed, rows, times, n_steps, t0, h,
-                                                          ordering == "gauss-seidel", progress, stop)
+        self._live = (times, columns, rows)
+        self._recorded = 0
+        try:
+            k, error, signum, reason, ended = self._step_loop(bus, typed, rows, times, n_steps, t0, h,
+                                                              ordering == "gauss-seidel", progress, stop)
+        finally:
+            self._live = None
         if reason is StopReason.STOP_CONDITION and ended is not None:
             ended = {**ended, "how": f"--stop-on {stop_on}"}
         wall = _time.perf_counter() - wall0
@@ -487,6 +509,21 @@ class CoSimulation:
         order = self._column_order(columns, typed_columns) if typed_columns else []
         return SimulationResult(times[:k], columns, values, error is None, error, list(self.connections),
                                 list(self.unconnected), settings, wall, signum, reason, typed_columns, order, ended)
+
+    def partial_result(self) -> SimulationResult | None:
+        """While :meth:`run` steps (from another thread: the escalation of a second signal), the rows recorded
+        so far, finite ones only, as an incomplete result; None when no run is stepping."""
+        live = self._live
+        if live is None:
+            return None
+        times, columns, rows = live
+        values = rows[:self._recorded].copy()
+        finite = np.isfinite(values).all(axis=1)
+        k = len(values) if finite.all() else int(np.argmin(finite))
+        cols, values = self._alias_columns(list(columns), values[:k])
+        return SimulationResult(times[:k], cols, values, False, "stopped while an FMU did not return",
+                                list(self.connections), list(self.unconnected), {}, 0.0, None,
+                                StopReason.INTERRUPTED)
 
     def _with_stop_variable(self, cond: StopCondition, plan: dict[str, list[str]], typed: dict[str, list[str]]
                             ) -> tuple[dict[str, list[str]], dict[str, list[str]]]:
@@ -576,7 +613,7 @@ class CoSimulation:
                     np.take(values, index, out=rows[k])
                     if record_typed is not None:
                         record_typed(k)
-                    recorded = k + 1
+                    recorded = self._recorded = k + 1
                     for write, step, read in post:
                         write()
                         step(t, h)
@@ -585,7 +622,7 @@ class CoSimulation:
                     np.take(values, index, out=rows[k])
                     if record_typed is not None:
                         record_typed(k)
-                    recorded = k + 1
+                    recorded = self._recorded = k + 1
                     for write, _, _ in steps:
                         write()
                     for _, step, read in steps:

@@ -20,7 +20,10 @@ A request to terminate (``terminateSimulation``) raises :class:`~orchestrator.fm
 at the time of the event (the FMU's values there can be read; the master ends the run there).  An event
 iteration that does not settle in :data:`MAX_EVENT_ITERATIONS`, more than :data:`MAX_EVENTS_PER_STEP`
 events in one communication step, and solver failures raise :class:`~orchestrator.errors.FmuError`.
-Every event handled is logged in :attr:`ModelExchangeParticipant.events` (time and kind).
+A NaN or infinite derivative or state is this participant's divergence (``FmuError.diverged``), named
+with the variable and the time it appeared.  Every event handled is logged in
+:attr:`ModelExchangeParticipant.events` (time and kind); :attr:`ModelExchangeParticipant.model_events`
+counts the time, state and step events (the run's summary warns when they come at nearly every step).
 The saved state (``get_state``) carries the participant's
 own time and next time event along with the FMU's state; ``serialize_state`` prefixes them.
 
@@ -41,11 +44,13 @@ from typing import TYPE_CHECKING, Any
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Model
 
+from plant_fmu import DIVERGED_LOG_CATEGORY
+
 from ..errors import FmuError
 from .base import FmuParticipant, SimulationEnded
 from .description import ME
 from .fmi2 import Fmi2Participant
-from .solvers import ModelAccess, SolverOptions, make_integrator
+from .solvers import ModelAccess, NonFiniteModel, SolverOptions, make_integrator
 
 if TYPE_CHECKING:
     from .archive import ArchiveLimits
@@ -116,6 +121,8 @@ class ModelExchangeParticipant(FmuParticipant):
         #: :data:`MAX_LOGGED_EVENTS`; ``event_count`` counts them all
         self.events: list[tuple[float, str]] = []
         self.event_count = 0
+        #: the time, state and step events since the last initialisation (not the input changes)
+        self.model_events = 0
 
     def _log_event(self, t: float, kind: str) -> None:
         self.event_count += 1
@@ -202,6 +209,7 @@ class ModelExchangeParticipant(FmuParticipant):
             self._integrator.close()
         self._integrator = make_integrator(self.solver, self._model_access(), self._time)
         self._inputs_changed = False
+        self.model_events = 0
 
     def do_step(self, t: float, h: float) -> None:
         """Integrate [t, t + h] with the inputs held, handling every event inside (see the module docstring)."""
@@ -232,7 +240,10 @@ class ModelExchangeParticipant(FmuParticipant):
                 target = max(nxt, now)
             state_event = step_event = False
             if target - now > eps:
-                end = integ.advance(now, target)
+                try:
+                    end = integ.advance(now, target)
+                except NonFiniteModel as exc:
+                    raise self._diverged(exc) from None
                 now, state_event = end.t, end.state_event
                 if needs_step_call:
                     step_event, terminate = self._completed_integrator_step()
@@ -244,11 +255,33 @@ class ModelExchangeParticipant(FmuParticipant):
             if time_event or state_event or step_event:
                 self._log_event(now, "time" if time_event else "state" if state_event else "step")
                 events += 1
+                self.model_events += 1
                 if events > MAX_EVENTS_PER_STEP:
                     raise FmuError(f"{self._where()}: more than {MAX_EVENTS_PER_STEP} events between t = {t:.9g} "
                                    f"and {t_end:.9g} s (chattering or Zeno behaviour)")
                 self._event(now)
         self._time = t_end
+
+    def _diverged(self, exc: NonFiniteModel) -> FmuError:
+        """This participant's divergence, naming the derivative or state (and what the FMU said, if anything)."""
+        names = [(u.variable.name, getattr(u.variable.derivative, "name", None) or f"state {i}")
+                 for i, u in enumerate(self.md.derivatives)]
+        if exc.index < len(names):
+            name = names[exc.index][0] if exc.what == "derivative" else names[exc.index][1]
+        else:
+            name = f"{exc.what} {exc.index}"
+        raised = self._model_error()
+        if raised:  # the FMU's own code failed (and said so); not a divergence of the model
+            return FmuError(f"{self._where()}: {raised} (at t = {exc.t:.9g} s)")
+        head = f"{self._where()}: non-finite {exc.what} {name} = {exc.value} at t = {exc.t:.9g} s"
+        entry = self._last_error_entry()
+        if entry is not None:  # the FMU logged why (e.g. a bad input it latched): its words, its category
+            return FmuError(f"{head}: {' '.join(entry.text.split())}", diverged=entry.category == DIVERGED_LOG_CATEGORY)
+        return FmuError(f"{head}: the model diverged", diverged=True)
+
+    def _model_error(self) -> str:
+        """What the FMU's own code reported for the last call, if anything ('' here; FMI 3 may say more)."""
+        return ""
 
     # -- inputs ----------------------------------------------------------------------
     def set(self, values: Mapping[str, Any]) -> None:

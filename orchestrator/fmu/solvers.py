@@ -23,21 +23,27 @@ for every stretch between two events or communication points, as FMPy's own ``si
     1e-12 s (at most 60 halvings), and the integration stops just past it.
 
 State events are sign changes of any indicator from <0 to >=0 or from >0 to <=0 (FMPy's rule).
+
+Every derivative the FMU returns and every state an integrator computes is checked: the first NaN or
+infinity raises :class:`NonFiniteModel` where it appears (which derivative or state, at which time), and
+the participant reports it as its own divergence (:mod:`orchestrator.fmu.model_exchange`), before a
+controller reads a NaN output or CVODE spends its steps on it.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from collections.abc import Callable
-from ctypes import POINTER, byref, c_double, c_int, c_void_p
+from ctypes import POINTER, byref, c_char_p, c_double, c_int, c_void_p
 from typing import Any
 
 import numpy as np
 
 from ..errors import FmuError, ScenarioError
 
-__all__ = ["METHODS", "ModelAccess", "SolverOptions", "StepEnd", "make_integrator"]
+__all__ = ["METHODS", "ModelAccess", "NonFiniteModel", "SolverOptions", "StepEnd", "make_integrator"]
 
 METHODS = ("cvode", "rk4", "euler")
 DEFAULT_RTOL = 1e-8
@@ -109,6 +115,20 @@ class ModelAccess:
     get_nominals: Callable[[Pointer, int], None]
 
 
+class NonFiniteModel(Exception):
+    """A derivative the FMU returned, or a state an integrator computed, is NaN or infinite."""
+
+    def __init__(self, what: str, index: int, value: float, t: float) -> None:
+        super().__init__(f"non-finite {what} {index} = {value} at t = {t:.9g} s")
+        self.what, self.index, self.value, self.t = what, index, value, t
+
+
+def _check_finite(values: np.ndarray, what: str, t: float) -> None:
+    if not np.isfinite(values).all():
+        i = int(np.argmin(np.isfinite(values)))
+        raise NonFiniteModel(what, i, float(values[i]), t)
+
+
 class StepEnd:
     """Where one ``advance`` ended: the time reached and whether a state event stopped it there."""
 
@@ -173,6 +193,7 @@ class FixedStepIntegrator:
         self._time(t)
         self.m.set_x(self.pxt, self.m.nx)
         self.m.get_dx(self.pk[out], self.m.nx)
+        _check_finite(self.k[out], "derivative", t)
 
     def _step(self, t: float, dt: float) -> None:
         """x := one step of length dt from x0 at t; the FMU is left at t + dt with x."""
@@ -184,6 +205,7 @@ class FixedStepIntegrator:
                     self.fmu_has_x0 = True
                 self._time(t)
                 m.get_dx(self.pk[0], m.nx)
+                _check_finite(k[0], "derivative", t)
                 self.k1_valid = True
             if self.method == "euler":
                 np.multiply(k[0], dt, out=self.x)
@@ -197,6 +219,7 @@ class FixedStepIntegrator:
                 self.tmp += k[3]
                 np.multiply(self.tmp, dt / 6.0, out=self.x)
             self.x += self.x0
+            _check_finite(self.x, "state", t + dt)
             m.set_x(self.px, m.nx)
             self.fmu_has_x0 = False
         self._time(t + dt)
@@ -279,6 +302,7 @@ class CVodeIntegrator:
         self.ctx = SUNContext()
         self._check(SUNContext_Create(SUN_COMM_NULL, byref(self.ctx)), "SUNContext_Create")
         self._lib.clear_err_handlers(self.ctx)  # no messages on stderr: ours records them
+        self._lib.quiet_warnings(self.ctx)      # nor SUNDIALS's logger lines ("t + h = t on the next step")
         self.ehfun_ = SUNErrHandlerFn(self._on_error)
         SUNContext_PushErrHandler(self.ctx, self.ehfun_, None)
         self.xv = N_VNew_Serial(self.nx, self.ctx)
@@ -330,6 +354,8 @@ class CVodeIntegrator:
             else:
                 self.m.set_x(self.NV_DATA_S(y), self.nx)
                 self.m.get_dx(self.NV_DATA_S(ydot), self.nx)
+                _check_finite(np.ctypeslib.as_array(self.NV_DATA_S(y), (self.nx,)), "state", t)
+                _check_finite(np.ctypeslib.as_array(self.NV_DATA_S(ydot), (self.nx,)), "derivative", t)
         except BaseException as exc:  # noqa: BLE001  (re-raised after CVode returns)
             self.error = exc
             return -1
@@ -398,6 +424,18 @@ class _Sundials:
 
     def set_stop_time(self, mem: c_void_p | None, t: float) -> None:
         self._stop(mem, t)
+
+    def quiet_warnings(self, ctx: Any) -> None:
+        """Send the warning lines the context's logger prints on stderr to the null device (SUNDIALS 7)."""
+        get = getattr(self.core, "SUNContext_GetLogger", None)
+        set_file = getattr(self.core, "SUNLogger_SetWarningFilename", None)
+        if get is None or set_file is None:
+            return
+        get.argtypes, get.restype = [c_void_p, POINTER(c_void_p)], c_int
+        set_file.argtypes, set_file.restype = [c_void_p, c_char_p], c_int
+        logger = c_void_p()
+        if get(ctx, byref(logger)) == 0 and logger.value:  # "" leaves it as it is: the null device takes them
+            set_file(logger, os.devnull.encode())
 
     def clear_err_handlers(self, ctx: Any) -> None:
         self.core.SUNContext_ClearErrHandlers(ctx)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
@@ -114,8 +114,12 @@ def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | N
                h: float | None = None, ordering: str = "gauss-seidel", plots: bool | FigureOptions = True,
                overwrite: bool = False, progress: Callable[[float, float], None] | None = None,
                command: list[str] | None = None, solver: Solvers = None,
-               notes: Callable[[str], None] | None = None, stop_on: StopCondition | None = None) -> RunOutcome:
+               notes: Callable[[str], None] | None = None, stop_on: StopCondition | None = None,
+               fmu_dirs: Sequence[str | Path] = (), archive: str | None = None) -> RunOutcome:
     """Run an ``OspSystemStructure.xml`` or ``SystemStructure.ssd`` as written (connections, values, step).
+
+    ``fmu_dirs``: folders the user allows the file's FMUs to come from, besides its own folder and our
+    built FMUs (an ``.ssp``: besides its own members only; :func:`orchestrator.systems.structure.read_system`).
 
     The Gauss-Seidel order puts the controller(s) first, then the plant, then the
     rest, as for a scenario; components are recognised by their variable names.  An ``.ssp`` archive
@@ -164,11 +168,11 @@ def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | N
         tmp = tempfile.mkdtemp(prefix="iqv_ssp_")
         try:
             return run_system(unpack_ssp(path, tmp), out_dir, t_final, h, ordering, plots, overwrite, progress,
-                              command, solver, notes, stop_on)
+                              command, solver, notes, stop_on, fmu_dirs, archive=str(path))
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
 
-    spec = read_system(path)
+    spec = read_system(path, fmu_dirs, own_fmus=archive is None, archive=archive)
     timing = system_timing(spec, t_final, h)
     for line in timing.notes:
         if notes is not None:
