@@ -28,7 +28,6 @@ from typing import Any
 
 from plant_fmu.vehicles import DRAG_NAMES, INERTIA_NAMES
 
-from ..errors import ScenarioError
 from ..model.overrides import format_override
 from ..model.scenario import Scenario
 from ..suggest import near_names
@@ -140,7 +139,7 @@ def apply_factors(base: Scenario, factors: Sequence[Factor], values: Mapping[str
         elif f.kind == "scale":
             for target in f.targets:
                 var = target.split(".", 1)[1]
-                _has_parameter(f.name, var, starts, sc.plant)
+                _has_parameter(f.name, var, starts, plant)
                 overrides[target] = starts[var] * float(value)
         changed += [p for p in f.plant_parameters if p not in changed]
     scale = 1.0 + fields.get("model_error", base.model_error)
@@ -153,7 +152,7 @@ def apply_factors(base: Scenario, factors: Sequence[Factor], values: Mapping[str
         f = by_name[name]
         if f.kind == "error":
             p = f.targets[0]
-            _has_parameter(f.name, p, starts, sc.plant)
+            _has_parameter(f.name, p, starts, plant)
             used = starts[p] if (nominal_model == "keeps" and p in changed) else plant_now.get(p, float("nan"))
             nominal = used * scale if p in SCALED_BY_MODEL_ERROR else used
             overrides[f"controller.{p}"] = nominal * (1.0 + float(value))
@@ -164,11 +163,11 @@ def _has_parameter(factor: str, var: str, starts: Mapping[str, float], plant: st
     """A scale or error factor needs the plant parameter it scales; one line naming it (and near names) if not."""
     if var in starts:
         return
-    from ..suggest import near_names
 
     near = near_names(var, starts)
     hint = f" (did you mean {', '.join(near)}?)" if near else ""
-    raise CampaignError(f"factor {factor!r}: the plant {plant} has no parameter {var!r} with a start value{hint}")
+    raise CampaignError(f"factor {factor!r}: the plant {Path(plant).name} has no parameter {var!r} with a start "
+                        f"value{hint}")
 
 
 @lru_cache(maxsize=64)

@@ -427,7 +427,8 @@ def _run_system(args: argparse.Namespace, command: list[str], progress: Progress
     notes: list[str] = []
     outcome = run_system(args.system, out, t_final=args.t_final, h=args.h, ordering=args.ordering or "gauss-seidel",
                          plots=figure_options(args), overwrite=args.overwrite, progress=progress, command=command,
-                         solver=solver_choice(args), notes=notes.append, stop_on=stop_condition(args), fmu_dirs=args.fmu_dirs)
+                         solver=solver_choice(args), notes=notes.append, stop_on=stop_condition(args),
+                         fmu_dirs=args.fmu_dirs)
     progress.close()
     if not args.quiet:
         for line in notes:
