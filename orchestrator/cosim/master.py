@@ -71,6 +71,7 @@ from ..model.mapping import ComponentView
 from ..model.scenario import ORDERINGS
 from ..model.stop import StopCondition
 from .channels import TypedChannels, convert_value, on_real_bus
+from .compiled_loop import CompiledLoop, fallback_reason, requested_loop
 
 __all__ = ["ORDERINGS", "Connection", "CoSimulation", "RecorderLimitError", "SimulationResult", "StopReason"]
 
@@ -130,6 +131,8 @@ class SimulationResult:
         Real columns were recorded (then ``columns`` is the order).
     ended : dict or None
         For a run an FMU ended: ``{"by": component, "t": time [s], "how": the FMI status}``.
+    loop : str
+        Which stepping loop ran: ``compiled``, or ``python: <why>`` (:meth:`CoSimulation.run`).
     """
 
     time: np.ndarray
@@ -146,6 +149,7 @@ class SimulationResult:
     typed: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
     order: list[str] = dataclasses.field(default_factory=list)
     ended: dict[str, Any] | None = None
+    loop: str = "python"
 
     def __getitem__(self, name: str) -> np.ndarray:
         """A column by ``component.variable`` (or ``time``), Real or typed."""
@@ -195,8 +199,11 @@ class _Bus:
             for v in names:
                 self.index[(n, v)] = len(self.index)
         self.values = np.zeros(len(self.index))
+        #: what each component reads (its slice of :attr:`values`, in this order) and which connections feed it
+        self.reads = needed
+        self.feeds = {n: [c for c in connections if c.dst == n] for n in fmus}
         self.read = {n: self._reader(n, fmus[n], names) for n, names in needed.items()}
-        self.write = {n: self._writer(fmus[n], [c for c in connections if c.dst == n]) for n in fmus}
+        self.write = {n: self._writer(fmus[n], self.feeds[n]) for n in fmus}
         self.record_index = np.array([self.index[(n, v)] for n, vs in record.items() for v in vs], dtype=np.intp)
 
     def _reader(self, comp: str, fmu: FmuParticipant, names: list[str]) -> Callable[[], None]:
@@ -429,11 +436,16 @@ class CoSimulation:
     def run(self, t_final: float, h: float = 0.05, t0: float = 0.0, ordering: str = "gauss-seidel",
             record: Mapping[str, Sequence[str]] | None = None,
             progress: Callable[[float, float], None] | None = None,
-            stop_on: StopCondition | None = None) -> SimulationResult:
+            stop_on: StopCondition | None = None, loop: str | None = None) -> SimulationResult:
         """Initialise and step to ``t_final``; always returns a result (``complete`` says if it got there).
 
         ``stop_on`` ends the run cleanly after the first step at whose end its condition holds
         (:mod:`orchestrator.model.stop`; that row kept, :attr:`StopReason.STOP_CONDITION`).
+
+        ``loop`` chooses the stepping loop (default ``$IQV_LOOP``, else ``auto``): ``compiled``
+        (:mod:`orchestrator.cosim.compiled_loop`; a PlanError where it cannot run), ``python``, or ``auto``,
+        the compiled loop wherever it can run, the Python loop otherwise; both give the same bits.
+        :attr:`SimulationResult.loop` says which ran and, for the Python loop, why.
 
         ``record`` maps component -> variables to record (default: all outputs, of every type).
         Setup errors (bad step size, unknown variables, a recorder beyond :data:`MAX_RECORD_BYTES`,
@@ -468,10 +480,12 @@ class CoSimulation:
             typed.allocate(n_steps + 1)
         rows = np.empty((n_steps + 1, len(columns)))
         times = t0 + h * np.arange(n_steps + 1)
+        compiled, loop_used = self._compiled_loop(requested_loop(loop), bus, typed, rows, n_steps, t0, h,
+                                                  ordering == "gauss-seidel", stop_on)
         wall0 = _time.perf_counter()
         stop = self._stop_check(stop_on, bus, typed) if stop_on is not None else None
         k, error, signum, reason, ended = self._step_loop(bus, typed, rows, times, n_steps, t0, h,
-                                                          ordering == "gauss-seidel", progress, stop)
+                                                          ordering == "gauss-seidel", progress, stop, compiled)
         if reason is StopReason.STOP_CONDITION and ended is not None:
             ended = {**ended, "how": f"--stop-on {stop_on}"}
         wall = _time.perf_counter() - wall0
@@ -486,7 +500,28 @@ class CoSimulation:
         typed_columns = typed.result(k) if typed is not None else {}
         order = self._column_order(columns, typed_columns) if typed_columns else []
         return SimulationResult(times[:k], columns, values, error is None, error, list(self.connections),
-                                list(self.unconnected), settings, wall, signum, reason, typed_columns, order, ended)
+                                list(self.unconnected), settings, wall, signum, reason, typed_columns, order, ended,
+                                loop_used)
+
+    def _compiled_loop(self, choice: str, bus: _Bus, typed: TypedChannels | None, rows: np.ndarray, n_steps: int,
+                       t0: float, h: float, gauss_seidel: bool, stop_on: StopCondition | None
+                       ) -> tuple[CompiledLoop | None, str]:
+        """The run's compiled loop (None: the Python loop steps) and what :attr:`SimulationResult.loop` says."""
+        if choice == "python":
+            return None, "python: asked for (IQV_LOOP=python or loop='python')"
+        why = fallback_reason(self.fmus, typed)
+        if why is not None:
+            if choice == "compiled":
+                raise PlanError(f"the compiled stepping loop cannot run this: {why}")
+            return None, f"python: {why}"
+        stop = None
+        if stop_on is not None:
+            real = self.views[stop_on.component].real(stop_on.variable)
+            factor, offset = self.views[stop_on.component].transform(real)
+            stop = (stop_on.op, bus.index[(stop_on.component, real)], float(factor), float(offset),
+                    float(stop_on.value or 0.0))
+        return CompiledLoop(self.fmus, self.order, bus.reads, bus.feeds, bus.index, bus.values, bus.record_index,
+                            rows, n_steps, t0, h, gauss_seidel, self.record_after, stop), "compiled"
 
     def _with_stop_variable(self, cond: StopCondition, plan: dict[str, list[str]], typed: dict[str, list[str]]
                             ) -> tuple[dict[str, list[str]], dict[str, list[str]]]:
@@ -547,12 +582,13 @@ class CoSimulation:
 
     def _step_loop(self, bus: _Bus, typed: TypedChannels | None, rows: np.ndarray, times: np.ndarray, n_steps: int,
                    t0: float, h: float, gauss_seidel: bool, progress: Callable[[float, float], None] | None,
-                   stop: Callable[[], bool] | None = None
+                   stop: Callable[[], bool] | None = None, compiled: CompiledLoop | None = None
                    ) -> tuple[int, str | None, int | None, StopReason, dict[str, Any] | None]:
         """Step ``n_steps`` times, recording rows; returns (rows recorded, error, signal, why it stopped, end).
 
         A non-finite recorded value ends the loop too (without an error here: :meth:`run` finds and
-        names it in the rows).
+        names it in the rows).  With ``compiled`` the steps run in C (:mod:`orchestrator.cosim.compiled_loop`),
+        and what ends them is handled here as for the Python steps.
         """
         steps = [(_both(bus.write[n], typed.write[n] if typed else None), self.fmus[n].do_step,
                   _both(bus.read[n], typed.read[n] if typed else None)) for n in self.order]
@@ -566,6 +602,22 @@ class CoSimulation:
         recorded = 0
         k = 0
         try:
+            if compiled is not None:
+                try:
+                    n, why, signum = compiled.run(progress)
+                except (SimulationEnded, FmuError):
+                    k, recorded = compiled.k, compiled.recorded
+                    raise
+                k = compiled.k
+                if why == "diverged":
+                    return n, None, None, StopReason.DIVERGED, None
+                if why == "stopped":
+                    return n, None, None, StopReason.STOP_CONDITION, {"by": "--stop-on", "t": float(times[k + 1])}
+                if why == "interrupted":
+                    assert signum is not None
+                    return (n, f"interrupted by {interrupt.describe(signum)} at t = {t0 + k * h + h:.6g} s", signum,
+                            StopReason.INTERRUPTED, None)
+                return n, None, None, StopReason.COMPLETED, None
             for k in range(n_steps):
                 t = t0 + k * h
                 if gauss_seidel:

@@ -164,6 +164,18 @@ class SimulationEnded(Exception):  # noqa: N818  (not an error: the FMU's own en
         self.who, self.time, self.how = who, time, how
 
 
+class LoopCalls(NamedTuple):
+    """What the compiled stepping loop (:mod:`orchestrator.cosim.compiled_loop`) calls on one co-simulation
+    participant: its FMI version (2 or 3), the instance pointer and the addresses of its doStep and of the
+    getter and setter of its Real (FMI 3: Float64) variables."""
+
+    fmi: int
+    instance: int
+    do_step: int
+    get_real: int
+    set_real: int
+
+
 class LogEntry(NamedTuple):
     """One message an FMU logged: its status (0 ok .. 4 fatal), its text and its FMI log category."""
 
@@ -469,6 +481,21 @@ class FmuParticipant:
 
     def real_setter(self, names: Sequence[str]) -> tuple[Callable[[], None], ctypes.Array]:
         raise NotImplementedError
+
+    # -- the compiled stepping loop (co-simulation participants that offer it) ------------------
+    def loop_calls(self) -> LoopCalls | None:
+        """The C calls of :meth:`do_step` and the Real fast paths, for the compiled loop; None: this
+        participant steps in Python only (Model Exchange: the master integrates it)."""
+        return None
+
+    def step_failed(self, t: float, h: float, status: int, terminate: bool = False, last: float = 0.0) -> None:
+        """Raise what :meth:`do_step` raises when the step from ``t`` returned ``status`` (and, FMI 3, asked to
+        ``terminate`` at ``last``): :class:`SimulationEnded` or :class:`~orchestrator.errors.FmuError`."""
+        raise self._status_error(f"doStep at t = {t:.6g} s", status)
+
+    def call_failed(self, setter: bool, status: int) -> FmuError:
+        """The error :meth:`real_setter`'s (``setter``) or :meth:`real_getter`'s call raises for ``status``."""
+        return self._status_error("set" if setter else "get", status)
 
     def _terminate_and_free(self) -> None:
         """Terminate (if initialised) and free the instance, and unload the library."""

@@ -29,7 +29,7 @@ from fmpy.fmi2 import (
 )
 
 from ..errors import FmuError
-from .base import INSTANCES, FmuParticipant, SimulationEnded, load_binary, register
+from .base import INSTANCES, FmuParticipant, LoopCalls, SimulationEnded, load_binary, register
 from .description import CS, FmuDescription
 
 if TYPE_CHECKING:
@@ -121,7 +121,7 @@ class Fmi2Participant(FmuParticipant):
         def get() -> ctypes.Array:
             status = fn(comp, vr, n, buf)
             if status > 1:
-                raise self._status_error("fmi2GetReal", status)
+                raise self.call_failed(False, status)
             return buf
         return get
 
@@ -136,8 +136,12 @@ class Fmi2Participant(FmuParticipant):
         def put() -> None:
             status = fn(comp, vr, n, buf)
             if status > 1:
-                raise self._status_error("fmi2SetReal", status)
+                raise self.call_failed(True, status)
         return put, buf
+
+    def call_failed(self, setter: bool, status: int) -> FmuError:
+        """The error of a Real fast path's call (:meth:`real_setter` or :meth:`real_getter`) for ``status``."""
+        return self._status_error("fmi2SetReal" if setter else "fmi2GetReal", status)
 
     def get_state(self) -> Any:
         return self._call("fmi2GetFMUstate", self.slave.getFMUstate)
@@ -219,9 +223,22 @@ class Fmu(Fmi2Participant):
             raise FmuError(f"{self.name} ({self.path.name}): doStep refused: the FMU reported fmi2Fatal earlier")
         status = self._fmi2DoStep(self._component, t, h, 1)
         if status > 1:
-            if status == fmi2Discard:
-                self._ended(t, h)
-            raise self._status_error(f"fmi2DoStep at t = {t:.6g} s", status)
+            self.step_failed(t, h, status)
+
+    def step_failed(self, t: float, h: float, status: int, terminate: bool = False, last: float = 0.0) -> None:
+        """After fmi2DoStep from ``t`` returned ``status`` > fmi2Warning: :class:`SimulationEnded` if the slave
+        terminated (:meth:`_ended`), else the error naming the FMU and its log."""
+        if status == fmi2Discard:
+            self._ended(t, h)
+        raise self._status_error(f"fmi2DoStep at t = {t:.6g} s", status)
+
+    def loop_calls(self) -> LoopCalls:
+        """fmi2DoStep, fmi2GetReal and fmi2SetReal of this instance, for the compiled stepping loop."""
+        if not self.instantiated:
+            raise FmuError(f"{self.name}: not instantiated yet")
+        dll = self.slave.dll
+        return LoopCalls(2, self._component, *(ctypes.cast(getattr(dll, f), ctypes.c_void_p).value or 0
+                                               for f in ("fmi2DoStep", "fmi2GetReal", "fmi2SetReal")))
 
     def _ended(self, t: float, h: float) -> None:
         """After fmi2Discard: raise :class:`SimulationEnded` if the slave says it terminated (FMI 2.0 section 4.2.3).

@@ -26,7 +26,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Model, FMU3Slave, fmi3Float64, fmi3ValueReference
 
 from ..errors import FmuError
-from .base import INSTANCES, FmuParticipant, SimulationEnded, load_binary, register
+from .base import INSTANCES, FmuParticipant, LoopCalls, SimulationEnded, load_binary, register
 from .description import CS
 from .model_exchange import EventUpdate, ModelExchangeParticipant, _raw_access
 from .solvers import ModelAccess
@@ -125,7 +125,7 @@ class Fmi3Participant(FmuParticipant):
         def get() -> ctypes.Array:
             status = fn(inst, vr, n, buf, n)
             if status > 1:
-                raise self._fail("fmi3GetFloat64", FMICallException("fmi3GetFloat64", status))
+                raise self.call_failed(False, status)
             return buf
         return get
 
@@ -140,8 +140,13 @@ class Fmi3Participant(FmuParticipant):
         def put() -> None:
             status = fn(inst, vr, n, buf, n)
             if status > 1:
-                raise self._fail("fmi3SetFloat64", FMICallException("fmi3SetFloat64", status))
+                raise self.call_failed(True, status)
         return put, buf
+
+    def call_failed(self, setter: bool, status: int) -> FmuError:
+        """The error of a Float64 fast path's call (:meth:`real_setter` or :meth:`real_getter`) for ``status``."""
+        what = "fmi3SetFloat64" if setter else "fmi3GetFloat64"
+        return self._fail(what, FMICallException(what, status))
 
     # -- FMU state -------------------------------------------------------------
     def get_state(self) -> Any:
@@ -214,8 +219,24 @@ class Fmu3CoSimulation(Fmi3Participant):
         except FMICallException as exc:
             raise self._fail(f"fmi3DoStep at t = {t:.6g} s", exc) from None
         if terminate:
+            self.step_failed(t, h, 0, terminate, last)
+
+    def step_failed(self, t: float, h: float, status: int, terminate: bool = False, last: float = 0.0) -> None:
+        """After fmi3DoStep from ``t``: the error of a ``status`` > fmi3Warning, else :class:`SimulationEnded`
+        at ``last`` (the end of the step if ``last`` lies outside it) when the FMU asked to ``terminate``."""
+        if status > 1:
+            raise self._fail(f"fmi3DoStep at t = {t:.6g} s", FMICallException("fmi3DoStep", status))
+        if terminate:
             end = last if t <= last <= t + h else t + h
             raise SimulationEnded(self.name, end, "fmi3DoStep returned terminateSimulation")
+
+    def loop_calls(self) -> LoopCalls:
+        """fmi3DoStep, fmi3GetFloat64 and fmi3SetFloat64 of this instance, for the compiled stepping loop."""
+        if not self.instantiated:
+            raise FmuError(f"{self.name}: not instantiated yet")
+        dll = self.slave.dll
+        return LoopCalls(3, self.slave.component, *(ctypes.cast(getattr(dll, f), ctypes.c_void_p).value or 0
+                                                    for f in ("fmi3DoStep", "fmi3GetFloat64", "fmi3SetFloat64")))
 
     def reset(self, start_time: float | None = None, stop_time: float | None = None) -> None:
         """fmi3Reset: back to just instantiated (parameters at their start values; the experiment the same
