@@ -18,15 +18,18 @@ import ctypes
 import hashlib
 import os
 import platform
+import subprocess
 import sys
 import tempfile
 import threading
 from pathlib import Path
 
-__all__ = ["SOURCE", "cache_dir", "loop_library", "unavailable_reason"]
+__all__ = ["CFLAGS", "SOURCE", "cache_dir", "loop_library", "unavailable_reason"]
 
 #: the C source of the loop (package data)
 SOURCE = Path(__file__).with_name("loop.c")
+#: -ffp-contract=off: no fused multiply-add, so that the loop rounds as the Python loop does
+CFLAGS = ("-O2", "-shared", "-fPIC", "-std=c99", "-Wall", "-Wextra", "-fvisibility=hidden", "-ffp-contract=off")
 _LIB_NAME = "libiqvloop.so"
 _STATE: dict[str, object] = {}
 _LOCK = threading.Lock()
@@ -48,28 +51,27 @@ def cache_dir() -> Path:
     return Path(base) / "iqv-cosim" / "loop"
 
 
-def _flags() -> tuple[str, ...]:
-    from ..build.native import CFLAGS
-
-    return CFLAGS
-
-
 def _key(source: bytes) -> str:
     h = hashlib.sha256(source)
-    h.update(repr((_flags(), sys.platform, platform.machine())).encode())
+    h.update(repr((CFLAGS, sys.platform, platform.machine())).encode())
     return h.hexdigest()[:16]
 
 
 def _build(source: Path, target: Path) -> None:
     """Compile ``source`` into ``target`` (atomically: a private file first, then renamed)."""
-    from ..build.native import compile_shared_library, find_compiler
+    from ..build.native import NativeBuildError, find_compiler  # (only on a build: the package is slow to import)
 
     compiler = find_compiler()
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, partial = tempfile.mkstemp(prefix=".build-", suffix=".so", dir=target.parent)
     os.close(fd)
     try:
-        compile_shared_library(compiler, source, [], Path(partial))
+        cmd = [*compiler.command, *CFLAGS, str(source), "-o", partial, "-lm"]
+        res = subprocess.run(cmd, capture_output=True, text=True)
+        if res.returncode != 0:
+            first = next((ln for ln in res.stderr.splitlines() if "error" in ln), res.stderr.strip()[:300])
+            raise NativeBuildError(f"compiling {source.name} failed ({' '.join(compiler.command)}, rc "
+                                   f"{res.returncode}): {first}")
         os.replace(partial, target)
     finally:
         if os.path.exists(partial):
