@@ -130,8 +130,8 @@ def write_system(folder: Path, native_dir: Path | None) -> Path:
 
     sc = Scenario(ordering="jacobi")
     if native_dir is not None:
-        twin = {role: str(native_dir / f"{name}.fmu") for role, name in
-                (("plant", "cranger"), ("controller", "bsiqv"), ("reference", "reference"), ("disturbance", "disturbance"))}
+        roles = {"plant": "cranger", "controller": "bsiqv", "reference": "reference", "disturbance": "disturbance"}
+        twin = {role: str(native_dir / f"{name}.fmu") for role, name in roles.items()}
         sc = Scenario(ordering="jacobi", vehicle="cranger", controller_law="bsiqv", **twin)
     spec = spec_from_scenario(sc)
     folder.mkdir(parents=True, exist_ok=True)
