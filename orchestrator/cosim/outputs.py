@@ -77,6 +77,9 @@ def _lock_exclusive(fd: int) -> None:
     fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
 
 
+#: the time series are written this many rows at a time (the memory of the text is that of these rows only)
+CSV_CHUNK_ROWS = 1024
+
 #: the files a run writes (an --overwrite run removes these first, so that nothing stale stays beside new results)
 OUTPUT_PATTERNS = ("timeseries.csv", "timeseries.parquet", "metrics.json", "manifest.json", "INCOMPLETE", "fig_*.*",
                    "overview.*", "animation.*")
@@ -175,22 +178,27 @@ class RunFolder:
         """Write ``name`` atomically (temporary name, then rename)."""
         return self._write(name, lambda fh: fh.write(text))
 
-    def write_rows(self, name: str, header: list[str], rows: np.ndarray) -> Path:
-        """A CSV of float rows, every value as its shortest exact decimal (``repr``)."""
+    def write_rows(self, name: str, header: list[str], rows: np.ndarray, first: np.ndarray | None = None) -> Path:
+        """A CSV of float rows, every value as its shortest exact decimal (``repr``), :data:`CSV_CHUNK_ROWS` rows
+        at a time (only that many rows are ever Python floats); ``first`` is an extra first column (the time)."""
         def write(fh: Any) -> None:
             fh.write(",".join(header) + "\n")
-            for row in rows.tolist():
-                fh.write(",".join(map(repr, row)) + "\n")
+            for a in range(0, len(rows), CSV_CHUNK_ROWS):
+                block = rows[a:a + CSV_CHUNK_ROWS]
+                if first is not None:
+                    block = np.column_stack([first[a:a + CSV_CHUNK_ROWS], block])
+                fh.write("".join(",".join(map(repr, row)) + "\n" for row in block.tolist()))
         return self._write(name, write)
 
     def write_table(self, name: str, time: np.ndarray, columns: list[tuple[str, np.ndarray]]) -> Path:
-        """A CSV of typed columns (:func:`format_column`): ``time`` first, then ``columns`` (name, values)."""
-        cells = [format_column(time), *(format_column(v) for _, v in columns)]
-
+        """A CSV of typed columns (:func:`format_column`): ``time`` first, then ``columns`` (name, values),
+        formatted :data:`CSV_CHUNK_ROWS` rows at a time."""
         def write(fh: Any) -> None:
             fh.write(",".join(["time", *(_csv_field(n) for n, _ in columns)]) + "\n")
-            for row in zip(*cells):
-                fh.write(",".join(row) + "\n")
+            for a in range(0, len(time), CSV_CHUNK_ROWS):
+                b = a + CSV_CHUNK_ROWS
+                cells = [format_column(time[a:b]), *(format_column(v[a:b]) for _, v in columns)]
+                fh.write("".join(",".join(row) + "\n" for row in zip(*cells)))
         return self._write(name, write)
 
     def write_parquet(self, name: str, time: np.ndarray, columns: list[tuple[str, np.ndarray]]) -> Path:
@@ -251,7 +259,7 @@ def _write_outputs(o: RunOutcome, folder: RunFolder, plots: bool | FigureOptions
         folder.write_table("timeseries.csv", r.time, table)
         folder.write_parquet("timeseries.parquet", r.time, table)
     else:
-        folder.write_rows("timeseries.csv", ["time", *r.columns], np.column_stack([r.time, r.values]))
+        folder.write_rows("timeseries.csv", ["time", *r.columns], r.values, first=r.time)
     folder.write_text("metrics.json", json.dumps(jsonable(o.metrics), indent=1) + "\n")
     manifest = {
         "command": command if command is not None else sys.argv,
