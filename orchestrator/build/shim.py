@@ -131,6 +131,12 @@ def unavailable() -> str:
     return ""
 
 
+def mark_warned(why: str) -> None:
+    """Record that the missing shim was already said (by ``iqv-build``'s own line): :func:`warn_once` stays quiet."""
+    if not _warned:
+        _warned.append(why)
+
+
 def warn_once() -> None:
     """Print, once per process, the one warning line of a build without the shim (nothing when it is built)."""
     why = unavailable()

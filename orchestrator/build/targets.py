@@ -348,7 +348,12 @@ def _without_native_if_no_compiler(names: list[str], verbose: bool) -> list[str]
         find_compiler()
     except NativeBuildError as exc:
         if verbose:
-            print(f"iqv-build: {exc}; building the PythonFMU FMUs only", file=sys.stderr)
+            shim_why = shim.unavailable()
+            also = ("; and without their loader shim, so they run in Python hosts only (README: Which FMU for "
+                    "which host)") if shim_why else ""
+            print(f"iqv-build: {exc}; building the PythonFMU FMUs only{also}", file=sys.stderr)
+            if shim_why:
+                shim.mark_warned(shim_why)  # this line said it: no second warning for the shim
         return [n for n in names if n not in native]
     return names
 

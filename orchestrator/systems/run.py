@@ -118,9 +118,6 @@ def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | N
                fmu_dirs: Sequence[str | Path] = (), archive: str | None = None) -> RunOutcome:
     """Run an ``OspSystemStructure.xml`` or ``SystemStructure.ssd`` as written (connections, values, step).
 
-    ``fmu_dirs``: folders the user allows the file's FMUs to come from, besides its own folder and our
-    built FMUs (an ``.ssp``: besides its own members only; :func:`orchestrator.systems.structure.read_system`).
-
     The Gauss-Seidel order puts the controller(s) first, then the plant, then the
     rest, as for a scenario; components are recognised by their variable names.  An ``.ssp`` archive
     is unpacked into a temporary folder for the run (size and path checks: :func:`orchestrator.systems.ssp.unpack_ssp`).
@@ -153,6 +150,11 @@ def run_system(path: str | Path, out_dir: Path | None = None, t_final: float | N
         Receives one line for each value the file leaves to the FMUs (``note:`` lines of ``iqv-cosim``).
     stop_on : StopCondition, optional
         End the run cleanly where its condition holds (:mod:`orchestrator.model.stop`; ``--stop-on``).
+    fmu_dirs : sequence of str or Path, optional
+        Folders the file's FMUs may also come from (``--fmu-dir``; by default only the file's own folder and
+        iqv-cosim's built FMUs, an ``.ssp`` only its own members).
+    archive : str, optional
+        Set internally for the unpacked folder of an ``.ssp``: the archive's path (its FMUs must be members).
 
     Returns
     -------

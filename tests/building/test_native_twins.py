@@ -276,7 +276,8 @@ def test_a_law_defined_in_a_test_gets_its_native_build_with_no_code_of_its_own(t
 
 def test_without_a_c_compiler_iqv_build_builds_the_pythonfmu_fmus_and_says_so_in_one_line(fmus, tmp_path):
     """The default build (every target) on a machine with no C compiler: the PythonFMU and FMI 3.0 FMUs are
-    built (here: found up to date), the native ones left out, and one line says why; exit status 0.  A native
+    built (without their loader shim, which needs the compiler), the native ones left out, and one line says why
+    (both); exit status 0.  A native
     target named explicitly is an error of one line (tests/plant/test_native_plant.py)."""
     dest = tmp_path / "fmus"
     shutil.copytree(fmus, dest, ignore=shutil.ignore_patterns("native", "*_me.fmu", ".iqv-build-stamps.json"))
@@ -287,5 +288,7 @@ def test_without_a_c_compiler_iqv_build_builds_the_pythonfmu_fmus_and_says_so_in
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith("iqv-build: no C compiler found") and "PythonFMU FMUs only" in \
         lines[0], res.stderr
-    assert "cranger.fmu: up to date" in res.stdout and "fmi3/cranger.fmu: up to date" in res.stdout
+    # without a compiler the PythonFMU FMUs lose their loader shim, so they are rebuilt (the shim is in their hash)
+    assert "cranger.fmu: built" in res.stdout and "fmi3/cranger.fmu: built" in res.stdout, res.stdout
+    assert "loader shim" in lines[0]
     assert "_me.fmu" not in res.stdout and "native/" not in res.stdout and not (dest / "native").exists()

@@ -118,7 +118,8 @@ def test_without_the_fmus_python_a_host_gets_a_failed_instantiation_and_one_line
     logged = [ln for ln in out["stderr"].splitlines() if "logStatusError" in ln]
     assert out["returncode"] == 3 and len(logged) == 1, out["stderr"]
     v = f"{sys.version_info.major}.{sys.version_info.minor}"
-    for words in (f"needs Python {v}", "/nonexistent/", "IQV_LIBPYTHON=", "cranger_me.fmu (", "no Python needed"):
+    native = "cranger_me.fmu (" if fmu.startswith("fmi3/") else "native/cranger.fmu ("  # the twin it names
+    for words in (f"needs Python {v}", "/nonexistent/", "IQV_LIBPYTHON=", native, "no Python needed"):
         assert words in logged[0], (words, logged[0])
     # the way out that the line names: IQV_LIBPYTHON (this machine's libpython; the venv's packages from the
     # site= lines of the configuration)
@@ -132,17 +133,25 @@ def test_without_the_fmus_python_a_host_gets_a_failed_instantiation_and_one_line
     assert ecos.returncode == 0 and not ecos.signal_name
 
 
+#: one FMU of each kind we build (a PythonFMU plant, law and source; the native ME plant; an FMI 3.0 plant;
+#: a native twin of a plant and of a law): the suite re-runs these rows; the whole table is the script's
+SAMPLE = ("cranger.fmu", "bsiqv.fmu", "reference.fmu", "cranger_me.fmu", "fmi3/cranger.fmu",
+          "native/cranger.fmu", "native/bsiqv.fmu")
+
+
 def _targets(fmus: Path) -> list[Path]:
-    """The FMUs we build, in the table's order (other files in fmus/ are not ours to test)."""
+    """The sample of the FMUs we build, in the table's order (other files in fmus/ are not ours to test)."""
     from orchestrator.build.fmi3 import FMI3_TARGETS
-    from orchestrator.build.targets import TARGETS
+    from orchestrator.build.targets import TARGETS, TWIN_TARGETS
 
-    ours = {fmus / f"{name}.fmu" for name in (*TARGETS, *FMI3_TARGETS)}
-    return [p for p in table.fmu_files(fmus) if p in ours]
+    ours = {fmus / f"{name}.fmu" for name in (*TARGETS, *FMI3_TARGETS, *TWIN_TARGETS)}
+    assert {fmus / s for s in SAMPLE} <= ours
+    return [p for p in table.fmu_files(fmus) if p in ours and str(p.relative_to(fmus)) in SAMPLE]
 
 
-def test_every_fmu_runs_in_every_host_like_our_master_and_as_the_readme_table_says(fmus, tmp_path):
+def test_every_kind_of_fmu_runs_in_every_host_like_our_master_and_as_the_readme_table_says(fmus, tmp_path):
     rows = table.run_table(_targets(fmus), scratch=tmp_path)
+    assert len(rows) == len(SAMPLE)
     for r in rows:
         for host, c in r.cells.items():
             if host == "libcosim" and r.interface.startswith("FMI 3.0"):
@@ -151,7 +160,8 @@ def test_every_fmu_runs_in_every_host_like_our_master_and_as_the_readme_table_sa
                 assert c.status == "ok", (r.fmu, host, c)                # rc 0, every step, Δ ≤ tolerance, TMPDIR empty
     readme = table.readme_table((REPO / "README.md").read_text(encoding="utf-8")).splitlines()
     live = table.render(rows).splitlines()
-    assert [ln for ln in readme if not ln.startswith("| `control:")] == live  # the script's run reproduces it
+    # the script's full run (the README) has these rows as this run makes them
+    assert [ln for ln in live[2:]] == [ln for ln in readme if any(ln.startswith(f"| `{s}` |") for s in SAMPLE)]
 
 
 def test_the_readme_hosts_table_is_the_rendering_of_the_last_results_file():
