@@ -203,7 +203,7 @@ def run_campaign(campaign: Campaign | str | Path, out_dir: str | Path, workers: 
                  retry_failed: bool = False, progress: bool = False, batch: int | None = None,
                  client: Any = None, on_row: Callable[[dict[str, Any]], None] | None = None,
                  overwrite: bool = False, max_cases: int = DEFAULT_MAX_CASES,
-                 case_timeout: float | None = DEFAULT_CASE_TIMEOUT) -> Any:
+                 case_timeout: float | None = DEFAULT_CASE_TIMEOUT, ship_fmus: str = "auto") -> Any:
     """Run a campaign (a :class:`Campaign` or a campaign file) into ``out_dir``; return the results table.
 
     Cases already finished in ``out_dir`` (same scenario, engine and FMU builds) are skipped.
@@ -239,6 +239,9 @@ def run_campaign(campaign: Campaign | str | Path, out_dir: str | Path, workers: 
     case_timeout : float or None, optional
         A case stepping longer than this [s] is stopped and becomes a failed row with reason ``timeout``
         (None: no limit; default :data:`~orchestrator.campaign.checks.DEFAULT_CASE_TIMEOUT`).
+    ship_fmus : {"auto", "always", "never"}, optional
+        Send the campaign's FMU and mapping files to the workers (:mod:`orchestrator.campaign.shipping`);
+        ``auto`` (default): unless the cluster is a LocalCluster; ``never``: the workers share the files.
 
     Returns
     -------
@@ -255,16 +258,18 @@ def run_campaign(campaign: Campaign | str | Path, out_dir: str | Path, workers: 
     import dataclasses
 
     from .checks import check_batch, check_case_timeout, check_workers
+    from .shipping import check_ship_mode
 
     if client is None:
         check_workers(workers, scheduler)
     check_batch(batch)
+    check_ship_mode(ship_fmus)
     camp = load_campaign(campaign, max_cases) if isinstance(campaign, (str, Path)) else campaign
     changes: dict[str, Any] = {k: v for k, v in (("engine", engine), ("keep_timeseries", keep_timeseries))
                                if v is not None}
     camp = dataclasses.replace(camp, **changes)
     cases = expand(camp, max_cases)
     settings = EngineSettings(engine=camp.engine, workers=workers, scheduler=scheduler, batch=batch,
-                              progress=progress,
+                              progress=progress, ship_fmus=ship_fmus,
                               case_timeout=None if case_timeout is None else check_case_timeout(case_timeout))
     return run_cases_to_table(cases, out_dir, settings, camp, retry_failed, on_row, client, overwrite=overwrite)

@@ -3,8 +3,10 @@
 * Default: a ``LocalCluster`` of ``workers`` processes (one per core), one thread each: a worker runs
   one case at a time on its warm FMU instances (:mod:`orchestrator.campaign.worker`).
 * ``scheduler="tcp://HOST:8786"``: the same on an existing cluster (``dask scheduler`` + ``dask worker``
-  processes, dask-jobqueue on SLURM/PBS, the Dask Kubernetes operator).  The workers need this package
-  and the FMU files at the same paths (a shared file system or the same image).
+  processes, dask-jobqueue on SLURM/PBS, the Dask Kubernetes operator).  The workers need this package;
+  the campaign's FMU and mapping files travel with it (:mod:`orchestrator.campaign.shipping`: sent once per
+  worker, checked by SHA-256, stored in the worker's local directory; ``ship_fmus``: ``auto`` ships unless
+  the client's cluster is a LocalCluster, ``always``, ``never`` for workers that share the client's files).
 * The FMU engine sends one case per task; the in-process engine batches cases (``batch``; default so
   that each task runs for a second or more and scheduling stays a small share of the time).
 * Faults: a failing case comes back as a row with its reason.  A worker that dies (segfault, kill -9)
@@ -56,6 +58,7 @@ from .cases import CampaignCase
 from .checks import DEFAULT_CASE_TIMEOUT
 from .factors import CampaignError
 from .progress import CampaignProgress
+from .shipping import Shipment, collect, run_shipped, ships
 from .store import OUTPUT_ERROR, RowWriter
 
 #: what a client waits for a scheduler before giving up [s]
@@ -87,6 +90,7 @@ class EngineSettings:
     progress: bool = True
     log_every: int = 50
     case_timeout: float | None = DEFAULT_CASE_TIMEOUT  #: wall-time limit of one case [s]; None: none
+    ship_fmus: str = "auto"             #: send the FMU files to the workers: auto, always, never (shipping.py)
 
 
 @dataclasses.dataclass
@@ -266,8 +270,9 @@ class _Driver:
 
     def __init__(self, client: Any, fn: Callable[..., Any], out_root: str, writer: RowWriter,
                  progress: CampaignProgress, on_row: Callable[[dict[str, Any]], None] | None,
-                 case_timeout: float | None = None) -> None:
+                 case_timeout: float | None = None, shipment: Shipment | None = None) -> None:
         self.client, self.fn, self.out_root = client, fn, out_root
+        self.shipment = shipment
         self.writer, self.progress, self.on_row = writer, progress, on_row
         self.case_timeout = case_timeout
         self.done: queue.Queue[Any] = queue.Queue()
@@ -294,8 +299,12 @@ class _Driver:
             self.submit(*self.pending.popleft())
 
     def submit(self, batch: list[CampaignCase], attempt: int) -> None:
-        fut = self.client.submit(self.fn, batch, self.out_root, pure=False,
-                                 key=f"iqv-{batch[0].key}-{len(batch)}-a{attempt}-{self.token}")
+        key = f"iqv-{batch[0].key}-{len(batch)}-a{attempt}-{self.token}"
+        if self.shipment is None:
+            fut = self.client.submit(self.fn, batch, self.out_root, pure=False, key=key)
+        else:  # the worker runs the cases on its stored copies of the files
+            fut = self.client.submit(run_shipped, self.fn, batch, self.out_root, self.shipment.files_of(batch),
+                                     pure=False, key=key)
         self.live[fut] = (batch, attempt)
         self.started[fut] = time.monotonic()
         fut.add_done_callback(self.done.put)
@@ -470,9 +479,19 @@ def _run_on(client: Any, cluster: Any, cases: Sequence[CampaignCase], out_dir: P
         progress.note(f"{len(cases)} case(s) to run on {n_workers} worker(s) ({settings.engine} engine); "
                       + (f"dashboard: {dashboard}" if dashboard else
                          "dashboard: not available (pip install bokeh for Dask's dashboard)"))
-    driver = _Driver(client, _task_function(settings.engine), str(Path(out_dir).resolve()), writer, progress,
-                     on_row, settings.case_timeout)
-    signum = driver.run(batches(cases, settings, n_workers)) if cases else None
+    shipment = collect(cases) if cases and ships(client, settings.ship_fmus) else None
+    try:
+        if shipment is not None:
+            shipment.send(client)
+            info["fmus_sent"] = shipment.doc()
+            for line in shipment.summary():
+                progress.note(line)
+        driver = _Driver(client, _task_function(settings.engine), str(Path(out_dir).resolve()), writer, progress,
+                         on_row, settings.case_timeout, shipment)
+        signum = driver.run(batches(cases, settings, n_workers)) if cases else None
+    finally:
+        if shipment is not None:
+            shipment.withdraw(client)
     return EngineRun(driver.rows, signum, dashboard, info)
 
 

@@ -79,6 +79,10 @@ def parser() -> argparse.ArgumentParser:
                    help="fmu: the FMUs through our master (default); inprocess: our vehicles and laws without FMI")
     g.add_argument("--workers", type=int, help="LocalCluster worker processes, 1 to 4 per core [one per core]")
     g.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster, e.g. tcp://HOST:8786")
+    g.add_argument("--ship-fmus", dest="ship_fmus", choices=("auto", "always", "never"), default="auto",
+                   help="send the campaign's FMU (and --map) files to the workers, checked by SHA-256 and kept in "
+                        "each worker's local directory: auto = unless the cluster is iqv-sweep's own LocalCluster "
+                        "[auto]; never: the workers share the client's files at the same paths")
     g.add_argument("--batch", type=int, help="cases per Dask task [1 for fmu, up to 64 for inprocess]")
     g.add_argument("--case-timeout", type=float, dest="case_timeout", metavar="S", default=DEFAULT_CASE_TIMEOUT,
                    help="a case running longer is stopped (its worker restarted) and becomes a failed row with "
@@ -192,7 +196,8 @@ def _run(args: argparse.Namespace) -> int:
             print(f"{len(cases)} case(s); nothing run (--dry-run)")
         return 0
     settings = EngineSettings(engine=camp.engine, workers=args.workers, scheduler=args.scheduler,
-                              batch=args.batch, progress=not args.quiet, case_timeout=case_timeout)
+                              batch=args.batch, progress=not args.quiet, case_timeout=case_timeout,
+                              ship_fmus=args.ship_fmus)
     try:
         frame = run_cases_to_table(cases, args.out, settings, camp, args.retry_failed, overwrite=args.overwrite)
     except (CampaignInterrupted, interrupt.Interrupted) as exc:
