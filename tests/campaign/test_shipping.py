@@ -18,6 +18,7 @@ whole process group is ended after its test.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import shlex
@@ -36,8 +37,9 @@ pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="mo
 
 #: the result columns that differ between two runs of the same case (where and how long it ran)
 RUN_COLUMNS = ("worker", "pid", "wall_s", "step_s", "instance_runs", "attempts")
-VARY = ["--vary", "x0.psi=0,0.5", "--vary", "controller=bsiqv.fmu,gismc.fmu", "--t-final", "5"]
-FILES = ("cranger.fmu", "bsiqv.fmu", "gismc.fmu", "reference.fmu", "disturbance.fmu")
+#: two controllers of the same file name (a PythonFMU FMU and its native twin): two files, two hashes
+VARY = ["--vary", "x0.psi=0,0.5", "--vary", "controller=bsiqv.fmu,native/bsiqv.fmu", "--t-final", "5"]
+FILES = ("cranger.fmu", "bsiqv.fmu", "native/bsiqv.fmu", "reference.fmu", "disturbance.fmu")
 
 
 def _env() -> dict[str, str]:
@@ -114,13 +116,14 @@ def scheduler(fmus, tmp_path_factory) -> Iterator[tuple[str, object, list[str], 
 
 
 @contextlib.contextmanager
-def _worker(scheduler, tmp: Path, name: str, scratch_size: str | None = None) -> Iterator[str]:
-    """A ``dask worker`` in its own mount namespace, the client's FMU folder hidden; its address once the
-    scheduler lists it.  ``scratch_size``: its local directory is a tmpfs of that size."""
+def _worker(scheduler, tmp: Path, name: str, scratch_size: str | None = None,
+            also_hidden: tuple[Path, ...] = ()) -> Iterator[str]:
+    """A ``dask worker`` in its own mount namespace, the client's FMU folder (and ``also_hidden``) hidden; its
+    address once the scheduler lists it.  ``scratch_size``: its local directory is a tmpfs of that size."""
     address, client, prefix, hidden = scheduler
     scratch = tmp / f"scratch-{name}"
     scratch.mkdir()
-    mounts = [f"mount -t tmpfs none {shlex.quote(str(hidden))}"]
+    mounts = [f"mount -t tmpfs none {shlex.quote(str(folder))}" for folder in (hidden, *also_hidden)]
     if scratch_size:
         mounts.append(f"mount -t tmpfs -o size={scratch_size} none {shlex.quote(str(scratch))}")
     cmd = shlex.join([*_dask(), "worker", address, "--name", name, "--nworkers", "1", "--nthreads", "1",
@@ -146,21 +149,57 @@ def _worker(scheduler, tmp: Path, name: str, scratch_size: str | None = None) ->
             time.sleep(0.05)
 
 
+def _sweep_cmd(*args: str) -> list[str]:
+    return [sys.executable, "-m", "orchestrator.cli", "sweep", *args, "--no-plots"]
+
+
 def _sweep(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "orchestrator.cli", "sweep", *args, "--no-plots"],
-                          capture_output=True, text=True, timeout=180, env=_env(), cwd=REPO)
+    return subprocess.run(_sweep_cmd(*args), capture_output=True, text=True, timeout=180, env=_env(), cwd=REPO)
+
+
+def _local_runs(runs: list[tuple[Path, list[str]]]) -> subprocess.Popen:
+    """The local reference runs (``--workers 1``, a LocalCluster on the client's files), one after the other
+    in a background shell while the remote ones run."""
+    script = " && ".join(shlex.join(_sweep_cmd("--workers", "1", *args, "--out", str(out), "-q"))
+                         for out, args in runs)
+    return subprocess.Popen(["sh", "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=_env(), cwd=REPO, start_new_session=True)
 
 
 def test_a_campaign_on_a_worker_that_cannot_see_the_fmus_equals_a_local_run(scheduler, fmus, tmp_path):
+    hidden = scheduler[3]
+    # a third-party plant (the native C vessel of interop/) and its mapping file, in a folder of the client's
+    own = tmp_path / "client"
+    res = subprocess.run([sys.executable, "-m", "interop.native_vessel.build", "cranger", "--dest", str(own)],
+                         capture_output=True, text=True, timeout=120, env=_env(), cwd=REPO)
+    assert res.returncode == 0, res.stderr
+    shutil.copy(REPO / "interop" / "native_vessel" / "mapping.txt", own / "mapping.txt")
+    third = ["--plant", str(own / "Vessel3DOF_cranger.fmu"), "--map", str(own / "mapping.txt"), "--vehicle",
+             "cranger", "--vary", "x0.psi=0,0.5", "--t-final", "5"]
+    local = _local_runs([(tmp_path / "local", VARY), (tmp_path / "local-third", third)])
+    try:
+        _remote_runs(scheduler, tmp_path, own, third)
+        _, err = local.communicate(timeout=180)
+        assert local.returncode == 0, err
+    finally:
+        if local.poll() is None:
+            _end(local)
+    cost = _check_equal(tmp_path, hidden, own)
+    print(f"shipped to 1 worker: {cost}")
+
+
+def _remote_runs(scheduler, tmp_path: Path, own: Path, third: list[str]) -> None:
     import pandas as pd
 
     address, client, _, hidden = scheduler
-    with _worker(scheduler, tmp_path, "blind") as worker:
-        # the worker really lacks the files: its view of the client's FMU folder is an empty tmpfs
+    with _worker(scheduler, tmp_path, "blind", also_hidden=(own,)) as worker:
+        # the worker really lacks the files: its view of the client's FMU folders is an empty tmpfs
+        assert (hidden / "native").is_dir()
         assert client.run(os.listdir, str(hidden), workers=[worker])[worker] == []
-        for name in FILES:
-            assert (hidden / name).is_file()
-            assert client.run(os.path.exists, str(hidden / name), workers=[worker])[worker] is False
+        assert client.run(os.listdir, str(own), workers=[worker])[worker] == []
+        for path in [*(hidden / n for n in FILES), own / "Vessel3DOF_cranger.fmu", own / "mapping.txt"]:
+            assert path.is_file()
+            assert client.run(os.path.exists, str(path), workers=[worker])[worker] is False
         # ... so without the files travelling every case fails there
         res = _sweep("--scheduler", address, *VARY, "--ship-fmus", "never", "--out", str(tmp_path / "never"), "-q")
         assert res.returncode == 0, res.stderr
@@ -170,27 +209,37 @@ def test_a_campaign_on_a_worker_that_cannot_see_the_fmus_equals_a_local_run(sche
         res = _sweep("--scheduler", address, *VARY, "--out", str(tmp_path / "remote"))
         assert res.returncode == 0, res.stderr
         assert "sent 5 FMU/mapping file(s)" in res.stderr and "Traceback" not in res.stderr
-    res = _sweep("--workers", "1", *VARY, "--out", str(tmp_path / "local"), "-q")
-    assert res.returncode == 0, res.stderr
+        res = _sweep("--scheduler", address, *third, "--out", str(tmp_path / "remote-third"), "-q")
+        assert res.returncode == 0, res.stderr
+        (tmp_path / "worker.txt").write_text(worker)
 
-    remote = pd.read_parquet(tmp_path / "remote" / "results.parquet").sort_values("key").reset_index(drop=True)
-    local = pd.read_parquet(tmp_path / "local" / "results.parquet").sort_values("key").reset_index(drop=True)
-    assert len(remote) == 4 and (remote["status"] == "ok").all(), remote[["status", "error"]]
-    assert remote["worker"].eq(worker).all() and not remote["compiled"].any()
-    columns = [c for c in local.columns if c not in RUN_COLUMNS]
-    pd.testing.assert_frame_equal(remote[columns], local[columns], check_exact=True)  # bit for bit, NaN where NaN
+
+def _check_equal(tmp_path: Path, hidden: Path, own: Path) -> str:
+    """The remote tables equal the local ones in every result column; the manifest says what travelled."""
+    import pandas as pd
+
+    worker = (tmp_path / "worker.txt").read_text()
+    for remote_out, local_out in (("remote", "local"), ("remote-third", "local-third")):
+        remote = pd.read_parquet(tmp_path / remote_out / "results.parquet").sort_values("key").reset_index(drop=True)
+        local = pd.read_parquet(tmp_path / local_out / "results.parquet").sort_values("key").reset_index(drop=True)
+        assert len(remote) == len(local) and (remote["status"] == "ok").all(), remote[["status", "error"]]
+        assert remote["worker"].eq(worker).all() and not remote["compiled"].any()
+        columns = [c for c in local.columns if c not in RUN_COLUMNS]
+        pd.testing.assert_frame_equal(remote[columns], local[columns], check_exact=True)  # bit for bit, NaN where NaN
+    assert set(remote["plant"]) == {"Vessel3DOF_cranger"}
+    sent = json.loads((tmp_path / "remote-third" / "campaign.json").read_text())["cluster"]["fmus_sent"]
+    assert {str(own / "Vessel3DOF_cranger.fmu"), str(own / "mapping.txt")} <= set(sent["files"])
 
     sent = json.loads((tmp_path / "remote" / "campaign.json").read_text())["cluster"]["fmus_sent"]
     assert sent["distinct_files"] == 5 and sent["not_stored"] == {} and sent["workers_at_start"] == 1
     assert sent["bytes_per_worker"] == sum((hidden / n).stat().st_size for n in FILES)
     for name in FILES:
-        import hashlib
-
-        assert sent["files"][name]["sha256"] == hashlib.sha256((hidden / name).read_bytes()).hexdigest()
+        assert sent["files"][name] == {"sha256": hashlib.sha256((hidden / name).read_bytes()).hexdigest(),
+                                       "name": Path(name).name}
+    assert sent["files"]["bsiqv.fmu"]["sha256"] != sent["files"]["native/bsiqv.fmu"]["sha256"]
     local_cluster = json.loads((tmp_path / "local" / "campaign.json").read_text())["cluster"]
-    assert local_cluster["local_cluster"] is True and "fmus_sent" not in local_cluster  # auto: a LocalCluster keeps paths
-    print(f"shipped {sent['bytes_per_worker']} B to 1 worker in {sent['send_s']} s "
-          f"(read and hashed in {sent['read_and_hash_s']} s)")
+    assert local_cluster["local_cluster"] is True and "fmus_sent" not in local_cluster  # auto: LocalCluster keeps paths
+    return (f"{sent['bytes_per_worker']} B in {sent['send_s']} s (read and hashed in {sent['read_and_hash_s']} s)")
 
 
 def test_a_worker_that_cannot_store_the_fmus_gives_rows_with_a_reason(scheduler, tmp_path):
