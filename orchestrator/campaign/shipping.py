@@ -1,11 +1,12 @@
 """FMUs that travel with a campaign: workers that do not share the client's file system.
 
-A case names its FMUs as the client sees them (``cranger.fmu``, ``native/bsiqv.fmu``, ``/data/vessel.fmu``) and,
-with ``--map``, a mapping file.  On a cluster that is not our own LocalCluster those names mean nothing on
-the workers (another machine, another container, a stale copy of the same name).  So:
+A case names its FMUs as the client sees them (``cranger.fmu``, ``native/bsiqv.fmu``, ``/data/vessel.fmu``),
+with ``--map`` a mapping file and with ``--vehicle my.json`` a vehicle data file.  On a cluster that is not our
+own LocalCluster those names mean nothing on the workers (another machine, another container, a stale copy
+of the same name).  So:
 
-* **client** (:func:`collect`): every distinct FMU and mapping file of the cases is resolved as the client
-  resolves it, read once and hashed (SHA-256);
+* **client** (:func:`collect`): every distinct FMU, mapping and vehicle file of the cases is resolved as the
+  client resolves it, read once and hashed (SHA-256);
 * **shipping** (:class:`FmuShipment`, a Dask worker plugin): the bytes go to the scheduler once and from it to
   every worker once, also to a worker that joins later or is restarted; the worker checks the hash of what
   arrived, stores it as ``<worker.local_directory>/iqv-fmus/<sha256>/<name>`` (written under a temporary name
@@ -50,8 +51,8 @@ from .factors import CampaignError
 CACHE_FOLDER = "iqv-fmus"
 #: the reason of a case whose FMU (or mapping file) is not on the worker that ran it
 TRANSFER_FAILED = "fmu-transfer"
-#: the scenario fields that name a file that travels
-SHIPPED_FIELDS = (*ROLES, "mapping")
+#: the scenario fields that name a file that travels (``vehicle`` only when it is a data file, ``*.json``)
+SHIPPED_FIELDS = (*ROLES, "mapping", "vehicle")
 #: how a campaign sends its files: ``auto`` (unless the client's cluster is a LocalCluster), always, never
 SHIP_MODES = ("auto", "always", "never")
 #: the most bytes a campaign sends with it (the scheduler holds them in memory while it runs)
@@ -63,6 +64,15 @@ Where = tuple[str | None, str]
 
 class TransferError(IqvError):
     """A case's file is not on this worker (it could not be stored, or the client could not send it)."""
+
+
+def shipped_text(case: CampaignCase, field: str) -> str | None:
+    """The file the case's ``field`` names, if that is a file that travels (a vehicle's name is not: it is one of
+    this package's data files, on every worker)."""
+    text = case.scenario.get(field)
+    if not text or not isinstance(text, str) or (field == "vehicle" and not text.endswith(".json")):
+        return None
+    return text
 
 
 def _sha256(data: bytes) -> str:
@@ -99,7 +109,7 @@ class Shipment:
         out: dict[str, Where] = {}
         for case in cases:
             for field in SHIPPED_FIELDS:
-                text = case.scenario.get(field)
+                text = shipped_text(case, field)
                 if text and text in self.where:
                     out[text] = self.where[text]
         return out
@@ -145,8 +155,8 @@ class Shipment:
 
 
 def _source(field: str, text: str) -> Path:
-    """The file the client means by ``text`` (an FMU as the plan resolves it, or a mapping file)."""
-    if field == "mapping":
+    """The file the client means by ``text`` (an FMU as the plan resolves it, a mapping or a vehicle data file)."""
+    if field in ("mapping", "vehicle"):
         return Path(text)
     return resolve_fmu(text, build_missing=False)
 
@@ -165,7 +175,7 @@ def collect(cases: Sequence[CampaignCase]) -> Shipment:
     payload: dict[str, tuple[tuple[str, ...], bytes]] = {}
     for case in cases:
         for field in SHIPPED_FIELDS:
-            text = case.scenario.get(field)
+            text = shipped_text(case, field)
             if not text or text in where:
                 continue
             try:
@@ -300,7 +310,7 @@ def localise(case: CampaignCase, files: Mapping[str, Where]) -> CampaignCase:
     """The case with each shipped file name replaced by this worker's copy (key, label and factors kept)."""
     scenario = dict(case.scenario)
     for field in SHIPPED_FIELDS:
-        text = scenario.get(field)
+        text = shipped_text(case, field)
         if text and text in files:
             scenario[field] = str(local_copy(files[text]))
     return dataclasses.replace(case, scenario=scenario)

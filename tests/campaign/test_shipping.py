@@ -257,3 +257,67 @@ def test_a_worker_that_cannot_store_the_fmus_gives_rows_with_a_reason(scheduler,
     stored = json.loads((tmp_path / "full" / "campaign.json").read_text())["cluster"]["fmus_sent"]["not_stored"]
     assert len(stored) == 1 and set(next(iter(stored.values()))) == {"cranger.fmu", "bsiqv.fmu", "reference.fmu",
                                                                      "disturbance.fmu"}
+
+
+# ---- the parts, in this process (real files; the worker is only its local directory) --------------------------
+
+
+def test_a_store_checks_the_hash_replaces_a_stale_copy_and_leaves_no_part_file(tmp_path):
+    from orchestrator.campaign.shipping import TransferError, store
+
+    data = b"the bytes of an FMU"
+    sha = hashlib.sha256(data).hexdigest()
+    with pytest.raises(TransferError, match="do not have the SHA-256"):
+        store(tmp_path, sha, ["a.fmu"], data + b"!")
+    (tmp_path / sha).mkdir(exist_ok=True)
+    (tmp_path / sha / "a.fmu").write_bytes(b"a stale file of the same name")
+    folder = store(tmp_path, sha, ["a.fmu", "b.fmu"], data)
+    assert sorted(p.name for p in folder.iterdir()) == ["a.fmu", "b.fmu"]
+    assert (folder / "a.fmu").read_bytes() == data and (folder / "b.fmu").read_bytes() == data
+    with pytest.raises(TransferError, match="not a file name"):
+        store(tmp_path, sha, ["../escape.fmu"], data)
+    assert not (tmp_path / "escape.fmu").exists()
+
+
+def test_the_plugin_stores_the_files_the_cases_run_on_them_and_teardown_removes_them(fmus, tmp_path):
+    import types
+
+    from orchestrator.campaign.cases import make_case
+    from orchestrator.campaign.shipping import (
+        CACHE_FOLDER,
+        TRANSFER_FAILED,
+        FmuShipment,
+        collect,
+        localise,
+        run_shipped,
+    )
+    from orchestrator.model.scenario import Scenario
+
+    vehicle = tmp_path / "client" / "my_vessel.json"
+    vehicle.parent.mkdir()
+    shutil.copy(REPO / "plant_fmu" / "data" / "cranger.json", vehicle)
+    good = make_case(0, Scenario(t_final=1.0, vehicle=str(vehicle)), "fmu", {}, {})
+    bad = make_case(1, Scenario(t_final=1.0, mapping=str(tmp_path / "client" / "gone.map")), "fmu", {}, {})
+    shipment = collect([good, bad])
+    assert set(shipment.where) == {"cranger.fmu", "bsiqv.fmu", "reference.fmu", "disturbance.fmu", str(vehicle),
+                                   str(tmp_path / "client" / "gone.map")}
+    assert shipment.where[str(tmp_path / "client" / "gone.map")][0] is None  # the client cannot read it: not sent
+    worker = types.SimpleNamespace(local_directory=str(tmp_path / "worker"))
+    plugin = FmuShipment(shipment.payload, "iqv-fmus-test")
+    plugin.setup(worker)
+    assert plugin.payload == {}  # the worker keeps the plugin, not the bytes
+    here = localise(good, shipment.files_of([good]))
+    for field in ("plant", "controller", "reference", "disturbance", "vehicle"):
+        path = Path(here.scenario[field])
+        assert path.parent.parent == tmp_path / "worker" / CACHE_FOLDER and path.is_file()
+        assert hashlib.sha256(path.read_bytes()).hexdigest() == path.parent.name
+    assert (here.key, here.label, here.factors) == (good.key, good.label, good.factors)
+
+    def must_not_run(cases, out_root):
+        raise AssertionError("a case without its files ran")
+
+    row, = run_shipped(must_not_run, [bad], None, shipment.files_of([bad]))
+    assert row["status"] == "failed" and row["reason"] == TRANSFER_FAILED and row["key"] == bad.key
+    assert "the client could not send" in row["error"] and "gone.map" in row["error"]
+    plugin.teardown(worker)
+    assert list((tmp_path / "worker" / CACHE_FOLDER).iterdir()) == []
