@@ -486,6 +486,9 @@ def _run_on(client: Any, cluster: Any, cases: Sequence[CampaignCase], out_dir: P
             info["fmus_sent"] = shipment.doc()
             for line in shipment.summary():
                 progress.note(line)
+            if any(c.keep != "none" for c in cases):
+                progress.note(f"--keep-timeseries: the workers write the run folders under {Path(out_dir).resolve()}"
+                              "/cases as their own file system sees it (the FMUs travel, the outputs do not)")
         driver = _Driver(client, _task_function(settings.engine), str(Path(out_dir).resolve()), writer, progress,
                          on_row, settings.case_timeout, shipment)
         signum = driver.run(batches(cases, settings, n_workers)) if cases else None

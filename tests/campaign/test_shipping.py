@@ -6,8 +6,9 @@ over the client's FMU folder (``fmus/``, which is also where the worker itself w
 tests skip, saying why, where neither namespace can be made.  A probe task on the worker shows that the files
 are not there; ``--ship-fmus never`` on that worker fails every case ("no such FMU file"); the default sends
 them and the table equals a local run's (a LocalCluster on the client's files) bit for bit in every result
-column.  A second worker whose local directory is a 256 kB tmpfs cannot store any PythonFMU FMU: its cases are
-rows with reason ``fmu-transfer`` and the disk's error, and the campaign ends normally.
+column.  A worker that joins after the files were sent gets them (the scheduler hands it the plugin).  A
+worker whose local directory is a 256 kB tmpfs cannot store any PythonFMU FMU: its cases are rows with reason
+``fmu-transfer`` and the disk's error, and the campaign ends normally.
 
 Both runs use the pure-Python model path (``IQV_NUMBA=0``: no numba start-up on the fresh workers); the
 compiled path gives the same numbers (README, "Campaigns").  Processes are waited for by what they publish
@@ -240,6 +241,34 @@ def _check_equal(tmp_path: Path, hidden: Path, own: Path) -> str:
     local_cluster = json.loads((tmp_path / "local" / "campaign.json").read_text())["cluster"]
     assert local_cluster["local_cluster"] is True and "fmus_sent" not in local_cluster  # auto: LocalCluster keeps paths
     return (f"{sent['bytes_per_worker']} B in {sent['send_s']} s (read and hashed in {sent['read_and_hash_s']} s)")
+
+
+def test_a_worker_that_joins_after_the_files_were_sent_gets_them(scheduler, tmp_path):
+    import pandas as pd
+
+    address, client, _, _ = scheduler
+    assert not client.scheduler_info(n_workers=-1)["workers"]
+    sweep = subprocess.Popen(_sweep_cmd("--scheduler", address, "--vary", "x0.psi=0,0.5", "--t-final", "2", "--out",
+                                        str(tmp_path / "late")), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                             text=True, env=_env(), cwd=REPO, start_new_session=True)
+    try:
+        assert sweep.stderr is not None
+        lines = []
+        for line in sweep.stderr:  # the client says when the plugin is on the scheduler (with no worker yet)
+            lines.append(line)
+            if "sent 4 FMU/mapping file(s)" in line:
+                assert "to 0 worker(s)" in line, line
+                break
+        else:
+            raise AssertionError("".join(lines))
+        with _worker(scheduler, tmp_path, "late"):
+            _, err = sweep.communicate(timeout=120)
+            assert sweep.returncode == 0, "".join(lines) + err
+    finally:
+        if sweep.poll() is None:
+            _end(sweep)
+    table = pd.read_parquet(tmp_path / "late" / "results.parquet")
+    assert len(table) == 2 and (table["status"] == "ok").all(), table[["status", "error"]]
 
 
 def test_a_worker_that_cannot_store_the_fmus_gives_rows_with_a_reason(scheduler, tmp_path):
