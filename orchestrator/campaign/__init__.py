@@ -2,7 +2,8 @@
 
 :func:`run_campaign` runs a :class:`Campaign` (a base scenario, factors, a design) on a Dask cluster and
 returns the results table; see :mod:`orchestrator.campaign.api` for an example and the submodules for
-the parts: factors, design, cases, expand, engine, worker, inprocess_engine, store, plot, cli.
+the parts: factors, design, cases, expand, engine, worker, shipping (the files that travel to the workers),
+inprocess_engine, store, plot, cli.
 """
 
 from .api import CampaignInterrupted, run_campaign

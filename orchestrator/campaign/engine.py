@@ -49,7 +49,7 @@ import time
 import uuid
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .. import interrupt
 from ..cosim.master import StopReason
@@ -58,8 +58,10 @@ from .cases import CampaignCase
 from .checks import DEFAULT_CASE_TIMEOUT
 from .factors import CampaignError
 from .progress import CampaignProgress
-from .shipping import Shipment, collect, run_shipped, ships
 from .store import OUTPUT_ERROR, RowWriter
+
+if TYPE_CHECKING:  # shipping imports distributed: loaded when a campaign runs, not when iqv-sweep starts
+    from .shipping import Shipment
 
 #: what a client waits for a scheduler before giving up [s]
 CONNECT_TIMEOUT = 10
@@ -303,6 +305,8 @@ class _Driver:
         if self.shipment is None:
             fut = self.client.submit(self.fn, batch, self.out_root, pure=False, key=key)
         else:  # the worker runs the cases on its stored copies of the files
+            from .shipping import run_shipped
+
             fut = self.client.submit(run_shipped, self.fn, batch, self.out_root, self.shipment.files_of(batch),
                                      pure=False, key=key)
         self.live[fut] = (batch, attempt)
@@ -464,6 +468,7 @@ def run_cases(cases: Sequence[CampaignCase], out_dir: Path, settings: EngineSett
 def _run_on(client: Any, cluster: Any, cases: Sequence[CampaignCase], out_dir: Path, settings: EngineSettings,
             writer: RowWriter, progress: CampaignProgress,
             on_row: Callable[[dict[str, Any]], None] | None) -> EngineRun:
+    from .shipping import collect, ships
     from .worker import WarmWorkers
 
     info: dict[str, Any] = {}

@@ -92,17 +92,21 @@ class Shipment:
     """The files a campaign sends to its workers (see the module docstring)."""
 
     where: dict[str, Where]                       #: a case's file text -> (sha256, file name) or (None, why)
-    payload: dict[str, tuple[tuple[str, ...], bytes]]  #: sha256 -> (file names, bytes)
+    payload: dict[str, tuple[tuple[str, ...], bytes]]  #: sha256 -> (file names, bytes); emptied once sent
     read_s: float = 0.0                           #: reading and hashing them on the client [s]
     name: str = ""                                #: the plugin's name on the scheduler, once sent
     sent_s: float = 0.0                           #: registering the plugin: to the scheduler, every worker stored [s]
     workers: int = 0                              #: workers that had it when it was sent
     failed: dict[str, dict[str, str]] = dataclasses.field(default_factory=dict)  #: worker -> file -> why not stored
+    sizes: dict[str, tuple[tuple[str, ...], int]] = dataclasses.field(default_factory=dict)  #: sha256 -> (names, bytes)
+
+    def __post_init__(self) -> None:
+        self.sizes = {sha: (names, len(data)) for sha, (names, data) in self.payload.items()}
 
     @property
     def nbytes(self) -> int:
         """Bytes sent to each worker."""
-        return sum(len(data) for _, data in self.payload.values())
+        return sum(size for _, size in self.sizes.values())
 
     def files_of(self, cases: Iterable[CampaignCase]) -> dict[str, Where]:
         """The part of :attr:`where` that ``cases`` use (what a task carries)."""
@@ -115,17 +119,32 @@ class Shipment:
         return out
 
     def send(self, client: Any) -> None:
-        """Register the plugin: the scheduler keeps the bytes and every worker, now and later, stores them."""
-        self.name = f"iqv-fmus-{uuid.uuid4().hex[:12]}"
+        """Register the plugin: the scheduler keeps the bytes and every worker, now and later, stores them.
+
+        Raises
+        ------
+        CampaignError
+            One line when the scheduler or a worker cannot take the plugin (nothing has run yet).
+        """
+        name = f"iqv-fmus-{uuid.uuid4().hex[:12]}"
         self.workers = len(client.scheduler_info(n_workers=-1)["workers"])
         t0 = time.perf_counter()
-        client.register_plugin(FmuShipment(self.payload, self.name), name=self.name)
-        self.sent_s = time.perf_counter() - t0
         try:
-            found = client.run(failures, list(self.payload))
-        except Exception:  # noqa: BLE001  (a worker too busy to answer: its cases say it if it matters)
+            client.register_plugin(FmuShipment(self.payload, name), name=name)
+        except Exception as exc:  # noqa: BLE001  (a connection lost, a worker that cannot unpickle it, ...)
+            self.name = name      # withdraw() removes it from the scheduler if it got there
+            what = " ".join(str(exc).split())[:300] or type(exc).__name__
+            raise CampaignError(f"cannot send the campaign's FMU files to the workers: {type(exc).__name__}: "
+                                f"{what} (or let the workers read them from a shared file system: --ship-fmus "
+                                "never)") from None
+        self.name = name
+        self.sent_s = time.perf_counter() - t0
+        self.payload = {}  # the scheduler holds them now
+        try:
+            found = client.run(failures, list(self.sizes))
+        except Exception:  # noqa: BLE001  (a worker gone since: its cases say it if it matters)
             found = {}
-        names = {sha: names[0] for sha, (names, _) in self.payload.items()}
+        names = {sha: names[0] for sha, (names, _) in self.sizes.items()}
         self.failed = {worker: {names[sha]: why for sha, why in errors.items()}
                        for worker, errors in found.items() if errors}
 
@@ -139,14 +158,15 @@ class Shipment:
         """What the manifest records about the shipping (``campaign.json``, ``cluster.fmus_sent``)."""
         return {"files": {text: {"sha256": sha, "name": name} if sha else {"error": name}
                           for text, (sha, name) in sorted(self.where.items())},
-                "distinct_files": len(self.payload), "bytes_per_worker": self.nbytes,
+                "distinct_files": len(self.sizes), "bytes_per_worker": self.nbytes,
                 "workers_at_start": self.workers, "read_and_hash_s": round(self.read_s, 4),
                 "send_s": round(self.sent_s, 4), "not_stored": self.failed}
 
     def summary(self) -> list[str]:
         """Progress lines: what was sent, and each worker that could not store a file."""
-        lines = [f"sent {len(self.payload)} FMU/mapping file(s), {self.nbytes / 1e6:.2f} MB, to {self.workers} "
-                 f"worker(s) in {self.sent_s:.2f} s (checked by SHA-256, stored in each worker's local directory)"]
+        lines = [f"sent {len(self.sizes)} file(s) (FMUs, mapping, vehicle), {self.nbytes / 1e6:.2f} MB, to "
+                 f"{self.workers} worker(s) in {self.sent_s:.2f} s (checked by SHA-256, stored in each worker's "
+                 "local directory)"]
         for worker, errors in sorted(self.failed.items()):
             for name, why in sorted(errors.items()):
                 lines.append(f"worker {worker} could not store {name} ({why}); its cases that need it fail with "

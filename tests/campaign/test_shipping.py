@@ -209,7 +209,7 @@ def _remote_runs(scheduler, tmp_path: Path, own: Path, third: list[str]) -> None
         # by default they travel
         res = _sweep("--scheduler", address, *VARY, "--out", str(tmp_path / "remote"))
         assert res.returncode == 0, res.stderr
-        assert "sent 5 FMU/mapping file(s)" in res.stderr and "Traceback" not in res.stderr
+        assert "sent 5 file(s) (FMUs" in res.stderr and "Traceback" not in res.stderr
         res = _sweep("--scheduler", address, *third, "--out", str(tmp_path / "remote-third"), "-q")
         assert res.returncode == 0, res.stderr
         (tmp_path / "worker.txt").write_text(worker)
@@ -256,7 +256,7 @@ def test_a_worker_that_joins_after_the_files_were_sent_gets_them(scheduler, tmp_
         lines = []
         for line in sweep.stderr:  # the client says when the plugin is on the scheduler (with no worker yet)
             lines.append(line)
-            if "sent 4 FMU/mapping file(s)" in line:
+            if "sent 4 file(s) (FMUs" in line:
                 assert "to 0 worker(s)" in line, line
                 break
         else:
