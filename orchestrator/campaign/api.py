@@ -240,7 +240,7 @@ def run_campaign(campaign: Campaign | str | Path, out_dir: str | Path, workers: 
         A case stepping longer than this [s] is stopped and becomes a failed row with reason ``timeout``
         (None: no limit; default :data:`~orchestrator.campaign.checks.DEFAULT_CASE_TIMEOUT`).
     ship_fmus : {"auto", "always", "never"}, optional
-        Send the campaign's FMU and mapping files to the workers (:mod:`orchestrator.campaign.shipping`);
+        Send the campaign's FMU, mapping and vehicle files to the workers (:mod:`orchestrator.campaign.shipping`);
         ``auto`` (default): unless the cluster is a LocalCluster; ``never``: the workers share the files.
 
     Returns

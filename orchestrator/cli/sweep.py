@@ -80,7 +80,8 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--workers", type=int, help="LocalCluster worker processes, 1 to 4 per core [one per core]")
     g.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster, e.g. tcp://HOST:8786")
     g.add_argument("--ship-fmus", dest="ship_fmus", choices=("auto", "always", "never"), default="auto",
-                   help="send the campaign's FMU (and --map) files to the workers, checked by SHA-256 and kept in "
+                   help="send the campaign's FMU files (and --map, --vehicle FILE.json) to the workers, checked by "
+                        "SHA-256 and kept in "
                         "each worker's local directory: auto = unless the cluster is iqv-sweep's own LocalCluster "
                         "[auto]; never: the workers share the client's files at the same paths")
     g.add_argument("--batch", type=int, help="cases per Dask task [1 for fmu, up to 64 for inprocess]")
