@@ -3,8 +3,10 @@
 * Default: a ``LocalCluster`` of ``workers`` processes (one per core), one thread each: a worker runs
   one case at a time on its warm FMU instances (:mod:`orchestrator.campaign.worker`).
 * ``scheduler="tcp://HOST:8786"``: the same on an existing cluster (``dask scheduler`` + ``dask worker``
-  processes, dask-jobqueue on SLURM/PBS, the Dask Kubernetes operator).  The workers need this package
-  and the FMU files at the same paths (a shared file system or the same image).
+  processes, dask-jobqueue on SLURM/PBS, the Dask Kubernetes operator).  The workers need this package;
+  the campaign's FMU and mapping files travel with it (:mod:`orchestrator.campaign.shipping`: sent once per
+  worker, checked by SHA-256, stored in the worker's local directory; ``ship_fmus``: ``auto`` ships unless
+  the client's cluster is a LocalCluster, ``always``, ``never`` for workers that share the client's files).
 * The FMU engine sends one case per task; the in-process engine batches cases (``batch``; default so
   that each task runs for a second or more and scheduling stays a small share of the time).
 * Faults: a failing case comes back as a row with its reason.  A worker that dies (segfault, kill -9)
@@ -47,7 +49,7 @@ import time
 import uuid
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .. import interrupt
 from ..cosim.master import StopReason
@@ -57,6 +59,9 @@ from .checks import DEFAULT_CASE_TIMEOUT
 from .factors import CampaignError
 from .progress import CampaignProgress
 from .store import OUTPUT_ERROR, RowWriter
+
+if TYPE_CHECKING:  # shipping imports distributed: loaded when a campaign runs, not when iqv-sweep starts
+    from .shipping import Shipment
 
 #: what a client waits for a scheduler before giving up [s]
 CONNECT_TIMEOUT = 10
@@ -87,6 +92,7 @@ class EngineSettings:
     progress: bool = True
     log_every: int = 50
     case_timeout: float | None = DEFAULT_CASE_TIMEOUT  #: wall-time limit of one case [s]; None: none
+    ship_fmus: str = "auto"             #: send the FMU files to the workers: auto, always, never (shipping.py)
 
 
 @dataclasses.dataclass
@@ -266,8 +272,9 @@ class _Driver:
 
     def __init__(self, client: Any, fn: Callable[..., Any], out_root: str, writer: RowWriter,
                  progress: CampaignProgress, on_row: Callable[[dict[str, Any]], None] | None,
-                 case_timeout: float | None = None) -> None:
+                 case_timeout: float | None = None, shipment: Shipment | None = None) -> None:
         self.client, self.fn, self.out_root = client, fn, out_root
+        self.shipment = shipment
         self.writer, self.progress, self.on_row = writer, progress, on_row
         self.case_timeout = case_timeout
         self.done: queue.Queue[Any] = queue.Queue()
@@ -294,8 +301,14 @@ class _Driver:
             self.submit(*self.pending.popleft())
 
     def submit(self, batch: list[CampaignCase], attempt: int) -> None:
-        fut = self.client.submit(self.fn, batch, self.out_root, pure=False,
-                                 key=f"iqv-{batch[0].key}-{len(batch)}-a{attempt}-{self.token}")
+        key = f"iqv-{batch[0].key}-{len(batch)}-a{attempt}-{self.token}"
+        if self.shipment is None:
+            fut = self.client.submit(self.fn, batch, self.out_root, pure=False, key=key)
+        else:  # the worker runs the cases on its stored copies of the files
+            from .shipping import run_shipped
+
+            fut = self.client.submit(run_shipped, self.fn, batch, self.out_root, self.shipment.files_of(batch),
+                                     pure=False, key=key)
         self.live[fut] = (batch, attempt)
         self.started[fut] = time.monotonic()
         fut.add_done_callback(self.done.put)
@@ -455,6 +468,7 @@ def run_cases(cases: Sequence[CampaignCase], out_dir: Path, settings: EngineSett
 def _run_on(client: Any, cluster: Any, cases: Sequence[CampaignCase], out_dir: Path, settings: EngineSettings,
             writer: RowWriter, progress: CampaignProgress,
             on_row: Callable[[dict[str, Any]], None] | None) -> EngineRun:
+    from .shipping import collect, ships
     from .worker import WarmWorkers
 
     info: dict[str, Any] = {}
@@ -470,9 +484,22 @@ def _run_on(client: Any, cluster: Any, cases: Sequence[CampaignCase], out_dir: P
         progress.note(f"{len(cases)} case(s) to run on {n_workers} worker(s) ({settings.engine} engine); "
                       + (f"dashboard: {dashboard}" if dashboard else
                          "dashboard: not available (pip install bokeh for Dask's dashboard)"))
-    driver = _Driver(client, _task_function(settings.engine), str(Path(out_dir).resolve()), writer, progress,
-                     on_row, settings.case_timeout)
-    signum = driver.run(batches(cases, settings, n_workers)) if cases else None
+    shipment = collect(cases) if cases and ships(client, settings.ship_fmus) else None
+    try:
+        if shipment is not None:
+            shipment.send(client)
+            info["fmus_sent"] = shipment.doc()
+            for line in shipment.summary():
+                progress.note(line)
+            if any(c.keep != "none" for c in cases):
+                progress.note(f"--keep-timeseries: the workers write the run folders under {Path(out_dir).resolve()}"
+                              "/cases as their own file system sees it (the FMUs travel, the outputs do not)")
+        driver = _Driver(client, _task_function(settings.engine), str(Path(out_dir).resolve()), writer, progress,
+                         on_row, settings.case_timeout, shipment)
+        signum = driver.run(batches(cases, settings, n_workers)) if cases else None
+    finally:
+        if shipment is not None:
+            shipment.withdraw(client)
     return EngineRun(driver.rows, signum, dashboard, info)
 
 
