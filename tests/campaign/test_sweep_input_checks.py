@@ -345,7 +345,12 @@ def test_a_second_sweep_into_a_folder_being_written_is_refused(fmus, tmp_path):
     first = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "sweep", *cmd], stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
     _wait_rows(out / "cases.jsonl", 1, first)
-    second = _sweep(*cmd)                                   # was: both ran the same cases into one table
+    # the first sweep holds the folder while stopped (it could otherwise finish its cases before the second starts)
+    os.kill(first.pid, signal.SIGSTOP)
+    try:
+        second = _sweep(*cmd)                               # was: both ran the same cases into one table
+    finally:
+        os.kill(first.pid, signal.SIGCONT)
     _one_line(second, f"output folder {out} is being written by another run")
     _, err = first.communicate(timeout=300)
     assert first.returncode == 0, err
