@@ -18,7 +18,11 @@ both and compares the bytes).  Around the loop, nothing is lost:
   :data:`orchestrator.interrupt.PENDING` is not empty, as the Python loop does; it also returns to Python
   every :data:`CHUNK` steps (64 when a progress callback is given), where ``progress`` is called as before
   and other threads get the interpreter;
-* an FMU's log messages reach it through the callbacks as before (``echo`` included): the GIL is held.
+* the GIL: the loop lets it go while the FMUs compute each step (``PyEval_SaveThread``), as FMPy's ctypes
+  calls do on the Python path, and takes it back for the signal check: a PythonFMU FMU takes it for its
+  Python, an FMU's log messages reach Python through the callbacks as before (``echo`` included), and
+  another thread runs meanwhile (the watchdog of :func:`orchestrator.interrupt.escalation`, which saves the
+  rows on a second signal while an FMU hangs in its doStep; a campaign worker's Dask threads).
 
 When it runs (:func:`fallback_reason` says why not): every participant is a co-simulation FMU that offers
 its C calls (:meth:`~orchestrator.fmu.base.FmuParticipant.loop_calls`: FMI 2.0 and 3.0 co-simulation), every
@@ -70,7 +74,8 @@ class _Loop(ctypes.Structure):
                 ("n_record", ctypes.c_int64), ("rows", ctypes.c_void_p), ("stop_op", ctypes.c_int64),
                 ("stop_index", ctypes.c_int64), ("stop_factor", ctypes.c_double), ("stop_offset", ctypes.c_double),
                 ("stop_value", ctypes.c_double), ("check_signals", ctypes.c_void_p), ("list_size", ctypes.c_void_p),
-                ("pending", ctypes.c_void_p), ("k", ctypes.c_int64), ("recorded", ctypes.c_int64),
+                ("pending", ctypes.c_void_p), ("save_thread", ctypes.c_void_p), ("restore_thread", ctypes.c_void_p),
+                ("k", ctypes.c_int64), ("recorded", ctypes.c_int64),
                 ("failed_comp", ctypes.c_int64), ("failed_op", ctypes.c_int64), ("status", ctypes.c_int64),
                 ("terminate", ctypes.c_int64), ("last_time", ctypes.c_double)]
 
@@ -79,7 +84,8 @@ def _address(fn: Any) -> int:
     return ctypes.cast(fn, ctypes.c_void_p).value or 0
 
 
-_PYTHON_API = (_address(ctypes.pythonapi.PyErr_CheckSignals), _address(ctypes.pythonapi.PyList_Size))
+_PYTHON_API = (_address(ctypes.pythonapi.PyErr_CheckSignals), _address(ctypes.pythonapi.PyList_Size),
+               _address(ctypes.pythonapi.PyEval_SaveThread), _address(ctypes.pythonapi.PyEval_RestoreThread))
 
 
 def requested_loop(loop: str | None) -> str:
@@ -163,7 +169,8 @@ class CompiledLoop:
                           record_index=record_index.ctypes.data, n_record=len(record_index), rows=rows.ctypes.data,
                           stop_op=0 if stop is None else _STOP_OPS[op], stop_index=stop_index, stop_factor=factor,
                           stop_offset=offset, stop_value=value, check_signals=_PYTHON_API[0],
-                          list_size=_PYTHON_API[1], pending=id(interrupt.PENDING))
+                          list_size=_PYTHON_API[1], pending=id(interrupt.PENDING), save_thread=_PYTHON_API[2],
+                          restore_thread=_PYTHON_API[3])
         if lib.iqv_sizes(0) != ctypes.sizeof(_Component) or lib.iqv_sizes(1) != ctypes.sizeof(_Loop):
             raise PlanError("the compiled loop's library does not match this module (rebuild: remove "
                             f"{os.environ.get('IQV_LOOP_CACHE_DIR', 'the cache folder')})")

@@ -1,9 +1,11 @@
 /* The master's stepping loop in C: the steps of orchestrator/cosim/master.py's CoSimulation._step_loop,
  * for co-simulation participants whose signals are all Real (FMI 2.0 Real, FMI 3.0 Float64).
  *
- * Built at first use with the system C compiler and loaded with ctypes.PyDLL (the GIL stays held, so a
- * PythonFMU FMU's Python runs as from the Python loop, and the two functions of the Python C API this
- * file calls are passed in as pointers: it includes no Python header).  Python prepares everything
+ * Built at first use with the system C compiler and loaded with ctypes.PyDLL: the loop is entered with the
+ * GIL held, and lets it go while the FMUs compute, as FMPy's ctypes calls do on the Python path (so a
+ * PythonFMU FMU takes it for its own Python as ever, and another thread runs meanwhile: the second signal's
+ * watchdog saves the rows while an FMU hangs in fmi2DoStep).  The four functions of the Python C API this
+ * file calls are passed in as pointers: it includes no Python header.  Python prepares everything
  * (orchestrator/cosim/compiled_loop.py): the FMUs are loaded, instantiated and initialised by FMPy, the
  * bus, the input buffers and the recorder are the master's own numpy and ctypes arrays, and every message
  * is written by the same Python code as on the Python path, from what this loop reports.
@@ -25,9 +27,11 @@ typedef int (*fmi3DoStepFn)(void *c, double t, double h, _Bool no_set_prior, _Bo
                             _Bool *terminate, _Bool *early_return, double *last_time);
 typedef int (*fmi3Float64Fn)(void *c, const unsigned int *vr, size_t nvr, double *values, size_t n_values);
 
-/* the two functions of the Python C API the loop calls (the GIL is held: ctypes.PyDLL) */
+/* the functions of the Python C API the loop calls (the first two with the GIL held: ctypes.PyDLL) */
 typedef int (*CheckSignalsFn)(void);
 typedef ptrdiff_t (*ListSizeFn)(void *list);
+typedef void *(*SaveThreadFn)(void);          /* PyEval_SaveThread: lets the GIL go */
+typedef void (*RestoreThreadFn)(void *state); /* PyEval_RestoreThread: takes it back */
 
 enum { IQV_FMI2 = 2, IQV_FMI3 = 3 };
 enum { IQV_OP_SET = 0, IQV_OP_STEP = 1, IQV_OP_GET = 2 };
@@ -73,6 +77,9 @@ typedef struct {
     void *check_signals;
     void *list_size;
     void *pending;
+    /* the GIL, let go around the FMU calls of each step */
+    void *save_thread;
+    void *restore_thread;
     /* out: where the loop stopped */
     int64_t k;                /* the step it was in */
     int64_t recorded;         /* rows recorded */
@@ -186,51 +193,71 @@ static int close_step(IqvLoop *L, int64_t row)
     return 0;
 }
 
-/* Steps k_begin .. k_end - 1 (and the last row when k_end is n_steps); returns an IQV_* code. */
-IQV_EXPORT int iqv_run(IqvLoop *L, int64_t k_begin, int64_t k_end)
+/* step k (every FMU call of it and its row) */
+static int step_k(IqvLoop *L, int64_t k)
 {
     const int64_t n_comp = L->n_comp, pre = L->record_after;
+    const double t = L->t0 + (double)k * L->h;
+    int r;
+    L->k = k;
+    if (L->gauss_seidel) {
+        r = steps(L, 0, pre, t);
+        if (r) return r;
+        record(L, k);
+        L->recorded = k + 1;
+        return steps(L, pre, n_comp, t);
+    }
+    record(L, k);
+    L->recorded = k + 1;
+    r = write_all(L);
+    if (r) return r;
+    for (int64_t i = 0; i < n_comp; i++) {
+        IqvComponent *c = &L->comp[i];
+        if (do_step(L, c, t)) return failed(L, i, IQV_OP_STEP, 0);
+        int s = read_outputs(c);
+        if (s > 1) return failed(L, i, IQV_OP_GET, s);
+    }
+    return 0;
+}
+
+/* close_step without the GIL (the Jacobi ordering calls the FMUs' setters in it) */
+static int close_step_released(IqvLoop *L, int64_t row)
+{
+    void *state = ((SaveThreadFn)L->save_thread)();
+    int r = close_step(L, row);
+    ((RestoreThreadFn)L->restore_thread)(state);
+    return r;
+}
+
+/* Steps k_begin .. k_end - 1 (and the last row when k_end is n_steps); returns an IQV_* code.  Entered and
+ * left with the GIL held; each step runs without it. */
+IQV_EXPORT int iqv_run(IqvLoop *L, int64_t k_begin, int64_t k_end)
+{
     const CheckSignalsFn check_signals = (CheckSignalsFn)L->check_signals;
     const ListSizeFn list_size = (ListSizeFn)L->list_size;
+    const SaveThreadFn save_thread = (SaveThreadFn)L->save_thread;
+    const RestoreThreadFn restore_thread = (RestoreThreadFn)L->restore_thread;
     for (int64_t k = k_begin; k < k_end; k++) {
-        const double t = L->t0 + (double)k * L->h;
-        int r;
-        L->k = k;
-        if (L->gauss_seidel) {
-            r = steps(L, 0, pre, t);
-            if (r) return r;
-            record(L, k);
-            L->recorded = k + 1;
-            r = steps(L, pre, n_comp, t);
-            if (r) return r;
-        } else {
-            record(L, k);
-            L->recorded = k + 1;
-            r = write_all(L);
-            if (r) return r;
-            for (int64_t i = 0; i < n_comp; i++) {
-                IqvComponent *c = &L->comp[i];
-                if (do_step(L, c, t)) return failed(L, i, IQV_OP_STEP, 0);
-                int s = read_outputs(c);
-                if (s > 1) return failed(L, i, IQV_OP_GET, s);
-            }
-        }
+        void *state = save_thread();
+        int r = step_k(L, k);
+        restore_thread(state);
+        if (r) return r;
         const double *row = L->rows + k * L->n_record;
         for (int64_t j = 0; j < L->n_record; j++)
             if (!isfinite(row[j])) return IQV_DIVERGED;
         if (L->stop_op != IQV_STOP_NONE && stop_holds(L)) {
-            r = close_step(L, k + 1);
+            r = close_step_released(L, k + 1);
             return r ? r : IQV_STOPPED;
         }
         if (check_signals() < 0) return IQV_PYTHON_ERROR;  /* a handler raised: ctypes.PyDLL raises it */
         if (list_size(L->pending) > 0) {
-            r = close_step(L, k + 1);
+            r = close_step_released(L, k + 1);
             return r ? r : IQV_INTERRUPTED;
         }
     }
     if (k_end < L->n_steps) return IQV_CHUNK_DONE;
     L->k = L->n_steps;
-    int r = close_step(L, L->n_steps);
+    int r = close_step_released(L, L->n_steps);
     return r ? r : IQV_COMPLETED;
 }
 

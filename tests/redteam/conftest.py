@@ -39,6 +39,14 @@ def hostile(hostile_dir, fmus) -> Path:
 
 
 @pytest.fixture(scope="session")
+def hostile_cs(hostile_dir, fmus) -> Path:
+    """The same vessel as a co-simulation FMU (the master steps it in its compiled loop)."""
+    from redteam_fmus import hostile_vessel_fmu
+
+    return hostile_vessel_fmu(hostile_dir, "CoSimulation")
+
+
+@pytest.fixture(scope="session")
 def raising_fmi3(hostile_dir) -> Path:
     """A third-party pythonfmu3 ME vessel whose derivative function raises (redteam_assets/raising_vessel3.py)."""
     dest = hostile_dir / "fmi3"

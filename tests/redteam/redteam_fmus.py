@@ -48,12 +48,15 @@ def _variables() -> list[tuple[str, int, str, str, str | None, float | None, int
     return out
 
 
-def description() -> str:
+def description(interface: str = "ModelExchange") -> str:
+    """The model description; ``interface`` ``CoSimulation``: the same model as a co-simulation FMU (the
+    wrapper integrates it inside fmi2DoStep), which the master steps in its compiled loop."""
     vs = _variables()
     lines = ['<?xml version="1.0" encoding="UTF-8"?>',
              f'<fmiModelDescription{_a(fmiVersion="2.0", modelName="hostile_vessel", guid=GUID)}'
              f'{_a(generationTool="some other tool", numberOfEventIndicators=1)}>',
-             f'  <ModelExchange{_a(modelIdentifier=IDENT, completedIntegratorStepNotNeeded="true")}/>',
+             f'  <ModelExchange{_a(modelIdentifier=IDENT, completedIntegratorStepNotNeeded="true")}/>'
+             if interface == "ModelExchange" else f'  <CoSimulation{_a(modelIdentifier=IDENT)}/>',
              "  <ModelVariables>"]
     for name, vr, caus, var, init, start, der in vs:
         real = _a(start=repr(float(start)) if start is not None else None, derivative=der)
@@ -73,9 +76,10 @@ def description() -> str:
     return "\n".join(lines) + "\n"
 
 
-def hostile_vessel_fmu(dest: Path) -> Path:
-    """Build (once per ``dest``) and return ``dest/hostile_vessel.fmu``."""
-    fmu = dest / "hostile_vessel.fmu"
+def hostile_vessel_fmu(dest: Path, interface: str = "ModelExchange") -> Path:
+    """Build (once per ``dest``) and return ``dest/hostile_vessel.fmu`` (``hostile_vessel_cs.fmu`` for
+    ``interface="CoSimulation"``)."""
+    fmu = dest / ("hostile_vessel.fmu" if interface == "ModelExchange" else "hostile_vessel_cs.fmu")
     if fmu.exists():
         return fmu
     lib = compile_shared([ASSETS / "fmi2_wrapper.c"], dest / "build" / "hostile_vessel.so",
@@ -83,7 +87,7 @@ def hostile_vessel_fmu(dest: Path) -> Path:
                          defines=['MODEL_FILE="model_hostile_vessel.h"', f'MODEL_GUID="{GUID}"'])
     tmp = fmu.with_suffix(".tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("modelDescription.xml", description())
+        z.writestr("modelDescription.xml", description(interface))
         z.write(lib, f"binaries/linux64/{IDENT}.so")
     tmp.rename(fmu)
     return fmu

@@ -83,7 +83,16 @@ def test_sundials_own_warning_lines_are_not_printed(hostile, tmp_path):
 # 2. a plant that hangs in its derivatives
 
 
-def test_a_hung_plant_ends_on_the_second_signal_with_its_rows_kept(hostile, tmp_path):
+@pytest.mark.parametrize("interface", ["me", "cs"])
+def test_a_hung_plant_ends_on_the_second_signal_with_its_rows_kept(request, tmp_path, interface):
+    # "cs": the plant as a co-simulation FMU, hung in fmi2DoStep, so the run steps in the compiled loop
+    # (orchestrator/cosim/loop.c); the second signal's watchdog thread needs the GIL to save the rows, so the
+    # loop must not hold it while an FMU computes (was, issue 23: deaf to the second Ctrl-C, only kill -9)
+    hostile = request.getfixturevalue("hostile" if interface == "me" else "hostile_cs")
+    if interface == "cs":   # the same plant without the hang: the compiled loop is the one that runs it
+        probe = tmp_path / "probe"
+        assert run(_plant(hostile, probe, "--t-final", "0.5"), tmp_path).returncode == 0
+        assert json.loads((probe / "manifest.json").read_text())["loop"] == "compiled"
     out, marker = tmp_path / "o", tmp_path / "spinning"
     proc = subprocess.Popen(_plant(hostile, out, "--t-final", "5", "--set", "plant.t_spin=0.52"),
                             env=env(tmp_path, IQV_REDTEAM_SPIN_MARKER=str(marker)), stdout=subprocess.PIPE,
