@@ -60,6 +60,13 @@ def _compiled(frame: Any) -> str | None:
     return f"{v} (the workers' compiled path, {n} of {len(frame)} case(s))"
 
 
+def _loops(frame: Any) -> dict[str, int]:
+    """How many cases stepped in each loop (the rows' ``loop``: ``compiled``, or ``python: <why>``)."""
+    if not len(frame) or "loop" not in frame.columns:
+        return {}
+    return {str(k): int(v) for k, v in frame["loop"].dropna().value_counts().sort_index().items()}
+
+
 def _manifest(camp: Campaign | None, cases: Sequence[CampaignCase], settings: EngineSettings, started: str,
               wall: float, run: Any, frame: Any, extra: dict[str, Any] | None) -> dict[str, Any]:
     """The manifest; ``run`` None: the one written when the campaign starts (``complete`` false)."""
@@ -94,7 +101,7 @@ def _manifest(camp: Campaign | None, cases: Sequence[CampaignCase], settings: En
            "wall_time_s": wall, "n_cases": len(cases), "status_counts": counts,
            "ran_now": len(run.rows) if run else 0, "interrupted_by": run.interrupted_by if run else None,
            "cluster": run.cluster if run else None, "dashboard": run.dashboard if run else None,
-           "engine": settings.engine, "fmu_builds": fmus}
+           "engine": settings.engine, "fmu_builds": fmus, "loops": _loops(frame)}
     if camp is not None:
         out["campaign"] = {"name": camp.name, "description": camp.description, "design": camp.design,
                            "samples": camp.samples, "seed": camp.seed, "nominal_model": camp.nominal_model,

@@ -117,6 +117,7 @@ def _metrics_row(row: dict[str, Any], data: dict[str, np.ndarray], limits: tuple
         row.update(tracking_metrics(data, *limits).as_dict())
         row.update(late_window_statistics(data))
     row["complete"] = bool(finite.all())
+    row["loop"] = "inprocess"  # no master: simulate_inprocess's own loop
 
 
 def check_engine_contract(inputs: InprocessInputs) -> None:

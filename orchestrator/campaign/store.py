@@ -43,7 +43,7 @@ TABLE_FILE = "results.parquet"
 CSV_FILE = "results.csv"
 MANIFEST_FILE = "campaign.json"
 FIRST_COLUMNS = ("index", "key", "label", "status", "reason", "error", "plant", "controller", "trajectory",
-                 "seed", "draw", "worker", "pid", "compiled", "attempts", "instance_runs", "wall_s", "step_s")
+                 "seed", "draw", "worker", "pid", "compiled", "loop", "attempts", "instance_runs", "wall_s", "step_s")
 
 
 #: how often the journal is synced to the disk at most [s] (and when it closes)

@@ -104,7 +104,7 @@ def base_row(case: CampaignCase) -> dict[str, Any]:
     row.update({"plant": Path(sc["plant"]).stem, "controller": Path(sc["controller"]).stem,
                 "trajectory": sc["trajectory"], "seed": case.seed, "draw": case.draw,
                 "status": "failed", "reason": None, "error": None, "worker": worker_name(), "pid": os.getpid(),
-                "compiled": compiled_path()})
+                "compiled": compiled_path(), "loop": None})
     return row
 
 
@@ -152,6 +152,7 @@ def outcome_row(row: dict[str, Any], outcome: Any) -> dict[str, Any]:
                                                                   "yd_dot")):
         row.update(late_window_statistics(data))
     row["step_s"] = outcome.result.wall_time
+    row["loop"] = outcome.result.loop  # "compiled", or "python: <why>" (orchestrator.cosim.compiled_loop)
     if outcome.complete:
         row["status"] = "ok"
         if outcome.result.stop_reason is not StopReason.COMPLETED:  # e.g. an FMU ended the case itself

@@ -10,7 +10,8 @@ Output folder contents:
 ``metrics.json``    the indices of :mod:`orchestrator.results.metrics`, ``complete`` and ``error``, and
                     :mod:`orchestrator.results.summary`'s warnings, heading figures and paper comparison
 ``manifest.json``   package versions, the exact command, FMUs (with build hashes),
-                    parameters, step size, ordering, start and end time of the run
+                    parameters, step size, ordering, start and end time of the run, and
+                    ``loop``: the stepping loop that ran (``compiled``, or ``python: <why>``)
 ``overview.png``    every figure panel on one page (:mod:`orchestrator.results.plots`; ``--format`` svg/pdf,
                     ``fig_*`` single panels with ``--panels``, ``animation.gif`` with ``--animate``); a run
                     without a vessel gets its signals over time instead (:mod:`orchestrator.results.signal_plots`)
@@ -288,6 +289,7 @@ def _write_outputs(o: RunOutcome, folder: RunFolder, plots: bool | FigureOptions
         "derived": jsonable({k: v for k, v in o.info.items() if k not in ("paths", "scenario", "participants")}),
         "versions": versions(),
         "compiled_path": compiled_path(),
+        "loop": r.loop,
         "complete": r.complete,
         "error": r.error,
         "stop": {"reason": r.stop_reason.value, **(r.ended or {})},

@@ -20,7 +20,7 @@ from .cases import VEHICLE_TITLES, Case
 
 #: columns of a campaign row that are not run metrics
 BOOKKEEPING = ("index", "key", "label", "status", "reason", "error", "plant", "controller", "trajectory", "seed",
-               "draw", "worker", "pid", "compiled", "attempts", "instance_runs", "wall_s", "step_s", "tag",
+               "draw", "worker", "pid", "compiled", "loop", "attempts", "instance_runs", "wall_s", "step_s", "tag",
                "vehicle", "complete")
 
 

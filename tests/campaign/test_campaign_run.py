@@ -43,6 +43,7 @@ def test_cases_on_warm_workers_equal_fresh_iqv_cosim_processes_bit_for_bit(clien
     assert len({r["pid"] for r in rows.values()}) == 2          # both workers took part
     reused = [r for r in rows.values() if r["instance_runs"] >= 1]
     assert len(reused) >= 4                                      # most cases ran on reset instances
+    assert {r["loop"] for r in rows.values()} == {"compiled"}    # the warm workers step in C (issue 23)
     cases = {c.index: c for c in expand(camp)}
     for r in [reused[0], reused[-1], min(rows.values(), key=lambda r: r["instance_runs"])]:
         case = cases[int(r["index"])]
@@ -57,6 +58,20 @@ def test_cases_on_warm_workers_equal_fresh_iqv_cosim_processes_bit_for_bit(clien
             assert r[k] == m[k] or (m[k] is None and math.isnan(r[k])), k   # the table holds the same doubles
 
 
+@pytest.mark.parametrize("native", [False, True], ids=["pythonfmu", "native"])
+def test_campaign_cases_step_in_the_compiled_loop_and_the_table_says_so(client, tmp_path, native):
+    # a worker that silently fell back to the Python loop (e.g. the loop library not built there, a participant
+    # the compiled loop refuses) would still give the same rows; only the recorded loop tells, so it must be there
+    camp = Campaign(base=Scenario(t_final=3.0), native=native, factors=[make_factor("x0.psi", [0.0, 0.5, 1.0])])
+    rows = _rows(run_campaign(camp, tmp_path / "c", client=client, progress=False))
+    assert len(rows) == 3 and all(r["status"] == "ok" for r in rows.values())
+    assert [rows[i]["loop"] for i in sorted(rows)] == ["compiled"] * 3, rows
+    manifest = json.loads((tmp_path / "c" / "campaign.json").read_text())
+    assert all(("native/" in p) is native for p in manifest["fmu_builds"]), manifest["fmu_builds"]
+    assert manifest["loops"] == {"compiled": 3}
+    assert load_rows(tmp_path / "c")[rows[0]["key"]]["loop"] == "compiled"   # the journal keeps it too
+
+
 def test_inprocess_engine_equals_the_fmu_engine_on_sampled_cases(client, tmp_path):
     factors = [make_factor("controller", ["bsiqv.fmu", "gismc.fmu", "adsmc.fmu"]),
                make_factor("x0.psi", {"uniform": [-3.0, 3.0]}), make_factor("error.m11", {"uniform": [-0.2, 0.2]}),
@@ -65,6 +80,7 @@ def test_inprocess_engine_equals_the_fmu_engine_on_sampled_cases(client, tmp_pat
     fmu = _rows(run_campaign(camp, tmp_path / "fmu", client=client, progress=False))
     inp = _rows(run_campaign(camp, tmp_path / "inp", client=client, progress=False, engine="inprocess", batch=4))
     assert len(fmu) == len(inp) == 9
+    assert {r["loop"] for r in inp.values()} == {"inprocess"}
     for i, a in fmu.items():
         b = inp[i]
         assert a["status"] == b["status"] == "ok"
