@@ -5,9 +5,12 @@ Run: .venv/bin/python benchmarks/bench_campaign.py [--only overhead,scaling,pape
 Sections (each prints what it measured; timings on a shared machine are noisy, so the comparisons are
 made side by side in one run):
 
-overhead   one worker process, C-Ranger/BS-IQV 80 s cases on warm instances: case wall time against the
-           master's stepping time (the rest is planning, fmi2Reset + initialisation, metrics); and the
-           same case as a fresh ``iqv-cosim`` process (what one-process-per-run costs)
+overhead   this process as one worker, C-Ranger/BS-IQV 80 s cases on warm instances, the PythonFMU FMUs and
+           their native twins (``--native``), in the loop the workers use (the compiled one; the table's
+           ``loop`` column is printed): case wall time against the master's stepping time, the rest split
+           into planning, fmi2Reset + initialisation + metrics, and the row; and the same case as a fresh
+           ``iqv-cosim`` process (what one-process-per-run costs).  Numba as on the workers: run it with
+           ``IQV_NUMBA=1`` for the workers' compiled model math
 scaling    the same 60-case campaign on running LocalClusters of 1 and of 2 workers, interleaved
            (1, 2, 1, 2, 1, 2): throughput ratio (each run includes the campaign's own planning and writing)
 paper      the 18 main paper cases (no figures) and the whole 83-run suite through the engine
@@ -37,27 +40,49 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def overhead(n: int = 12) -> None:
+    """Per-case overhead on a warm worker, PythonFMU FMUs and their native twins (the compiled loop, as the
+    workers run it): a case's wall time against its stepping, and where the rest goes."""
+    from orchestrator.campaign.cases import cosim_command
     from orchestrator.campaign.expand import expand
-    from orchestrator.campaign.worker import close_warm, run_fmu_case
+    from orchestrator.campaign.worker import close_warm, outcome_row, run_fmu_case, warm_cosimulation
+    from orchestrator.cosim.plan import plan_scenario
+    from orchestrator.cosim.run import run_plan
 
-    cases = expand(Campaign(factors=[make_factor("x0.psi", f"0.5:1.0:{n + 1}")]))
-    run_fmu_case(cases[0])  # loads the FMUs (not counted)
-    rows = [run_fmu_case(c) for c in cases[1:]]
-    close_warm()
-    wall = statistics.median(r["wall_s"] for r in rows)
-    step = statistics.median(r["step_s"] for r in rows)
-    fresh = []
-    for c in cases[1:4]:
-        from orchestrator.campaign.cases import cosim_command
-
-        with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "orchestrator.cli", "cosim", *cosim_command(c), "--out", tmp + "/r",
-                            "--no-plots", "-q"], check=True, cwd=REPO)
-            fresh.append(time.perf_counter() - t0)
-    print(f"overhead: warm case {wall:.3f} s = stepping {step:.3f} s + {wall - step:.3f} s "
-          f"({100 * (wall - step) / step:.1f} % of the stepping), median of {len(rows)}; "
-          f"fresh iqv-cosim process per case {statistics.median(fresh):.3f} s (median of {len(fresh)})")
+    for native in (False, True):
+        cases = expand(Campaign(native=native, factors=[make_factor("x0.psi", f"0.5:1.0:{n + 1}")]))
+        run_fmu_case(cases[0])  # loads the FMUs (not counted)
+        rows = [run_fmu_case(c) for c in cases[1:]]
+        parts: dict[str, list[float]] = {"plan": [], "run": [], "step": [], "row": []}
+        for c in cases[1:]:  # the same case in its parts: planning, run_plan (reset, initialisation,
+            t0 = time.perf_counter()  # stepping, metrics), filling the row
+            plan = plan_scenario(c.to_scenario(), build_missing=False)
+            t1 = time.perf_counter()
+            outcome = run_plan(plan, cosim=warm_cosimulation(plan))
+            t2 = time.perf_counter()
+            outcome_row({}, outcome)
+            t3 = time.perf_counter()
+            parts["plan"].append(t1 - t0)
+            parts["run"].append(t2 - t1 - outcome.result.wall_time)
+            parts["step"].append(outcome.result.wall_time)
+            parts["row"].append(t3 - t2)
+        close_warm()
+        wall = statistics.median(r["wall_s"] for r in rows)
+        step = statistics.median(r["step_s"] for r in rows)
+        med = {k: statistics.median(v) for k, v in parts.items()}
+        fresh = []
+        for c in cases[1:4]:
+            with tempfile.TemporaryDirectory() as tmp:
+                t0 = time.perf_counter()
+                subprocess.run([sys.executable, "-m", "orchestrator.cli", "cosim", *cosim_command(c), "--out",
+                                tmp + "/r", "--no-plots", "-q"], check=True, cwd=REPO)
+                fresh.append(time.perf_counter() - t0)
+        loops = sorted({str(r["loop"]) for r in rows})
+        print(f"overhead ({'native twins' if native else 'PythonFMU'}, loop {', '.join(loops)}, numba "
+              f"{sorted({bool(r['compiled']) for r in rows})}): warm case {wall * 1e3:.1f} ms = stepping "
+              f"{step * 1e3:.1f} ms + {(wall - step) * 1e3:.1f} ms ({100 * (wall - step) / step:.1f} % of the "
+              f"stepping), median of {len(rows)}; the rest: planning {med['plan'] * 1e3:.1f} ms, reset + "
+              f"initialisation + metrics {med['run'] * 1e3:.1f} ms, the row {med['row'] * 1e3:.2f} ms; "
+              f"a fresh iqv-cosim process per case {statistics.median(fresh):.3f} s (median of {len(fresh)})")
 
 
 def _campaign(n: int, t_final: float | None = None) -> Campaign:

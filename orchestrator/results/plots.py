@@ -26,6 +26,7 @@ Legends stand above their axes, never over the data.  The figure functions retur
 
 from __future__ import annotations
 
+import contextvars
 import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
@@ -40,6 +41,11 @@ from .metrics import body_frame_errors
 FORMATS = ("png", "svg", "pdf")
 #: resolution of PNG figures [dots per inch]
 PNG_DPI = 150
+#: zlib level of PNG figures: 1 writes the overview in half the time of PIL's default 6, 16 % larger
+PNG_COMPRESS_LEVEL = 1
+#: a time series is thinned for a raster figure only when it has more than this many points per pixel
+#: column of its axes (:func:`envelope`; the default 80 s run has fewer: it is drawn as recorded)
+THIN_ABOVE = 4
 #: about this many hull outlines along the path (the spacing is rounded to a "nice" number of seconds)
 HULL_OUTLINES = 12
 HULL_SPACINGS = (1.0, 2.0, 5.0, 10.0, 15.0, 20.0, 30.0, 60.0, 120.0, 300.0, 600.0, 1800.0, 3600.0)
@@ -87,6 +93,61 @@ class Panel(NamedTuple):
     n_axes: int
     draw: Callable[..., None]
     needs: tuple[str, ...]
+
+
+#: the resolution [dpi] the figure being drawn is rasterised at, when :func:`write_figures` writes a PNG (None:
+#: a vector format or a caller that keeps every point; then nothing is thinned)
+_RASTER_DPI: contextvars.ContextVar[float | None] = contextvars.ContextVar("raster_dpi", default=None)
+
+
+def envelope(y: np.ndarray, bins: int) -> np.ndarray:
+    """The indices of ``y`` that keep, in each of ``bins`` consecutive runs of samples, its first sample, its
+    minimum and its maximum (in their order), and the last sample.
+
+    Drawn with one run per pixel column or less, the line covers the same pixels as all of ``y``: each
+    column spans the same minimum and maximum, so chattering stays a solid band and a saturation plateau
+    stays flat at its limit.  A series with a NaN or an infinity is kept whole (its gaps stay gaps).
+
+    Parameters
+    ----------
+    y : ndarray
+        The samples, in time order.
+    bins : int
+        How many runs (at least 1).
+
+    Returns
+    -------
+    ndarray of int
+        Sorted indices into ``y``.
+    """
+    y = np.asarray(y, dtype=float)
+    n = len(y)
+    if n <= 3 * bins or not np.isfinite(y).all():
+        return np.arange(n)
+    size = -(-n // bins)
+    pad = np.concatenate([y, np.full(size * bins - n, y[-1])]).reshape(bins, size)
+    first = np.arange(bins) * size
+    idx = np.concatenate([first, first + pad.argmin(axis=1), first + pad.argmax(axis=1), [n - 1]])
+    return np.unique(np.minimum(idx, n - 1))
+
+
+def _thinned(ax, t: Any, *ys: Any) -> tuple[Any, ...]:
+    """``t`` and ``ys`` as drawn on ``ax``: every point, or for a PNG with more than :data:`THIN_ABOVE` points
+    per pixel column the :func:`envelope` of each series on one run per column (one index set for all)."""
+    dpi = _RASTER_DPI.get()
+    if dpi is None or not len(t):
+        return (t, *ys)
+    columns = max(1, math.ceil(ax.get_position().width * ax.figure.get_figwidth() * dpi))
+    if len(t) <= THIN_ABOVE * columns:
+        return (t, *ys)
+    idx = np.unique(np.concatenate([envelope(np.asarray(y, dtype=float), columns) for y in ys]))
+    return (np.asarray(t)[idx], *(np.asarray(y)[idx] for y in ys))
+
+
+def _plot(ax, t: Any, y: Any, *fmt: str, **kwargs: Any) -> None:
+    """``ax.plot(t, y, ...)`` of a time series, thinned for a raster figure (:func:`_thinned`)."""
+    tt, yy = _thinned(ax, t, y)
+    ax.plot(tt, yy, *fmt, **kwargs)
 
 
 def _style():
@@ -182,15 +243,15 @@ def draw_heading(ax_psi, ax_off, data: Mapping[str, np.ndarray], note: Annotatio
     s = heading_series(data)
     offset = continuous_offset(t, s)
     psi = np.where(np.isfinite(s.psi_d), s.psi_d + offset, s.psi)
-    ax_psi.plot(t, psi * DEG, color="C0", label=r"$\psi$ (heading)")
-    ax_psi.plot(t, s.psi_d * DEG, "k--", lw=1.0, label=r"$\psi_d$ (path tangent)")
+    _plot(ax_psi, t, psi * DEG, color="C0", label=r"$\psi$ (heading)")
+    _plot(ax_psi, t, s.psi_d * DEG, "k--", lw=1.0, label=r"$\psi_d$ (path tangent)")
     ax_psi.set_ylabel("heading [deg]")
     _legend(ax_psi)
     off = offset * DEG
     late = np.nanmean(off[t >= t[-1] - 0.25 * (t[-1] - t[0])]) if np.isfinite(off).any() else 0.0
     stern = abs(math.remainder(late, 360.0)) > 90.0
     centre = 180.0 if stern else 0.0
-    ax_off.plot(t, off, color="C3", label=r"$\psi-\psi_d$")
+    _plot(ax_off, t, off, color="C3", label=r"$\psi-\psi_d$")
     ax_off.axhline(centre, color="0.4", ls=":", lw=1.0,
                    label="180°: stern first" if stern else "0°: bow first")
     for edge in (centre - 90.0, centre + 90.0):
@@ -214,9 +275,9 @@ def draw_errors(ax, data: Mapping[str, np.ndarray], note: Annotation) -> None:
     """(b) body-frame errors x_e, y_e and the distance ||e|| [m], with the settling band."""
     t = data["time"]
     x_e, y_e = body_frame_errors(data["x"], data["y"], data["psi"], data["x_d"], data["y_d"])
-    ax.plot(t, x_e, label="$x_e$")
-    ax.plot(t, y_e, label="$y_e$")
-    ax.plot(t, np.hypot(x_e, y_e), color="0.3", lw=0.9, label=r"$\|e\|$")
+    _plot(ax, t, x_e, label="$x_e$")
+    _plot(ax, t, y_e, label="$y_e$")
+    _plot(ax, t, np.hypot(x_e, y_e), color="0.3", lw=0.9, label=r"$\|e\|$")
     if note.settling_band is not None:
         ax.axhline(note.settling_band, color="C2", ls=":", lw=1.0, label=f"settling band {note.settling_band:g} m")
     ax.set_ylabel("position error [m]")
@@ -227,11 +288,11 @@ def draw_errors(ax, data: Mapping[str, np.ndarray], note: Annotation) -> None:
 def draw_velocities(ax_uv, ax_r, data: Mapping[str, np.ndarray], note: Annotation) -> None:
     """(c) u, v [m/s] and r [deg/s] on separate axes."""
     t = data["time"]
-    ax_uv.plot(t, data["u"], label="$u$ (surge)")
-    ax_uv.plot(t, data["v"], label="$v$ (sway)")
+    _plot(ax_uv, t, data["u"], label="$u$ (surge)")
+    _plot(ax_uv, t, data["v"], label="$v$ (sway)")
     ax_uv.set_ylabel("velocity [m/s]")
     _legend(ax_uv)
-    ax_r.plot(t, np.asarray(data["r"]) * DEG, color="C2", label="$r$ (yaw rate)")
+    _plot(ax_r, t, np.asarray(data["r"]) * DEG, color="C2", label="$r$ (yaw rate)")
     ax_r.set_ylabel("yaw rate [deg/s]")
     ax_r.set_xlabel("t [s]")
     _legend(ax_r)
@@ -263,14 +324,15 @@ def _input(ax, t: np.ndarray, commanded: np.ndarray | None, applied: np.ndarray,
     lo, hi = input_limits([applied, commanded] + [f for _, f in disturbance], limit, demand)
     if demand is not None:
         peak = float(np.nanmax(np.abs(demand))) if np.isfinite(demand).any() else 0.0
-        ax.step(t[:-1], demand[:-1], where="post", color="C4", lw=0.9, ls=(0, (3, 1.5)),
+        ax.step(*_thinned(ax, t[:-1], demand[:-1]), where="post", color="C4", lw=0.9, ls=(0, (3, 1.5)),
                 label="demand (unsaturated)" + (f", peak {peak:.3g}" if peak > hi else ""))
-    ax.step(t[1:], applied[1:], where="pre", color=color, lw=1.4, label="applied")
+    ax.step(*_thinned(ax, t[1:], applied[1:]), where="pre", color=color, lw=1.4, label="applied")
     if commanded is not None:
-        ax.step(t[:-1], commanded[:-1], where="post", color="k", lw=0.7, alpha=0.75, label="commanded")
+        ax.step(*_thinned(ax, t[:-1], commanded[:-1]), where="post", color="k", lw=0.7, alpha=0.75,
+                label="commanded")
     for label, f in disturbance:
         if f is not None:
-            ax.plot(t, f, color="0.45", lw=0.8, ls="-.", label=label)
+            _plot(ax, t, f, color="0.45", lw=0.8, ls="-.", label=label)
     ax.set_ylim(lo, hi)
     if limit is not None:
         inside = limit <= hi
@@ -302,7 +364,7 @@ def draw_energy(ax, data: Mapping[str, np.ndarray], note: Annotation) -> None:
     t = data["time"]
     for k in ("K", "K1", "K2", "K3"):
         if k in data:
-            ax.plot(t, data[k], lw=1.3 if k == "K" else 1.0, label=f"${k[0]}_{k[1:]}$" if len(k) > 1 else "$K$")
+            _plot(ax, t, data[k], lw=1.3 if k == "K" else 1.0, label=f"${k[0]}_{k[1:]}$" if len(k) > 1 else "$K$")
     ax.set_ylabel("kinetic energy [J]")
     ax.set_xlabel("t [s]")
     _legend(ax, ncol=4)
@@ -311,9 +373,9 @@ def draw_energy(ax, data: Mapping[str, np.ndarray], note: Annotation) -> None:
 def draw_quasi(ax, data: Mapping[str, np.ndarray], note: Annotation) -> None:
     """(f) quasi-velocity errors Delta zeta1 = zeta1 - u, Delta zeta2 = zeta2 - v [m/s]."""
     t = data["time"]
-    ax.plot(t, data["delta_zeta1"], label=r"$\Delta\zeta_1$")
+    _plot(ax, t, data["delta_zeta1"], label=r"$\Delta\zeta_1$")
     if "delta_zeta2" in data:
-        ax.plot(t, data["delta_zeta2"], label=r"$\Delta\zeta_2$")
+        _plot(ax, t, data["delta_zeta2"], label=r"$\Delta\zeta_2$")
     ax.set_ylabel("quasi-velocity error [m/s]")
     ax.set_xlabel("t [s]")
     _legend(ax, ncol=2)
@@ -432,10 +494,17 @@ def write_figures(data: Mapping[str, np.ndarray], out_dir: str | Path, note: Ann
 
     for stem, make in figures:
         path = out / f"{stem}.{options.fmt}"
-        fig = make()
         kwargs: dict[str, Any] = {"format": options.fmt}
+        raster = None
         if options.fmt == "png":
             kwargs["dpi"] = options.dpi
+            kwargs["pil_kwargs"] = {"compress_level": PNG_COMPRESS_LEVEL}
+            raster = _RASTER_DPI.set(float(options.dpi))
+        try:
+            fig = make()
+        finally:
+            if raster is not None:
+                _RASTER_DPI.reset(raster)
         save_figure(fig, path, (__name__, "orchestrator.results.metrics"), **kwargs)
         files.append(path)
     return files

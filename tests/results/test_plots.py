@@ -263,3 +263,64 @@ def test_mp4_needs_ffmpeg(tmp_path):
             check_format("mp4")
     with pytest.raises(ScenarioError, match="use one of gif, mp4"):
         check_format("avi")
+
+
+# -- thinning long series for a PNG (issue 23) ---------------------------------------------------------
+
+def test_the_envelope_keeps_each_runs_first_minimum_and_maximum_and_the_ends():
+    rng = np.random.default_rng(3)
+    y = np.cumsum(rng.normal(size=100_003))
+    y[50_000] = 1e3                              # one spike: kept
+    bins = 700
+    idx = plots.envelope(y, bins)
+    assert idx[0] == 0 and idx[-1] == len(y) - 1 and np.all(np.diff(idx) > 0)
+    assert len(idx) <= 3 * bins + 1
+    size = -(-len(y) // bins)
+    for b in range(bins):                        # every run's extremes survive
+        run = np.arange(b * size, min((b + 1) * size, len(y)))
+        kept = idx[(idx >= run[0]) & (idx <= run[-1])]
+        assert y[kept].min() == y[run].min() and y[kept].max() == y[run].max()
+    assert 50_000 in idx
+    short = np.arange(10.0)
+    assert list(plots.envelope(short, 700)) == list(range(10))          # nothing to thin
+    gap = y.copy()
+    gap[10] = np.nan
+    assert len(plots.envelope(gap, bins)) == len(y)                      # a gap stays a gap: kept whole
+
+
+def _chattering(n: int) -> dict[str, np.ndarray]:
+    """stern_first() stretched to n rows, with tau_u chattering between the limits at every step."""
+    d = stern_first()
+    t = np.linspace(0.0, 40.0, n)
+    out = {k: np.interp(t, d["time"], v) for k, v in d.items()}
+    out["time"] = t
+    out["tau_u"] = np.where(np.arange(n) % 2, 150.0, -150.0)
+    out["tau_u_applied"] = np.clip(out["tau_u"], -120.0, 120.0)
+    return out
+
+
+def test_a_long_run_is_drawn_thinned_into_a_png_with_the_same_pixels_and_whole_otherwise(tmp_path, monkeypatch):
+    from PIL import Image
+
+    d = _chattering(200_001)                     # ~140 points per pixel column of a time axis
+    (png,) = plots.write_figures(d, tmp_path / "thin", Annotation(**LIMITS))
+    monkeypatch.setattr(plots, "THIN_ABOVE", 10**9)
+    (full,) = plots.write_figures(d, tmp_path / "full", Annotation(**LIMITS))
+    a = np.asarray(Image.open(png).convert("L"), dtype=int)
+    b = np.asarray(Image.open(full).convert("L"), dtype=int)
+    # the same picture: the chattering band from limit to limit, the peaks, the ends (antialiasing and the
+    # phase of dashes along a shorter polyline may differ at single pixels)
+    assert (np.abs(a - b) > 64).mean() < 0.002, (np.abs(a - b) > 64).sum()
+    monkeypatch.undo()
+    with plots._style():                         # what the PNG drew: thinned series, the inputs' band intact
+        token = plots._RASTER_DPI.set(150.0)
+        try:
+            fig = overview_figure(d, Annotation(**LIMITS))
+        finally:
+            plots._RASTER_DPI.reset(token)
+    ax = by_ylabel(fig)[r"$\tau_u$ [N]"]
+    applied = line(ax, "applied")
+    assert len(applied.get_xdata()) < 20_000
+    assert applied.get_ydata().min() == -120.0 and applied.get_ydata().max() == 120.0
+    whole = overview_figure(d, Annotation(**LIMITS))     # not for a PNG (a caller's figure, SVG, PDF): every point
+    assert len(line(by_ylabel(whole)[r"$\tau_u$ [N]"], "applied").get_xdata()) == len(d["time"]) - 1
