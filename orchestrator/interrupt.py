@@ -36,7 +36,9 @@ HANDLED = (signal.SIGINT, signal.SIGTERM)
 #: co-simulations have FMUs loaded (then a signal is only recorded, and the stepping loop acts on it)
 _STATE = {"immediate": False, "held": 0, "deferring": 0}
 #: the watchdog of the second signal: the wake-up pipe, how many deferred blocks are open, the signals it saw
-_WATCH: dict[str, Any] = {"depth": 0, "pipe": None, "thread": None, "seen": 0, "previous_fd": -1}
+#: the watchdog's state; ``generation`` names the current watchdog: one whose block has ended (its pipe closed)
+#: may still be reading a byte of that block's signal, which must not count towards a later block's second signal
+_WATCH: dict[str, Any] = {"depth": 0, "pipe": None, "thread": None, "seen": 0, "previous_fd": -1, "generation": 0}
 _WATCH_LOCK = threading.Lock()
 #: escalation hooks (a function of the signal number returning what it kept, one phrase, or None), last first
 _HOOKS: list[Callable[[int], str | None]] = []
@@ -155,7 +157,9 @@ def _start_watch() -> bool:
             _WATCH["depth"] -= 1
             return False
         _WATCH["pipe"], _WATCH["seen"] = (r, w), 0
-        thread = threading.Thread(target=_watch, args=(r,), name="iqv-signal-watchdog", daemon=True)
+        _WATCH["generation"] += 1
+        thread = threading.Thread(target=_watch, args=(r, _WATCH["generation"]), name="iqv-signal-watchdog",
+                                  daemon=True)
         _WATCH["thread"] = thread
         thread.start()
         return True
@@ -169,13 +173,15 @@ def _stop_watch() -> None:
         with contextlib.suppress(OSError, ValueError):
             signal.set_wakeup_fd(_WATCH["previous_fd"])
         pipe, _WATCH["pipe"] = _WATCH["pipe"], None
+        _WATCH["generation"] += 1  # what the ending watchdog still reads belongs to this block: not counted
     if pipe is not None:
         with contextlib.suppress(OSError):
             os.close(pipe[1])  # the watchdog reads end-of-file and ends; it closes its end
 
 
-def _watch(fd: int) -> None:
-    """The watchdog: count the signals the C-level handler reports; escalate at the second one."""
+def _watch(fd: int, generation: int) -> None:
+    """The watchdog of one outermost block (``generation``): count the signals the C-level handler reports;
+    escalate at the second one.  Once its block has ended it only drains its pipe."""
     try:
         while True:
             try:
@@ -185,10 +191,13 @@ def _watch(fd: int) -> None:
             if not data:
                 return
             for signum in data:
-                if signum in HANDLED:
+                with _WATCH_LOCK:
+                    if signum not in HANDLED or _WATCH["generation"] != generation:
+                        continue
                     _WATCH["seen"] += 1
-                    if _WATCH["seen"] >= 2:
-                        escalate(signum)
+                    second = _WATCH["seen"] >= 2
+                if second:
+                    escalate(signum)
     except OSError:
         return
     finally:

@@ -256,3 +256,47 @@ def test_a_signal_while_an_fmu_instantiates_is_recorded_and_ends_the_run_at_the_
     out = json.loads(res.stdout.strip().splitlines()[-1])
     assert out == {"interrupted_by": int(signal.SIGINT), "rows": 2, "complete": False}, (out, res.stderr)
     assert os.listdir(tmp_path / "tmp") == []
+
+
+STALE_WATCHDOG = """
+import os, signal, threading, time
+from orchestrator import interrupt
+gate = threading.Event()
+real_read = os.read
+entered = {}
+def held_read(fd, n):  # a watchdog holds the byte it read until the gate opens (a thread the GIL starves)
+    me = threading.get_ident()
+    entered[me] = entered.get(me, 0) + 1
+    data = real_read(fd, n)
+    if data and threading.current_thread().name == "iqv-signal-watchdog":
+        gate.wait(60)
+    return data
+os.read = held_read
+def until(cond):
+    deadline = time.monotonic() + 60
+    while not cond():
+        assert time.monotonic() < deadline
+        time.sleep(0.005)
+with interrupt.deferred_signals():          # block 1: one signal, handled
+    first = interrupt._WATCH["thread"]
+    os.kill(os.getpid(), signal.SIGINT)
+    until(lambda: interrupt.PENDING)
+interrupt.clear()
+with interrupt.deferred_signals():          # block 2: its watchdog is another thread
+    gate.set()                              # block 1's watchdog now gets to its late byte
+    first.join(60)
+    second = interrupt._WATCH["thread"]
+    os.kill(os.getpid(), signal.SIGINT)     # block 2's first signal
+    until(lambda: entered.get(second.ident, 0) >= 2)  # its watchdog has counted it and reads on
+    print("seen", interrupt._WATCH["seen"], flush=True)
+"""
+
+
+def test_a_late_byte_of_an_ended_blocks_watchdog_is_not_a_second_signal(tmp_path):
+    # a long-lived process (a test probe, a worker) handles a signal in one deferred_signals block and gets one
+    # more in a later block: that is a first signal, not an escalation; was: the first block's watchdog, starved
+    # of the GIL, counted its byte after the second block had started, and that block's one signal ended the
+    # process ("stopped by a second SIGINT") - flaky in tests/cosim/test_compiled_loop.py's signal case
+    res = subprocess.run([sys.executable, "-c", STALE_WATCHDOG], capture_output=True, text=True, env=_env(tmp_path),
+                         cwd=REPO, timeout=300)
+    assert res.returncode == 0 and res.stdout.strip() == "seen 1", (res.returncode, res.stdout, res.stderr[-2000:])
