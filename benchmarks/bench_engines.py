@@ -1,6 +1,6 @@
 """Our master against libcosim, ecos and a minimal C loop, on the same FMUs, side by side in one run (issue 23).
 
-Run: .venv/bin/python benchmarks/bench_engines.py [--rounds 5] [--native-dir fmus/native] [--only engines,choice]
+Run: .venv/bin/python benchmarks/bench_engines.py [--rounds 5] [--native-dir fmus/native] [--only engines,choice,gil]
 
 The systems are the ones ``iqv-cosim --write-system`` writes for the paper's default case in the Jacobi ordering
 (C-Ranger, BS-IQV, linear path, h = 0.05 s; ``OspSystemStructure.xml`` for libcosim, ``SystemStructure.ssd`` for
@@ -25,6 +25,10 @@ ratio is formed within a round; the table gives medians over the rounds (and the
 ``choice``: the two ways to compile the loop, measured on the same systems in one run: the C library the
 master uses (``orchestrator/cosim/loop.c``) and the same loop in numba (``benchmarks/numba_loop.py``), per
 step and what each costs a fresh process before its first step (cold: nothing cached; warm: cached).
+
+``gil``: what the compiled loop's letting the GIL go around each step (``PyEval_SaveThread`` /
+``PyEval_RestoreThread``, so that a second signal's watchdog and other threads run while an FMU computes)
+costs against keeping it, on one CoSimulation per process, alternately.
 """
 
 from __future__ import annotations
@@ -295,11 +299,57 @@ def choice(rounds: int, systems: dict[str, tuple[Path, dict[str, str]]]) -> None
           f"{s['numba import']:.2f}) | warm {s['numba warm'] / s['c warm']:.0f}x |")
 
 
+GIL = r"""
+import json, sys, time
+from orchestrator.cosim import compiled_loop
+from orchestrator.cosim.master import CoSimulation
+from orchestrator.systems.structure import read_system
+spec = read_system({ssd!r})
+cosim = CoSimulation(spec.components, connections=spec.connections, parameters=spec.parameters)
+h = spec.h
+api = compiled_loop._PYTHON_API
+variants = {{"released": api, "held": (api[0], api[1], 0, 0)}}  # no PyEval_SaveThread/RestoreThread: kept
+best = {{(v, n): 1e9 for v in variants for n in ({n1}, {n2})}}
+try:
+    for _ in range(3):
+        for v, a in variants.items():
+            compiled_loop._PYTHON_API = a
+            for n in ({n1}, {n2}):
+                c0 = time.process_time()
+                r = cosim.run(n * h, h, ordering="jacobi", loop="compiled")
+                best[(v, n)] = min(best[(v, n)], time.process_time() - c0)
+                assert r.complete and r.loop == "compiled", (r.error, r.loop)
+finally:
+    cosim.close()
+print("@@" + json.dumps({{"us": {{v: (best[(v, {n2})] - best[(v, {n1})]) / ({n2} - {n1}) * 1e6 for v in variants}}}}),
+      flush=True)
+from orchestrator.interrupt import exit_process; exit_process(0)
+"""
+
+
+def gil(rounds: int, systems: dict[str, tuple[Path, dict[str, str]]]) -> None:
+    """What letting the GIL go around each step costs the compiled loop: released (the master) against held."""
+    per: dict[str, dict[str, list[float]]] = {s: {"released": [], "held": []} for s in systems}
+    for _ in range(rounds):
+        for name, (folder, env) in systems.items():
+            res = _python(GIL.format(ssd=str(folder / "SystemStructure.ssd"), n1=N1, n2=N2), env)["us"]
+            for k in per[name]:
+                per[name][k].append(res[k])
+    print(f"\ngil: the compiled loop letting the GIL go around each step or keeping it, CPU per step [us], medians of "
+          f"{rounds} rounds (load average {os.getloadavg()[0]:.1f})")
+    print("| system | GIL released (the master) | GIL held | released / held (every round) |")
+    print("|---|---|---|---|")
+    for name in systems:
+        m = {k: statistics.median(v) for k, v in per[name].items()}
+        r = [a / b for a, b in zip(per[name]["released"], per[name]["held"])]
+        print(f"| {name} | {m['released']:.2f} | {m['held']:.2f} | {statistics.median(r):.3f} ({_span(r)}) |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--native-dir", type=Path, default=REPO / "fmus" / "native")
-    ap.add_argument("--only", default="engines,choice")
+    ap.add_argument("--only", default="engines,choice,gil")
     args = ap.parse_args()
     from orchestrator.build.targets import build_fmus
 
@@ -320,6 +370,8 @@ def main() -> None:
             engines(args.rounds, systems, exe, plans)
         if "choice" in only:
             choice(args.rounds, systems)
+        if "gil" in only:
+            gil(args.rounds, systems)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     sys.stdout.flush()

@@ -77,7 +77,8 @@ typedef struct {
     void *check_signals;
     void *list_size;
     void *pending;
-    /* the GIL, let go around the FMU calls of each step */
+    /* the GIL, let go around the FMU calls of each step (NULL: kept; only benchmarks/bench_engines.py's
+     * comparison of the two asks for that) */
     void *save_thread;
     void *restore_thread;
     /* out: where the loop stopped */
@@ -223,6 +224,7 @@ static int step_k(IqvLoop *L, int64_t k)
 /* close_step without the GIL (the Jacobi ordering calls the FMUs' setters in it) */
 static int close_step_released(IqvLoop *L, int64_t row)
 {
+    if (L->save_thread == NULL) return close_step(L, row);
     void *state = ((SaveThreadFn)L->save_thread)();
     int r = close_step(L, row);
     ((RestoreThreadFn)L->restore_thread)(state);
@@ -238,9 +240,9 @@ IQV_EXPORT int iqv_run(IqvLoop *L, int64_t k_begin, int64_t k_end)
     const SaveThreadFn save_thread = (SaveThreadFn)L->save_thread;
     const RestoreThreadFn restore_thread = (RestoreThreadFn)L->restore_thread;
     for (int64_t k = k_begin; k < k_end; k++) {
-        void *state = save_thread();
+        void *state = save_thread != NULL ? save_thread() : NULL;
         int r = step_k(L, k);
-        restore_thread(state);
+        if (restore_thread != NULL) restore_thread(state);
         if (r) return r;
         const double *row = L->rows + k * L->n_record;
         for (int64_t j = 0; j < L->n_record; j++)
