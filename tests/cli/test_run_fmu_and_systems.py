@@ -98,7 +98,7 @@ def test_a_single_component_system_runs_with_the_fmus_default_experiment(tmp_pat
     ssd = tmp_path / "SystemStructure.ssd"
     ssd.write_text(SSD.format(elements=_component("ball", str(REF / "fmi2" / "BouncingBall.fmu")), connections=""))
     out = tmp_path / "o"
-    res = cli("system", str(ssd), "--out", str(out), "--no-plots")
+    res = cli("system", str(ssd), "--fmu-dir", str(REF / "fmi2"), "--out", str(out), "--no-plots")
     assert res.returncode == 0, res.stderr
     assert "note: SystemStructure.ssd: no step size in the file: h = 0.01 s, from ball's DefaultExperiment" \
         in res.stdout
@@ -120,13 +120,15 @@ def test_a_system_chooses_the_solver_per_component(tmp_path):
     runs = {}
     for label, solver in (("one", "decay=rk4"), ("all", "cvode")):
         out = tmp_path / label
-        res = cli("system", str(ssd), "--solver", solver, "--t-final", "1", "--out", str(out), "--no-plots", "-q")
+        res = cli("system", str(ssd), "--fmu-dir", str(REF / "fmi2"), "--solver", solver, "--t-final", "1",
+                  "--out", str(out), "--no-plots", "-q")
         assert res.returncode == 0, res.stderr
         runs[label] = json.loads((out / "manifest.json").read_text())["fmus"]
     assert runs["one"]["decay"]["integration"] == {"interface": "ModelExchange", "solver": "rk4", "substeps": 10}
     assert runs["one"]["pass"]["interface"] == "CoSimulation"
     assert runs["all"]["decay"]["interface"] == runs["all"]["pass"]["interface"] == "ModelExchange"
-    res = cli("system", str(ssd), "--solver", "nobody=rk4", "--out", str(tmp_path / "x"), "--no-plots")
+    res = cli("system", str(ssd), "--fmu-dir", str(REF / "fmi2"), "--solver", "nobody=rk4", "--out",
+              str(tmp_path / "x"), "--no-plots")
     assert res.returncode == 1 and "solver given for unknown component(s) nobody" in res.stderr
 
 
