@@ -36,6 +36,7 @@ import sys
 import tempfile
 import time
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 
 from .exercise import exercise
@@ -132,43 +133,40 @@ def series(host: str, variant: str, n: int, fmus: dict[str, Path], scratch: Path
     exercises = {f: exercise(fmus[f]) for f in names}
     preload = variant in ("before", "python-fix") and host in ("chost", "ecos")
     env = _variant_env(variant)
-    loader = None
-    try:
-        with log.open("a") as out:
-            for i in range(n):
-                loaded = i >= n // 2
-                if loaded and loader is None:
-                    loader = subprocess.Popen(["nice", "-n", "10", sys.executable, "-c", "while True: pass"])
-                name = names[i % len(names)]
-                res = run(host, exercises[name], scratch, preload=preload, env=env)
-                ok = res.returncode == 0 and len(res.rows) >= exercises[name].steps
-                out.write(json.dumps({"host": host, "variant": variant, "fmu": name, "loaded": loaded,
-                                      "rc": res.returncode, "signal": res.signal_name, "ok": ok,
-                                      "message": _tidy(res.message, scratch), "s": round(res.seconds, 2)}) + "\n")
-                out.flush()
-    finally:
-        if loader is not None:
-            loader.send_signal(signal.SIGTERM)
-            loader.wait()
+
+    def one(i: int) -> tuple[str, HostRun, int]:
+        name = names[i % len(names)]
+        return name, run(host, exercises[name], scratch, preload=preload, env=env), exercises[name].steps
+
+    _record_series(host, variant, n, one, scratch, log)
 
 
 def series_whole(host: str, variant: str, n: int, fmus: dict[str, Path], scratch: Path, log: Path) -> None:
     """``n`` processes of ``loop`` (the paper's loop) or ``fmpy-default`` (the FMI 2.0 FMUs in turn, 80 s each)."""
     names = FMUS[:4]
+
+    def one(i: int) -> tuple[str, HostRun, int]:
+        if host == "loop":
+            return "paper loop", run_loop(fmus, scratch, variant), 41
+        name = names[i % len(names)]
+        return name, run_fmpy_as_issued(fmus[name], scratch, variant), 800  # FMPy: every 0.1 s
+
+    _record_series(host, variant, n, one, scratch, log)
+
+
+def _record_series(host: str, variant: str, n: int, one: Callable[[int], tuple[str, HostRun, int]],
+                   scratch: Path, log: Path) -> None:
+    """Run ``one(i)`` (the FMU's name, the process's run, the rows it must give) ``n`` times, one JSON line each
+    into ``log``; the second half beside a ``nice``d busy loop."""
     loader = None
     try:
         with log.open("a") as out:
             for i in range(n):
-                loaded = i >= n // 2
-                if loaded and loader is None:
+                if i >= n // 2 and loader is None:
                     loader = subprocess.Popen(["nice", "-n", "10", sys.executable, "-c", "while True: pass"])
-                if host == "loop":
-                    name, res, want = "paper loop", run_loop(fmus, scratch, variant), 41
-                else:
-                    name = names[i % len(names)]
-                    res, want = run_fmpy_as_issued(fmus[name], scratch, variant), 800  # FMPy: every 0.1 s
+                name, res, want = one(i)
                 ok = res.returncode == 0 and len(res.rows) >= want
-                out.write(json.dumps({"host": host, "variant": variant, "fmu": name, "loaded": loaded,
+                out.write(json.dumps({"host": host, "variant": variant, "fmu": name, "loaded": i >= n // 2,
                                       "rc": res.returncode, "signal": res.signal_name, "ok": ok,
                                       "message": _tidy(res.message, scratch), "s": round(res.seconds, 2)}) + "\n")
                 out.flush()
