@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import shutil
 import subprocess
 import tempfile
 import zipfile
@@ -30,7 +29,6 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 SOURCE = HERE / "cloop.c"
 DEFAULT_BUILD = HERE.parent / "build"
-CFLAGS = ["-O2", "-std=c99", "-Wall", "-Wextra", "-Werror"]
 
 
 class LoopError(RuntimeError):
@@ -50,23 +48,9 @@ class LoopRun(NamedTuple):
 
 def build_loop_host(build_dir: Path = DEFAULT_BUILD, cc: str | None = None) -> Path:
     """Compile ``cloop.c`` into ``build_dir/cloop`` (skipped if the binary is newer than the source)."""
-    from .run import fmi2_header_dir
+    from .run import compile_host
 
-    exe = Path(build_dir) / "cloop"
-    if exe.is_file() and exe.stat().st_mtime >= SOURCE.stat().st_mtime:
-        return exe
-    cc = cc or os.environ.get("CC") or "gcc"
-    if shutil.which(cc) is None:
-        raise LoopError(f"C compiler '{cc}' not found on PATH")
-    exe.parent.mkdir(parents=True, exist_ok=True)
-    tmp = exe.with_name(f"cloop.{os.getpid()}.part")
-    cmd = [cc, *CFLAGS, f"-I{fmi2_header_dir()}", str(SOURCE), "-o", str(tmp), "-ldl"]
-    res = subprocess.run(cmd, capture_output=True, text=True)
-    if res.returncode != 0 or res.stderr.strip():
-        tmp.unlink(missing_ok=True)
-        raise LoopError(f"compiling cloop.c failed (rc {res.returncode}): {' '.join(cmd)}\n{res.stderr}")
-    os.replace(tmp, exe)
-    return exe
+    return compile_host(SOURCE, Path(build_dir) / "cloop", cc or os.environ.get("CC") or "gcc", LoopError)
 
 
 def loop_plan(plan: Any, folder: Path, repeats: int = 1) -> tuple[str, list[str]]:

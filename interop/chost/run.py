@@ -69,18 +69,23 @@ def build_host(build_dir: Path = DEFAULT_BUILD, gcc: str = "gcc", fmi: int = 2) 
     """Compile ``chost.c`` (``fmi=3``: ``chost3.c``) into ``build_dir`` (skipped if the binary is newer than
     the source)."""
     source = SOURCES[fmi]
-    exe = Path(build_dir) / source.stem
+    return compile_host(source, Path(build_dir) / source.stem, gcc, HostError)
+
+
+def compile_host(source: Path, exe: Path, cc: str, error: type[Exception] = RuntimeError) -> Path:
+    """Compile the C host ``source`` into ``exe`` with :data:`CFLAGS` and FMPy's FMI headers (skipped if
+    ``exe`` is newer than ``source``); written under a temporary name and renamed, ``error`` if it fails."""
     if exe.is_file() and exe.stat().st_mtime >= source.stat().st_mtime:
         return exe
-    if shutil.which(gcc) is None:
-        raise HostError(f"C compiler '{gcc}' not found on PATH")
+    if shutil.which(cc) is None:
+        raise error(f"C compiler '{cc}' not found on PATH")
     exe.parent.mkdir(parents=True, exist_ok=True)
-    tmp = exe.with_name(f"{source.stem}.{os.getpid()}.part")
-    cmd = [gcc, *CFLAGS, f"-I{fmi2_header_dir()}", str(source), "-o", str(tmp), "-ldl"]
+    tmp = exe.with_name(f"{exe.name}.{os.getpid()}.part")
+    cmd = [cc, *CFLAGS, f"-I{fmi2_header_dir()}", str(source), "-o", str(tmp), "-ldl"]
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode != 0 or res.stderr.strip():
         tmp.unlink(missing_ok=True)
-        raise HostError(f"gcc failed (rc {res.returncode}): {' '.join(cmd)}\n{res.stderr}")
+        raise error(f"compiling {source.name} failed (rc {res.returncode}): {' '.join(cmd)}\n{res.stderr}")
     os.replace(tmp, exe)
     return exe
 
