@@ -23,8 +23,10 @@ So::
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
+import stat
 from pathlib import Path
 from typing import Any
 
@@ -184,11 +186,21 @@ def load_vehicle(name_or_path: str | Path) -> VehicleParams:
     path = Path(name_or_path)
     if path.suffix != ".json":
         path = DATA_DIR / f"{name_or_path}.json"
-    if not path.is_file():
+    try:
+        st = path.stat()
+    except OSError:
+        st = None
+    if st is None or not stat.S_ISREG(st.st_mode):
         raise ParameterError(f"no vehicle data file {path} (shipped: {', '.join(vehicle_names())})")
+    return _load_vehicle(str(path), st.st_mtime_ns, st.st_size)
+
+
+# an FMU reads its vehicle again at every reset: parsed once per file version (VehicleParams is frozen)
+@functools.lru_cache(maxsize=8)
+def _load_vehicle(path: str, mtime_ns: int, size: int) -> VehicleParams:
     with open(path, encoding="utf-8") as fh:
         data = json.load(fh)
-    return vehicle_from_dict(data, where=str(path))
+    return vehicle_from_dict(data, where=path)
 
 
 def vehicle_from_dict(data: dict[str, Any], where: str = "<dict>") -> VehicleParams:

@@ -806,8 +806,12 @@ class CoSimulation:
         for name in self.order:  # each input from its source's current (initial) output
             conns = [c for c in real_conns if c.dst == name]
             if conns:
-                vals = {c.dst_var: c.gain * self.fmus[c.src].get([c.src_var])[0] + c.offset for c in conns}
-                self.fmus[name].set(vals)
+                sources: dict[str, list[str]] = {}
+                for c in conns:
+                    sources.setdefault(c.src, []).append(c.src_var)
+                got = {(src, var): x for src, names in sources.items()  # one get per source
+                       for var, x in zip(names, self.fmus[src].get(names))}
+                self.fmus[name].set({c.dst_var: c.gain * got[(c.src, c.src_var)] + c.offset for c in conns})
             typed = [c for c in typed_conns if c.dst == name]
             if typed:
                 dst = self.fmus[name]

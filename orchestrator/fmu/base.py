@@ -224,6 +224,10 @@ class FmuParticipant:
         self.instantiated = False
         self.initialised = False
         self.slave: Any = None
+        self._setters: dict[tuple[str, ...], Callable[[Sequence[Any]], None]] = {}
+        #: each variable's FMI type and shape, found once (the description does not change)
+        self._types: dict[str, FmiType] = {}
+        self._shapes: dict[str, tuple[int, ...]] = {}
         self._unzipdir = FmuArchive(self.path, limits).extract(platform_dir=self.description.platform_dir)
 
     def _discard_extraction(self) -> None:
@@ -308,14 +312,20 @@ class FmuParticipant:
 
     def value_type(self, name: str) -> FmiType:
         """The FMI type of ``name`` (:mod:`orchestrator.fmu.values`); a Clock is refused with one line."""
-        try:
-            return fmi_type(self.variable(name), self.description.fmi_version)
-        except ValueError as exc:
-            raise FmuError(f"{self.name} ({self.path.name}): {exc}") from None
+        t = self._types.get(name)
+        if t is None:
+            try:
+                t = self._types[name] = fmi_type(self.variable(name), self.description.fmi_version)
+            except ValueError as exc:
+                raise FmuError(f"{self.name} ({self.path.name}): {exc}") from None
+        return t
 
     def value_shape(self, name: str) -> tuple[int, ...]:
         """``()`` for a scalar, an FMI 3 array's dimensions otherwise."""
-        return shape_of(self.variable(name))
+        shape = self._shapes.get(name)
+        if shape is None:
+            shape = self._shapes[name] = shape_of(self.variable(name))
+        return shape
 
     def _type_phrase(self, t: FmiType, shape: tuple[int, ...]) -> str:
         if shape:
@@ -434,11 +444,40 @@ class FmuParticipant:
             raise FmuError(f"{self.name}: {name} is {self._type_phrase(t, shape)}; got {value!r} ({exc})") from None
 
     def _set_values(self, values: Mapping[str, Any]) -> None:
-        """Set variables of any type by name, one FMI call each (initialisation, parameters)."""
+        """Set variables of any type by name (initialisation, parameters): one FMI call per type, its value
+        references and buffers kept for the next call with the same names (a warm worker's next case).
+
+        A call that fails is made again one variable at a time, so that the error names the variable (a set
+        before initialisation only stores values); a fatal status is reported for the whole call.
+        """
+        groups: dict[FmiType, tuple[list[str], list[Any]]] = {}
         for name, value in values.items():
             checked = self.checked_value(name, value)
-            put = FmuParticipant._raw_typed_setter(self, [name])
-            put(checked if isinstance(checked, list) else [checked])
+            names, flat = groups.setdefault(self.value_type(name), ([], []))
+            names.append(name)
+            if isinstance(checked, list):
+                flat.extend(checked)
+            else:
+                flat.append(checked)
+        for names, flat in groups.values():
+            try:
+                self._cached_setter(tuple(names))(flat)
+            except FmuError:
+                if len(names) == 1 or self.fatal:
+                    raise
+                for name in names:
+                    checked = self.checked_value(name, values[name])
+                    self._cached_setter((name,))(checked if isinstance(checked, list) else [checked])
+                raise
+
+    def _cached_setter(self, names: tuple[str, ...]) -> Callable[[Sequence[Any]], None]:
+        """:meth:`_raw_typed_setter` of ``names``, made once per instance (refused when not instantiated)."""
+        if not self.instantiated:
+            raise FmuError(f"{self.name}: not instantiated yet")
+        put = self._setters.get(names)
+        if put is None:
+            put = self._setters[names] = FmuParticipant._raw_typed_setter(self, names)
+        return put
 
     def get_values(self, names: Sequence[str]) -> list[Any]:
         """Values of variables of any type by name: a number, bool, str or bytes each; a list for an array."""

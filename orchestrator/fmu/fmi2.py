@@ -99,7 +99,11 @@ class Fmi2Participant(FmuParticipant):
         self._set_values(values)
 
     def get(self, names: Sequence[str]) -> list[float]:
-        """Values of Real or Integer variables by name."""
+        """Values of Real or Integer variables by name (Reals alone: one fmi2GetReal call)."""
+        vs = [self.variable(n) for n in names]
+        if len(vs) > 1 and all(v.type == "Real" for v in vs):
+            return list(self._call(f"fmi2GetReal({', '.join(names)})", self.slave.getReal,
+                                   [v.valueReference for v in vs]))
         out = []
         for n in names:
             v = self.variable(n)

@@ -16,7 +16,9 @@ what differs.
 
 from __future__ import annotations
 
+import functools
 import math
+import os
 from pathlib import Path
 
 from ..build.native_twins import NATIVE_FOLDER
@@ -45,9 +47,16 @@ def paper_scenario(vehicle: str, law: str, trajectory: str) -> Scenario:
 
 def _same_fmu(used: str | Path, ours: str) -> bool:
     """``used`` is our FMU ``ours`` of ``fmus/`` or its native twin (``fmus/native/``: the same numbers)."""
+    return _same_resolved(str(used), ours, str(fmu_dir()), os.getcwd())
+
+
+@functools.lru_cache(maxsize=256)
+def _same_resolved(used: str, ours: str, home: str, cwd: str) -> bool:
+    """:func:`_same_fmu` with the folders it depends on as arguments (a warm worker asks the same question
+    for every case: the path resolution, a few lstat calls a name, is done once)."""
     try:
-        ours_or_twin = {(fmu_dir() / folder / Path(ours).name).resolve() for folder in ("", NATIVE_FOLDER)}
-        return Path(used).resolve() in ours_or_twin
+        ours_or_twin = {(Path(home) / folder / Path(ours).name).resolve() for folder in ("", NATIVE_FOLDER)}
+        return Path(cwd, used).resolve() in ours_or_twin
     except OSError:
         return False
 
