@@ -46,10 +46,11 @@ from plant_fmu.vehicles import load_vehicle, vehicle_names
 from ..fmu.identity import fmu_version
 from ..version import package_version
 from . import shim
+from .lock import build_lock
 from .native import NativeBuildError, build_native_plant, find_compiler, native_input_files
 from .native import model_identifier as native_model_identifier
 from .native import source_hash as native_source_hash
-from .native_twins import NativeTwin, build_native_twins, twin_targets
+from .native_twins import NativeTwin, TwinTarget, build_native_twins, twin_targets
 from .paths import BUILD_DIR, REPO_ROOT, fmu_dir
 
 #: the kinds of FMU we build (written into each FMU's identity)
@@ -307,7 +308,7 @@ def build_fmus(names: Iterable[str] | None = None, dest_dir: Path | None = None,
     RuntimeError
         A build failed (the message ends with the builder's last line).
     """
-    from .fmi3 import FMI3_TARGETS, build_one_fmi3  # FMI 3.0 plants: fmi3/<vehicle> -> fmus/fmi3/
+    from .fmi3 import FMI3_TARGETS  # FMI 3.0 plants: fmi3/<vehicle> -> fmus/fmi3/
 
     dest_dir = Path(dest_dir) if dest_dir else fmu_dir()
     known: dict[str, Any] = {**TARGETS, **FMI3_TARGETS, **TWIN_TARGETS}
@@ -320,6 +321,14 @@ def build_fmus(names: Iterable[str] | None = None, dest_dir: Path | None = None,
     twins = [TWIN_TARGETS[n] for n in asked if n in TWIN_TARGETS]
     first = [n for n in asked if n not in TWIN_TARGETS]
     first += [t.twin for t in twins if t.twin not in first]  # a twin is made from its PythonFMU FMU as built now
+    with build_lock(dest_dir):  # another process building into this folder finishes first
+        return _build_locked(asked, first, twins, dest_dir, force, verbose)
+
+
+def _build_locked(asked: list[str], first: list[str], twins: list[TwinTarget], dest_dir: Path, force: bool,
+                  verbose: bool) -> list[Path]:
+    from .fmi3 import FMI3_TARGETS, build_one_fmi3
+
     paths = {}
     for n in first:
         if n in FMI3_TARGETS:  # (known[n] is FMI3_TARGETS[n] then, else TARGETS[n])
