@@ -6,11 +6,16 @@ Before, the writer turned the whole table into Python lists first: writing a run
 
 from __future__ import annotations
 
-import tracemalloc
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 
 from orchestrator.cosim.outputs import CSV_CHUNK_ROWS, RunFolder, format_column
+
+REPO = Path(__file__).resolve().parents[2]
 
 
 def _expected(header: list[str], time: np.ndarray, values: np.ndarray) -> str:
@@ -39,21 +44,32 @@ def test_the_csv_is_written_in_chunks_with_the_same_bytes(tmp_path):
     folder.finish(True, None)
 
 
-def _peak(folder: RunFolder, n: int, cols: int) -> int:
-    time = 0.05 * np.arange(n)
-    values = np.random.default_rng(2).normal(size=(n, cols))
-    tracemalloc.start()
-    try:
-        folder.write_rows(f"t{n}.csv", ["time", *(f"c.v{i}" for i in range(cols))], values, first=time)
-        return tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
+_PEAK = """
+import sys, tracemalloc
+from pathlib import Path
+import numpy as np
+from orchestrator.cosim.outputs import RunFolder
+n, cols, out = int(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[3])
+folder = RunFolder(out).claim()
+time = 0.05 * np.arange(n)
+values = np.random.default_rng(2).normal(size=(n, cols))
+tracemalloc.start()
+folder.write_rows("timeseries.csv", ["time", *(f"c.v{i}" for i in range(cols))], values, first=time)
+print(tracemalloc.get_traced_memory()[1])
+"""
+
+
+def _peak(tmp_path: Path, n: int, cols: int) -> int:
+    """The writer's peak of traced memory for ``n`` rows, in a fresh interpreter: no other thread of this
+    process (a Dask client of another test, under ``pytest -n``) allocates while it is measured."""
+    res = subprocess.run([sys.executable, "-c", _PEAK, str(n), str(cols), str(tmp_path / f"run{n}")],
+                         capture_output=True, text=True, timeout=300, env=dict(os.environ, PYTHONPATH=str(REPO)))
+    assert res.returncode == 0, res.stderr
+    return int(res.stdout.split()[-1])
 
 
 def test_writing_a_longer_run_needs_no_more_memory(tmp_path):
-    folder = RunFolder(tmp_path / "run").claim()
     n1, n2, cols = 4 * CSV_CHUNK_ROWS, 12 * CSV_CHUNK_ROWS, 8
-    growth = (_peak(folder, n2, cols) - _peak(folder, n1, cols)) / (n2 - n1)
-    folder.finish(True, None)
+    growth = (_peak(tmp_path, n2, cols) - _peak(tmp_path, n1, cols)) / (n2 - n1)
     # the whole table as Python lists first (the old writer) grew by 650 B per row here, 2.3 KB with 36 columns
     assert growth < 20, growth
