@@ -408,7 +408,8 @@ class FmuParticipant:
     def _raw_typed_setter(self, names: Sequence[str]) -> Callable[[Sequence[Any]], None]:
         t, vr, buf, n_values = self._accessor(names, setter=True)
         fn = self._c_call(t, setter=True)
-        what = f"{self.FMI_PREFIX}Set{t.call}({', '.join(names)})"
+        shown = ", ".join(names[:6]) + (f" and {len(names) - 6} more" if len(names) > 6 else "")
+        what = f"{self.FMI_PREFIX}Set{t.call}({shown})"
         if t.kind in ("str", "bytes"):
             sizes = (ctypes.c_size_t * n_values)()
 
@@ -447,8 +448,9 @@ class FmuParticipant:
         """Set variables of any type by name (initialisation, parameters): one FMI call per type, its value
         references and buffers kept for the next call with the same names (a warm worker's next case).
 
-        A call that fails is made again one variable at a time, so that the error names the variable (a set
-        before initialisation only stores values); a fatal status is reported for the whole call.
+        A call that fails raises one error naming the call's variables and what the FMU logged (its reason
+        names the value it refused); it is not made again one variable at a time: an FMU in its error
+        state refuses every later call, which would hide that reason.
         """
         groups: dict[FmiType, tuple[list[str], list[Any]]] = {}
         for name, value in values.items():
@@ -460,15 +462,7 @@ class FmuParticipant:
             else:
                 flat.append(checked)
         for names, flat in groups.values():
-            try:
-                self._cached_setter(tuple(names))(flat)
-            except FmuError:
-                if len(names) == 1 or self.fatal:
-                    raise
-                for name in names:
-                    checked = self.checked_value(name, values[name])
-                    self._cached_setter((name,))(checked if isinstance(checked, list) else [checked])
-                raise
+            self._cached_setter(tuple(names))(flat)
 
     def _cached_setter(self, names: tuple[str, ...]) -> Callable[[Sequence[Any]], None]:
         """:meth:`_raw_typed_setter` of ``names``, made once per instance (refused when not instantiated)."""

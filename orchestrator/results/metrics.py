@@ -217,15 +217,6 @@ def heading_offset(psi: np.ndarray, xd_dot: np.ndarray, yd_dot: np.ndarray) -> n
     return np.abs(np.where(a <= 0.0, a + 2.0 * math.pi, a) - math.pi)
 
 
-def _slope(t: np.ndarray, y: np.ndarray) -> float:
-    """The slope of the least-squares straight line through (t, y), in closed form (NaN for fewer than 2
-    samples): what ``np.polyfit(t, y, 1)[0]`` gives, without its SVD."""
-    if len(t) < 2:
-        return math.nan
-    dt = t - t.mean()
-    return float(np.dot(dt, y - y.mean()) / np.dot(dt, dt))
-
-
 def late_window_statistics(data: Mapping[str, np.ndarray], share: float = 0.25) -> dict[str, float]:
     """The steady behaviour of a run over the last ``share`` of its horizon (the paper report's evidence).
 
@@ -245,7 +236,7 @@ def late_window_statistics(data: Mapping[str, np.ndarray], share: float = 0.25) 
         "late_mean_abs_ye": float(np.mean(np.abs(y_e[late]))),
         "late_mean_abs_xe": float(np.mean(np.abs(x_e[late]))),
         "late_mean_position_error": float(np.mean(dist[late])),
-        "late_ye_trend": _slope(t[late], np.abs(y_e[late])),
+        "late_ye_trend": float(np.polyfit(t[late], np.abs(y_e[late]), 1)[0]) if late.sum() >= 2 else math.nan,
         "late_mean_u": float(np.mean(data["u"][late])),
         "late_heading_offset": float(np.mean(offset[late])),
         "max_abs_S2": float(np.max(np.abs(data["S2"]))) if "S2" in data else math.nan,

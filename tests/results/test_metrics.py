@@ -71,14 +71,3 @@ def test_energies_and_quasi_velocity_errors_are_means_and_maxima():
     assert m.mean_K == pytest.approx(T / 2) and m.mean_K1 == pytest.approx(T)
     assert m.max_abs_delta_zeta1 == pytest.approx(1.0, abs=1e-6)
     assert m.final_position_error == 0.0
-
-
-def test_the_late_trend_is_the_least_squares_slope():
-    """The late |y_e| trend in closed form: a line's own slope exactly, numpy's fit on noisy samples."""
-    from orchestrator.results.metrics import _slope
-
-    t = 60.0 + 0.05 * np.arange(401)
-    assert _slope(t, 0.3 - 0.002 * t) == pytest.approx(-0.002, rel=1e-12)
-    y = np.abs(np.random.default_rng(7).normal(size=t.size)) * 0.01
-    assert _slope(t, y) == pytest.approx(np.polyfit(t, y, 1)[0], rel=1e-9, abs=1e-15)
-    assert math.isnan(_slope(t[:1], y[:1]))
