@@ -49,42 +49,66 @@ def test_an_fmu_declaring_more_variables_than_the_limit_is_refused_in_one_line(h
     assert time.monotonic() - t0 < 20
 
 
-def _expansion_time(n: int, x0) -> float:
+def _freshness_walks(monkeypatch, n: int, x0) -> int:
+    """How many times expanding an ``n``-case campaign asks the build whether an FMU is fresh (a walk over
+    the source files each: the per-case cost the old code had)."""
+    import orchestrator.cosim.plan as plan
     from orchestrator.campaign.expand import expand
 
+    calls = []
+    real = plan.ensure_fmu
+
+    def counted(*args, **kwargs):
+        calls.append(args)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(plan, "ensure_fmu", counted)
     camp = Campaign(base=Scenario(t_final=1.0, x0=x0), engine="inprocess",
                     factors=[make_factor("plant.m13", [float(i) for i in range(n)])])
-    t0 = time.perf_counter()
     assert len(expand(camp, 10**6)) == n
-    return time.perf_counter() - t0
+    monkeypatch.setattr(plan, "ensure_fmu", real)
+    return len(calls)
 
 
-def test_expansion_without_x0_costs_what_it_costs_with_one(fmus):
+def test_expansion_without_x0_costs_what_it_costs_with_one(fmus, monkeypatch):
+    # counted, not timed (a loaded machine must not fail it); was: 1.3 s against 0.13 s (10x) for 300 cases:
+    # resolve_fmu -> ensure_fmu -> a stat of every source file, per case
     n = 300
-    _expansion_time(20, None)                                     # warm caches (FMU descriptions, imports)
-    given = _expansion_time(n, (0.7, 0.7, 0.0, 0.0, 0.0, 0.0))
-    derived = _expansion_time(n, None)                            # x0: the paper's start of the law, per case
-    # was: 1.3 s against 0.13 s (10x): resolve_fmu -> ensure_fmu -> a stat of every source file, per case
-    assert derived < 2.5 * given + 0.05, f"{n} cases: {derived:.2f} s without --x0, {given:.2f} s with it"
+    given = _freshness_walks(monkeypatch, n, (0.7, 0.7, 0.0, 0.0, 0.0, 0.0))
+    derived = _freshness_walks(monkeypatch, n, None)  # x0: the paper's start of the law, per case
+    assert derived <= given + 1, f"{n} cases: {derived} freshness walks without --x0, {given} with it"
+
+
+class _CountedKey(str):
+    """A case key that counts how often it is compared (a dict or set compares only on equal hashes)."""
+
+    compared = 0
+
+    def __eq__(self, other: object) -> bool:
+        type(self).compared += 1
+        return str.__eq__(self, other)
+
+    __hash__ = str.__hash__
 
 
 def test_the_refusal_of_repeated_levels_is_not_quadratic(fmus, monkeypatch):
     import orchestrator.campaign.expand as ex
 
-    # Only the duplicate check is measured: the per-case work (scenario, FMU builds, plans) is stubbed, so that
+    # Only the duplicate check is looked at: the per-case work (scenario, FMU builds, plans) is stubbed, so that
     # 8,000 cases take milliseconds to make. The repeat is at the end, where a per-case count scans them all.
+    # The cost is counted, not timed (a loaded machine must not fail it): key comparisons, which a scan of the
+    # earlier keys makes once per earlier case (was: keys.count, 32 million comparisons for 8,000 cases).
     monkeypatch.setattr(ex, "apply_factors", lambda base, factors, values, *a: values)
     monkeypatch.setattr(ex, "check_values", lambda sc, where: None)
     monkeypatch.setattr(ex, "builds_of", lambda sc: {})
     monkeypatch.setattr(ex, "ROLES", ())
     monkeypatch.setattr(ex, "check_cases", lambda *a, **k: None)
     monkeypatch.setattr(ex, "make_case", lambda i, sc, engine, builds, factors, point, keep="none":
-                        types.SimpleNamespace(key=repr(sorted(sc.items())), index=i, factors=factors))
+                        types.SimpleNamespace(key=_CountedKey(repr(sorted(sc.items()))), index=i, factors=factors))
     n = 8_000
     levels = [float(i) for i in range(n - 1)] + [float(n - 2)]
     camp = Campaign(base=Scenario(t_final=1.0), engine="inprocess", factors=[make_factor("plant.m13", levels)])
-    t0 = time.perf_counter()
+    _CountedKey.compared = 0
     with pytest.raises(CampaignError, match="same scenario"):
         ex.expand(camp, 10**6)
-    dt = time.perf_counter() - t0
-    assert dt < 0.5, f"{n:,} cases with the repeat at the end: {dt:.2f} s to refuse"
+    assert _CountedKey.compared <= n, f"{n:,} cases with the repeat at the end: {_CountedKey.compared:,} comparisons"
