@@ -26,7 +26,6 @@ import dataclasses
 import functools
 import json
 import math
-import stat
 from pathlib import Path
 from typing import Any
 
@@ -187,20 +186,18 @@ def load_vehicle(name_or_path: str | Path) -> VehicleParams:
     if path.suffix != ".json":
         path = DATA_DIR / f"{name_or_path}.json"
     try:
-        st = path.stat()
+        data = path.read_bytes() if path.is_file() else None
     except OSError:
-        st = None
-    if st is None or not stat.S_ISREG(st.st_mode):
+        data = None
+    if data is None:
         raise ParameterError(f"no vehicle data file {path} (shipped: {', '.join(vehicle_names())})")
-    return _load_vehicle(str(path), st.st_mtime_ns, st.st_size)
+    return _parse_vehicle(data, str(path))
 
 
-# an FMU reads its vehicle again at every reset: parsed once per file version (VehicleParams is frozen)
+# an FMU reads its vehicle again at every reset: parsed and validated once per content (VehicleParams is frozen)
 @functools.lru_cache(maxsize=8)
-def _load_vehicle(path: str, mtime_ns: int, size: int) -> VehicleParams:
-    with open(path, encoding="utf-8") as fh:
-        data = json.load(fh)
-    return vehicle_from_dict(data, where=path)
+def _parse_vehicle(data: bytes, where: str) -> VehicleParams:
+    return vehicle_from_dict(json.loads(data), where=where)
 
 
 def vehicle_from_dict(data: dict[str, Any], where: str = "<dict>") -> VehicleParams:

@@ -810,7 +810,7 @@ class CoSimulation:
                 for c in conns:
                     sources.setdefault(c.src, []).append(c.src_var)
                 got = {(src, var): x for src, names in sources.items()  # one get per source
-                       for var, x in zip(names, self.fmus[src].get(names))}
+                       for var, x in zip(names, self.fmus[src].get(names), strict=True)}
                 self.fmus[name].set({c.dst_var: c.gain * got[(c.src, c.src_var)] + c.offset for c in conns})
             typed = [c for c in typed_conns if c.dst == name]
             if typed:

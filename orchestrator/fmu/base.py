@@ -408,8 +408,7 @@ class FmuParticipant:
     def _raw_typed_setter(self, names: Sequence[str]) -> Callable[[Sequence[Any]], None]:
         t, vr, buf, n_values = self._accessor(names, setter=True)
         fn = self._c_call(t, setter=True)
-        shown = ", ".join(names[:6]) + (f" and {len(names) - 6} more" if len(names) > 6 else "")
-        what = f"{self.FMI_PREFIX}Set{t.call}({shown})"
+        what = f"{self.FMI_PREFIX}Set{t.call}({', '.join(names)})"
         if t.kind in ("str", "bytes"):
             sizes = (ctypes.c_size_t * n_values)()
 
@@ -445,23 +444,27 @@ class FmuParticipant:
             raise FmuError(f"{self.name}: {name} is {self._type_phrase(t, shape)}; got {value!r} ({exc})") from None
 
     def _set_values(self, values: Mapping[str, Any]) -> None:
-        """Set variables of any type by name (initialisation, parameters): one FMI call per type, its value
-        references and buffers kept for the next call with the same names (a warm worker's next case).
+        """Set variables of any type by name (initialisation, parameters), in the order given: one FMI call per
+        run of variables of one type, its value references and buffers kept for the next call with the same
+        names (a warm worker's next case).  Every value is checked against its type before any is set.
 
-        A call that fails raises one error naming the call's variables and what the FMU logged (its reason
-        names the value it refused); it is not made again one variable at a time: an FMU in its error
-        state refuses every later call, which would hide that reason.
+        A call that fails raises one error naming the call's variables and what the FMU logged; it is not
+        made again one variable at a time: an FMU in its error state refuses every later call, which would
+        hide that reason.
         """
-        groups: dict[FmiType, tuple[list[str], list[Any]]] = {}
+        runs: list[tuple[FmiType, list[str], list[Any]]] = []
         for name, value in values.items():
             checked = self.checked_value(name, value)
-            names, flat = groups.setdefault(self.value_type(name), ([], []))
+            t = self.value_type(name)
+            if not runs or runs[-1][0] != t:
+                runs.append((t, [], []))
+            _, names, flat = runs[-1]
             names.append(name)
             if isinstance(checked, list):
                 flat.extend(checked)
             else:
                 flat.append(checked)
-        for names, flat in groups.values():
+        for _, names, flat in runs:
             self._cached_setter(tuple(names))(flat)
 
     def _cached_setter(self, names: tuple[str, ...]) -> Callable[[Sequence[Any]], None]:

@@ -47,7 +47,10 @@ def paper_scenario(vehicle: str, law: str, trajectory: str) -> Scenario:
 
 def _same_fmu(used: str | Path, ours: str) -> bool:
     """``used`` is our FMU ``ours`` of ``fmus/`` or its native twin (``fmus/native/``: the same numbers)."""
-    return _same_resolved(str(used), ours, str(fmu_dir()), os.getcwd())
+    try:
+        return _same_resolved(str(used), ours, str(fmu_dir()), os.getcwd())
+    except OSError:  # e.g. the working folder was removed
+        return False
 
 
 @functools.lru_cache(maxsize=256)

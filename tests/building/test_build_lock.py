@@ -71,3 +71,18 @@ def test_the_lock_is_reentrant_and_refuses_a_link(tmp_path):
         with build_lock(other):
             pass
     assert not (tmp_path / "elsewhere").exists()
+
+
+def test_one_folder_under_two_names_is_one_lock(tmp_path):
+    # a nested build through another spelling of the folder (a link to it) re-enters, it does not wait for
+    # itself; run in a child process so that a regression fails by its timeout instead of hanging the suite
+    real = tmp_path / "fmus"
+    real.mkdir()
+    (tmp_path / "link").symlink_to(real, target_is_directory=True)
+    code = ("from pathlib import Path; from orchestrator.build.lock import build_lock\n"
+            f"with build_lock(Path({str(real)!r})):\n"
+            f"    with build_lock(Path({str(tmp_path / 'link')!r})):\n"
+            "        print('re-entered')")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=_env(), cwd=REPO,
+                         timeout=120)
+    assert res.returncode == 0 and res.stdout.strip() == "re-entered", res.stderr

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -185,3 +186,19 @@ def test_unknown_or_missing_fields_in_a_data_file(tmp_path):
         load_vehicle(f)
     with pytest.raises(ParameterError, match="no vehicle data file"):
         load_vehicle("titanic")
+
+
+def test_a_vehicle_file_rewritten_with_the_same_size_and_time_is_read_again(tmp_path):
+    # the parsed file is kept per content: a rewrite that keeps size and mtime (tar, cp -p, rsync -t, coarse
+    # clocks) is not served from the old parse, nor is a file of another folder under the same name
+    import json
+    import os
+
+    data = json.loads((Path(model.__file__).parent / "data" / "cranger.json").read_text())
+    path = tmp_path / "v.json"
+    path.write_text(json.dumps({**data, "m11": 100.0}))
+    st = path.stat()
+    assert load_vehicle(path).m11 == 100.0
+    path.write_text(json.dumps({**data, "m11": 200.0}))
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert path.stat().st_size == st.st_size and load_vehicle(path).m11 == 200.0
