@@ -49,19 +49,17 @@ def _same_fmu(used: str | Path, ours: str) -> bool:
     """``used`` is our FMU ``ours`` of ``fmus/`` or its native twin (``fmus/native/``: the same numbers)."""
     try:
         return _same_resolved(str(used), ours, str(fmu_dir()), os.getcwd())
-    except OSError:  # e.g. the working folder was removed
+    except OSError:  # e.g. the working folder was removed, or a path does not resolve
         return False
 
 
 @functools.lru_cache(maxsize=256)
 def _same_resolved(used: str, ours: str, home: str, cwd: str) -> bool:
     """:func:`_same_fmu` with the folders it depends on as arguments (a warm worker asks the same question
-    for every case: the path resolution, a few lstat calls a name, is done once)."""
-    try:
-        ours_or_twin = {(Path(home) / folder / Path(ours).name).resolve() for folder in ("", NATIVE_FOLDER)}
-        return Path(cwd, used).resolve() in ours_or_twin
-    except OSError:
-        return False
+    for every case: the path resolution, a few lstat calls a name, is done once); an OSError reaches
+    :func:`_same_fmu` and is not kept."""
+    ours_or_twin = {(Path(home) / folder / Path(ours).name).resolve() for folder in ("", NATIVE_FOLDER)}
+    return Path(cwd, used).resolve() in ours_or_twin
 
 
 def _fmt_x0(i: int, value: float) -> str:

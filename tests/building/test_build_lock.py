@@ -61,9 +61,7 @@ def test_builds_started_together_build_once(tmp_path):
     assert lines[0].startswith("built in") and lines[1] == "up to date", outs
 
 
-def test_the_lock_is_reentrant_and_refuses_a_link(tmp_path):
-    with build_lock(tmp_path), build_lock(tmp_path):  # a build that builds what it needs first
-        pass
+def test_the_lock_refuses_a_link(tmp_path):
     other = tmp_path / "other"
     other.mkdir()
     (other / LOCK_NAME).symlink_to(tmp_path / "elsewhere")
@@ -73,14 +71,15 @@ def test_the_lock_is_reentrant_and_refuses_a_link(tmp_path):
     assert not (tmp_path / "elsewhere").exists()
 
 
-def test_one_folder_under_two_names_is_one_lock(tmp_path):
-    # a nested build through another spelling of the folder (a link to it) re-enters, it does not wait for
-    # itself; run in a child process so that a regression fails by its timeout instead of hanging the suite
+def test_the_lock_is_reentrant_also_under_another_name_of_the_folder(tmp_path):
+    # a nested build (one that builds what it needs first), also through another spelling of the folder (a
+    # link to it), re-enters; it does not wait for itself.  In a child process, so that a regression fails by
+    # its timeout instead of hanging the suite
     real = tmp_path / "fmus"
     real.mkdir()
     (tmp_path / "link").symlink_to(real, target_is_directory=True)
     code = ("from pathlib import Path; from orchestrator.build.lock import build_lock\n"
-            f"with build_lock(Path({str(real)!r})):\n"
+            f"with build_lock(Path({str(real)!r})), build_lock(Path({str(real)!r})):\n"
             f"    with build_lock(Path({str(tmp_path / 'link')!r})):\n"
             "        print('re-entered')")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=_env(), cwd=REPO,
