@@ -152,7 +152,7 @@ import json
 from orchestrator.cosim.plan import build_cosimulation
 from orchestrator.model.scenario import Scenario
 from orchestrator.interrupt import exit_process
-cosim, _ = build_cosimulation(Scenario(t_final=1.0))
+cosim, _ = build_cosimulation(Scenario(t_final=1.0), build_missing=False)  # the FMUs as built, never rebuilt here
 r = cosim.run(1.0)
 cosim.close()
 print(json.dumps({"loop": r.loop, "complete": r.complete}), flush=True)
@@ -161,6 +161,9 @@ exit_process(0)
 
 
 def test_without_a_c_compiler_the_run_steps_in_python_and_says_why(fmus, tmp_path):
+    # the run takes the FMUs of fmus/ as they are: with build_missing (was) the missing compiler made them stale
+    # (their loader shim needs one) and rebuilt them without it in the shared folder, under a test of the
+    # hosts table running beside it in the other pytest worker
     env = dict(os.environ, PYTHONPATH=str(REPO), CC="no-such-compiler-iqv", IQV_LOOP_CACHE_DIR=str(tmp_path / "c"))
     res = subprocess.run([sys.executable, "-c", NO_COMPILER], capture_output=True, text=True, env=env, cwd=REPO,
                          timeout=300)
