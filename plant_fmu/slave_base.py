@@ -105,6 +105,11 @@ class IqvSlave(Fmi2Slave):
         self.in_initialization = False
         #: value reference -> attribute name, per FMI type (the fast accessors below use them)
         self._names: dict[type, dict[int, str]] = {Real: {}, Integer: {}}
+        #: value references of the inputs, per FMI type (setting only inputs in Initialization Mode
+        #: recomputes the outputs, not the parameters' caches: see :meth:`_after_set`)
+        self._inputs: dict[type, set[int]] = {Real: set(), Integer: set()}
+        #: a parameter (or the FMU state) was set since the last :meth:`_initialise`
+        self._changed = True
 
     def resource_path(self, *parts: str) -> Path:
         """A file of the vendored library: in this instance's ``resources/`` when running in an
@@ -119,6 +124,28 @@ class IqvSlave(Fmi2Slave):
         return Path(__file__).resolve().parents[1] / Path(*parts)
 
     # -- declaration -----------------------------------------------------
+    # PythonFMU's variable table (``vars``: value reference -> ScalarVariable with a getter and a setter bound to
+    # this instance) is made when it is first read: by the build's XML, the FMU state, a probe.  Stepping never
+    # reads it (the accessors below use ``_names``), and fmi2Reset makes a new slave (its ``__init__`` again),
+    # so a warm campaign worker's next case no longer builds ~70 variable objects per FMU it does not use.
+    @property
+    def vars(self) -> dict[int, Any]:
+        d = self.__dict__
+        if d.get("_pending"):
+            pending, d["_pending"] = d["_pending"], []
+            for cls, name, kwargs in pending:  # in declaration order: the value references stay len(vars)
+                Fmi2Slave.register_variable(self, cls(name, **kwargs))
+        return d["_vars_table"]
+
+    @vars.setter
+    def vars(self, table: dict[int, Any]) -> None:  # Fmi2Slave.__init__ sets an empty table
+        self.__dict__["_vars_table"] = table
+        self.__dict__["_pending"] = []
+
+    def register_variable(self, var: Any, nested: bool = True) -> None:
+        self.vars  # noqa: B018  (the declared variables first, so that value references keep their order)
+        super().register_variable(var, nested)
+
     def declare(self, name: str, causality: Fmi2Causality, unit: str | None, description: str,
                 integer: bool = False) -> None:
         """Register ``name`` (attribute must exist) with a causality, a unit and a description.
@@ -133,9 +160,16 @@ class IqvSlave(Fmi2Slave):
             variability = Fmi2Variability.discrete if integer else Fmi2Variability.continuous
         initial = Fmi2Initial.exact if causality == OUTPUT else None
         cls = Integer if integer else Real
-        self._names[cls][len(self.vars)] = name  # the value reference register_variable gives it
-        self.register_variable(cls(name, causality=causality, variability=variability,
-                                   initial=initial, description=description))
+        d = self.__dict__
+        if not hasattr(self, name):
+            raise AttributeError(f"declare({name!r}): set the attribute first")
+        # the value reference register_variable will give it (declared variables wait in _pending)
+        vr = len(d["_vars_table"]) + len(d["_pending"])
+        self._names[cls][vr] = name
+        if causality == INPUT:
+            self._inputs[cls].add(vr)
+        d["_pending"].append((cls, name, {"causality": causality, "variability": variability, "initial": initial,
+                                          "description": description}))
         if not integer:
             if unit not in UNITS:
                 raise KeyError(f"unit {unit!r} of {name} is not in plant_fmu.slave_base.UNITS")
@@ -193,7 +227,8 @@ class IqvSlave(Fmi2Slave):
 
     def exit_initialization_mode(self) -> None:
         self.in_initialization = False
-        self.guard("initialisation", self._initialise)
+        if self.failure or self._changed:  # else the outputs are those of the current inputs (_after_set)
+            self.guard("initialisation", self._initialise)
 
     # -- variable access: one dict lookup per value, every failure latched, never an exception ----
     def _get(self, cls: type, what: str, vrs: list[int]) -> list[Any]:
@@ -231,8 +266,7 @@ class IqvSlave(Fmi2Slave):
 
     def set_integer(self, vrs: list[int], values: list[int]) -> None:
         self._set(Integer, "fmi2SetInteger", vrs, values)
-        if self.in_initialization:
-            self.guard("initialisation", self._initialise)
+        self._after_set(Integer, vrs)
 
     def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
         self.fail(f"fmi2SetBoolean: this FMU has no Boolean variables (value references {list(vrs)})")
@@ -242,13 +276,30 @@ class IqvSlave(Fmi2Slave):
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
         self._set(Real, "fmi2SetReal", vrs, values)
-        # In Initialization Mode the outputs follow the inputs and parameters, so that a master's
-        # initial fixed-point exchange (libcosim iterates it) converges to consistent values.
-        if self.in_initialization:
+        self._after_set(Real, vrs)
+
+    def _after_set(self, cls: type, vrs: list[int]) -> None:
+        """In Initialization Mode the outputs follow the inputs and parameters, so that a master's initial
+        fixed-point exchange (libcosim iterates it) converges to consistent values.
+
+        A parameter re-derives everything (:meth:`_initialise`; outside Initialization Mode it marks the
+        instance changed, and leaving Initialization Mode re-derives it).  Only inputs: the outputs are computed
+        again from the same caches and initial state, which depend on the parameters only (no step is taken in
+        Initialization Mode), as :meth:`_initialise` would give them, without rebuilding the caches (the
+        master sets each FMU's inputs once per source).  After a failure everything is derived again.
+        """
+        inputs = self._inputs[cls]
+        only_inputs = all(vr in inputs for vr in vrs)
+        if not self.in_initialization:
+            self._changed = self._changed or not only_inputs
+        elif self.failure or not only_inputs:
             self.guard("initialisation", self._initialise)
+        else:
+            self.guard("initialisation", self.compute_outputs)
 
     def _initialise(self) -> None:
         # outputs are needed in Initialization Mode by some masters (docs/design.md, trap F7)
+        self._changed = False
         self.failure = ""
         self.rebuild()
         if not self.failure:
@@ -278,6 +329,7 @@ class IqvSlave(Fmi2Slave):
 
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
         def restore() -> None:
+            self._changed = True
             super(IqvSlave, self)._set_fmu_state(state)
             failure = self.failure
             self.rebuild()

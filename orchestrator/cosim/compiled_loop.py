@@ -119,7 +119,12 @@ def fallback_reason(fmus: Mapping[str, FmuParticipant], typed: object | None) ->
 
 
 class CompiledLoop:
-    """One run's compiled loop over the master's arrays (built after initialisation, used once).
+    """The compiled loop over the master's arrays (built after initialisation).
+
+    What does not change between runs of one :class:`~orchestrator.cosim.master.CoSimulation` (the
+    components, their C calls, value references, bus slices and connection buffers) is built once;
+    :meth:`arm` points the loop at the next run's rows, steps and stop condition, so a warm campaign
+    worker builds it once per set of FMUs, not per case.
 
     Parameters
     ----------
@@ -150,30 +155,40 @@ class CompiledLoop:
             raise PlanError(f"the compiled loop is not available: {unavailable_reason()}")
         self._lib = lib
         self.fmus, self.order = fmus, list(order)
-        self.n_steps, self.t0, self.h = n_steps, t0, h
-        self.k = 0
-        self.recorded = 0
-        self._keep: list[Any] = [bus, rows]  # every array the C side points to lives as long as this object
+        self._keep: list[Any] = [bus]  # every array the C side points to lives as long as this object
         comps = (_Component * max(len(self.order), 1))()
         for i, name in enumerate(self.order):
             self._component(comps[i], fmus[name], fmus[name].loop_calls(), reads.get(name, []), feeds.get(name, []),
                             index, bus, name)
         self._keep.append(comps)
-        record_index = np.ascontiguousarray(record_index, dtype=np.int64)
-        self._keep.append(record_index)
-        assert rows.flags.c_contiguous and rows.dtype == np.float64 and bus.dtype == np.float64
-        op, stop_index, factor, offset, value = (None, 0, 1.0, 0.0, 0.0) if stop is None else stop
+        self._comps = comps
+        self._bus = bus
+        self._record_index = np.ascontiguousarray(record_index, dtype=np.int64)
+        self._keep.append(self._record_index)
+        assert bus.dtype == np.float64
         self._keep.append(interrupt.PENDING)
-        self.loop = _Loop(comp=ctypes.addressof(comps), n_comp=len(self.order), record_after=record_after,
-                          gauss_seidel=int(gauss_seidel), n_steps=n_steps, t0=t0, h=h, bus=bus.ctypes.data,
-                          record_index=record_index.ctypes.data, n_record=len(record_index), rows=rows.ctypes.data,
-                          stop_op=0 if stop is None else _STOP_OPS[op], stop_index=stop_index, stop_factor=factor,
-                          stop_offset=offset, stop_value=value, check_signals=_PYTHON_API[0],
-                          list_size=_PYTHON_API[1], pending=id(interrupt.PENDING), save_thread=_PYTHON_API[2],
-                          restore_thread=_PYTHON_API[3])
         if lib.iqv_sizes(0) != ctypes.sizeof(_Component) or lib.iqv_sizes(1) != ctypes.sizeof(_Loop):
             raise PlanError("the compiled loop's library does not match this module (rebuild: remove "
                             f"{os.environ.get('IQV_LOOP_CACHE_DIR', 'the cache folder')})")
+        self.arm(rows, n_steps, t0, h, gauss_seidel, record_after, stop)
+
+    def arm(self, rows: np.ndarray, n_steps: int, t0: float, h: float, gauss_seidel: bool, record_after: int,
+            stop: tuple[str | None, int, float, float, float] | None = None) -> None:
+        """Set up the next run: its preallocated ``rows``, steps, times, ordering and stop condition (the
+        components, the bus and the recorded columns stay as built)."""
+        assert rows.flags.c_contiguous and rows.dtype == np.float64 and rows.shape[1] == len(self._record_index)
+        self._rows = rows  # the C side points to it: it lives as long as this run's loop
+        self.n_steps, self.t0, self.h = n_steps, t0, h
+        self.k = 0
+        self.recorded = 0
+        op, stop_index, factor, offset, value = (None, 0, 1.0, 0.0, 0.0) if stop is None else stop
+        self.loop = _Loop(comp=ctypes.addressof(self._comps), n_comp=len(self.order), record_after=record_after,
+                          gauss_seidel=int(gauss_seidel), n_steps=n_steps, t0=t0, h=h, bus=self._bus.ctypes.data,
+                          record_index=self._record_index.ctypes.data, n_record=len(self._record_index),
+                          rows=rows.ctypes.data, stop_op=0 if stop is None else _STOP_OPS[op], stop_index=stop_index,
+                          stop_factor=factor, stop_offset=offset, stop_value=value, check_signals=_PYTHON_API[0],
+                          list_size=_PYTHON_API[1], pending=id(interrupt.PENDING), save_thread=_PYTHON_API[2],
+                          restore_thread=_PYTHON_API[3])
 
     def _array(self, values: Sequence[Any] | np.ndarray, dtype: Any) -> int:
         a = np.ascontiguousarray(values, dtype=dtype)

@@ -323,6 +323,9 @@ class CoSimulation:
         self.runs = 0
         # the stepping run (partial_result): times, columns, rows, and how many rows are recorded so far
         self._live: tuple[np.ndarray, list[str], np.ndarray, Callable[[], int]] | None = None
+        #: the last run's bus and compiled loop, with what they were built for (reused by the next run)
+        self._kept_bus: tuple[tuple[Any, ...], _Bus] | None = None
+        self._kept_loop: tuple[tuple[Any, ...], CompiledLoop] | None = None
         self._recorded = 0
         descriptions = descriptions or {}
         # from the first FMU loaded until close(), a signal is only recorded (an exception raised inside a
@@ -491,7 +494,7 @@ class CoSimulation:
         self.runs += 1
         real_conns, typed_conns = self._split_connections()
         self._initialise(t0, t_final, real_conns, typed_conns)
-        bus = _Bus(self.fmus, real_conns, plan, [c for c in typed_conns if on_real_bus(self.fmus[c.src], c.src_var)])
+        bus = self._bus(real_conns, plan, [c for c in typed_conns if on_real_bus(self.fmus[c.src], c.src_var)])
         typed = None
         if typed_conns or typed_plan:
             typed = TypedChannels(self.fmus, typed_conns, typed_plan, bus.values, bus.index)
@@ -546,8 +549,30 @@ class CoSimulation:
             factor, offset = self.views[stop_on.component].transform(real)
             stop = (stop_on.op, bus.index[(stop_on.component, real)], float(factor), float(offset),
                     float(stop_on.value or 0.0))
-        return CompiledLoop(self.fmus, self.order, bus.reads, bus.feeds, bus.index, bus.values, bus.record_index,
-                            rows, n_steps, t0, h, gauss_seidel, self.record_after, stop), "compiled"
+        key = (id(bus), tuple(self.order))
+        if self._kept_loop is not None and self._kept_loop[0] == key:  # a warm run: only the run's own values change
+            compiled = self._kept_loop[1]
+            compiled.arm(rows, n_steps, t0, h, gauss_seidel, self.record_after, stop)
+            return compiled, "compiled"
+        compiled = CompiledLoop(self.fmus, self.order, bus.reads, bus.feeds, bus.index, bus.values, bus.record_index,
+                                rows, n_steps, t0, h, gauss_seidel, self.record_after, stop)
+        self._kept_loop = (key, compiled)
+        return compiled, "compiled"
+
+    def _bus(self, connections: list[Connection], record: Mapping[str, Sequence[str]],
+             sources: list[Connection]) -> _Bus:
+        """The run's :class:`_Bus`: made once for what the runs record and connect on these instances, and kept
+        for the next run (a campaign worker's next case on warm instances); a new instance (closed and
+        instantiated again) or another record plan or set of connections makes a new one."""
+        key = (tuple((n, tuple(vs)) for n, vs in record.items()), tuple(connections), tuple(sources),
+               tuple((id(f), f.instantiations) for f in self.fmus.values()))
+        if self._kept_bus is not None and self._kept_bus[0] == key:
+            bus = self._kept_bus[1]
+            bus.values[:] = 0.0  # as a new bus starts (every value is read before it is used)
+            return bus
+        bus = _Bus(self.fmus, connections, record, sources)
+        self._kept_bus, self._kept_loop = (key, bus), None
+        return bus
 
     def partial_result(self) -> SimulationResult | None:
         """While :meth:`run` steps (from another thread: the escalation of a second signal), the rows recorded
@@ -827,6 +852,7 @@ class CoSimulation:
 
     def close(self) -> None:
         """Terminate and free every instance (skipping any that reported fmi2Fatal)."""
+        self._kept_bus = self._kept_loop = None  # they point into the instances
         for f in self.fmus.values():
             f.close()
         if getattr(self, "_held", False):

@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
+import os
 import types
 from collections.abc import Mapping
 from pathlib import Path
@@ -132,6 +134,13 @@ def _target_name(p: Path, home: Path) -> str | None:
         return None
 
 
+@functools.lru_cache(maxsize=16)
+def _resolved_folder(folder: str, cwd: str) -> Path:
+    """``folder`` resolved (from ``cwd`` if relative): once per folder and working folder, as a warm worker plans
+    every case with the same ``fmus/`` (a resolution is a few lstat calls a path component)."""
+    return Path(cwd, folder).resolve()
+
+
 def resolve_fmu(name: str, build_missing: bool = True) -> Path:
     """The FMU file for ``name``.
 
@@ -141,7 +150,7 @@ def resolve_fmu(name: str, build_missing: bool = True) -> Path:
     """
     from ..build.fmi3 import FMI3_TARGETS
 
-    p, home = Path(name), fmu_dir().resolve()
+    p, home = Path(name), _resolved_folder(str(fmu_dir()), os.getcwd())
     stem = _target_name(p, home)
     if stem in TARGETS or stem in FMI3_TARGETS or stem in TWIN_TARGETS:
         return ensure_fmu(stem) if build_missing else home / f"{stem}.fmu"

@@ -222,6 +222,8 @@ class FmuParticipant:
         self.echo = echo
         self.fatal = False
         self.instantiated = False
+        #: how many times this participant was instantiated (what a master built on its instance can check)
+        self.instantiations = 0
         self.initialised = False
         self.slave: Any = None
         self._setters: dict[tuple[str, ...], Callable[[Sequence[Any]], None]] = {}

@@ -72,7 +72,8 @@ def inspect_fmu(path: str | Path) -> Any:
     return describe_fmu(path).md
 
 
-#: descriptions already read in this process, by (file, size, mtime, limits); read-only, at most 64
+#: descriptions already read in this process, by (path as given, device, inode, size, mtime, limits); read-only,
+#: at most 64
 _DESCRIPTIONS: collections.OrderedDict[tuple[Any, ...], FmuDescription] = collections.OrderedDict()
 
 
@@ -105,7 +106,8 @@ def describe_fmu(path: str | Path, limits: ArchiveLimits | None = None) -> FmuDe
     except OSError:
         return read_description(p, limits)
     limits = limits if limits is not None else ArchiveLimits.from_env()
-    key = (str(p.resolve()), st.st_size, st.st_mtime_ns, limits)
+    # the path as given with the file's identity (no path resolution: a few lstat calls a name, per case)
+    key = (str(p), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, limits)
     desc = _DESCRIPTIONS.get(key)
     if desc is None:
         desc = _DESCRIPTIONS[key] = read_description(p, limits)

@@ -91,6 +91,7 @@ class Fmi2Participant(FmuParticipant):
             reason = self.last_error() or str(exc)
             raise FmuError(f"{self.name} ({self.path.name}): instantiation failed: {reason}") from None
         self.instantiated = True
+        self.instantiations += 1
         # the fast paths call the C functions directly (FMPy's argtypes, without its Python wrapper)
         self._component = self.slave.component
 

@@ -76,6 +76,7 @@ class Fmi3Participant(FmuParticipant):
 
     def _instantiated(self, start_time: float, stop_time: float | None) -> None:
         self.instantiated = True
+        self.instantiations += 1
         self._experiment = (start_time, stop_time)
 
     def _instantiate_failed(self, exc: BaseException) -> FmuError:

@@ -109,6 +109,27 @@ def test_native_fmus_give_the_same_bits_and_the_same_ends_through_both_loops(c_f
     assert nf["error"].startswith("lag.y = ") and nf["error"].endswith(" at t = 0.35 s (non-finite output)"), nf
 
 
+def test_a_warm_cosimulation_reuses_its_bus_and_compiled_loop_and_gives_a_fresh_runs_bits(fmus, c_fmus):
+    """A campaign worker's cases on one CoSimulation: the bus and the compiled loop are built by the first run and
+    re-armed for the next ones (other parameters, final time, stop condition); every run equals the same run on
+    a fresh CoSimulation byte for byte."""
+    ours = probe("compiled_loop_probe", "rerun", {"case": {"name": "paper", "scenario": {"t_final": 20.0}}, "runs": [
+        {}, {"parameters": {"plant": {"psi0": 0.3, "x0": 1.1}}, "t_final": 12.0},
+        {"parameters": {"plant": {"psi0": 0.9}}, "stop_on": "plant.x > 1.2"}]})["runs"]
+    lag, gain = str(c_fmus / "lag_fmi2_cs.fmu"), str(c_fmus / "gain_fmi3_cs.fmu")
+    native = probe("compiled_loop_probe", "rerun", {"case": {
+        "name": "native", "components": {"controller": gain, "plant": lag}, "t_final": 3.0, "h": 0.05,
+        "connections": [["plant", "y", "controller", "y", 1.3], ["controller", "u", "plant", "u", 0.7, 0.1]]},
+        "runs": [{}, {"t_final": 1.5, "parameters": {"plant": {"a": 2.5}}},
+                 {"t_final": 2.0, "parameters": {"plant": {"a": 1.5}}}]})["runs"]
+    for runs in (ours, native):
+        for r in runs:
+            assert r["differ"] == [] and r["loop"] == "compiled", r
+        assert runs[1]["kept"] == runs[0]["kept"] == runs[2]["kept"], runs  # built once, re-armed twice
+    assert [r["rows"] for r in native] == [61, 31, 41]
+    assert ours[2]["stop_reason"] == "stop-condition" and ours[1]["rows"] == 241
+
+
 @pytest.mark.skipif(REF is None, reason=NO_REFERENCE_FMUS)
 def test_reference_fmus_and_their_own_end_through_both_loops():
     cases = []

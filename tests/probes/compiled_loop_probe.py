@@ -83,6 +83,36 @@ def compare(cases: list[dict[str, Any]]) -> dict[str, Any]:
     return {"cases": out}
 
 
+def rerun(case: dict[str, Any], runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """The case's runs one after another on one CoSimulation (as a warm campaign worker runs its cases: each
+    run may set other parameters, another final time or a stop condition), each compared with the same run
+    on a fresh CoSimulation; and whether the later runs stepped on the first run's bus and compiled loop."""
+    warm, args = _open(case)
+    out = []
+    try:
+        for i, r in enumerate(runs):
+            kw = dict(args, t_final=r.get("t_final", args["t_final"]))
+            stop = parse_stop_condition(r["stop_on"]) if r.get("stop_on") else None
+            if r.get("parameters") is not None:
+                warm.set_parameters(r["parameters"])
+            got = warm.run(**kw, stop_on=stop)
+            kept = (id(warm._kept_bus[1]) if warm._kept_bus else None,
+                    id(warm._kept_loop[1]) if warm._kept_loop else None)
+            fresh, _ = _open(case)
+            try:
+                if r.get("parameters") is not None:
+                    fresh.set_parameters(r["parameters"])
+                want = fresh.run(**kw, stop_on=stop)
+            finally:
+                fresh.close()
+            a, b = _fields(want), _fields(got)
+            out.append({"run": i, "loop": got.loop, "differ": [k for k in a if a[k] != b[k]], "kept": kept,
+                        "rows": len(got.time), "stop_reason": got.stop_reason.value})
+    finally:
+        warm.close()
+    return {"runs": out}
+
+
 def loop_of(case: dict[str, Any], loop: str = "auto") -> dict[str, Any]:
     """Which loop a case runs with ``loop`` (or the one-line refusal of ``loop="compiled"``)."""
     from orchestrator.errors import IqvError
