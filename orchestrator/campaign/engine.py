@@ -7,15 +7,20 @@
   the campaign's FMU and mapping files travel with it (:mod:`orchestrator.campaign.shipping`: sent once per
   worker, checked by SHA-256, stored in the worker's local directory; ``ship_fmus``: ``auto`` ships unless
   the client's cluster is a LocalCluster, ``always``, ``never`` for workers that share the client's files).
-* The FMU engine sends one case per task; the in-process engine batches cases (``batch``; default so
-  that each task runs for a second or more and scheduling stays a small share of the time).
+* The FMU engine sends its first cases one per task, then as many per task as make a task of about
+  :data:`FMU_TASK_S` seconds (from the cases finished so far, at most :data:`FMU_BATCH_MAX`, and never more
+  than an even share of what is left per worker): a task's round trip through the scheduler (about 10 ms,
+  during which the worker waits) is then a small share even of cases of a few milliseconds (native FMUs).
+  ``batch`` fixes the number.  The in-process engine batches cases (``batch``; default so that each task
+  runs for a second or more and scheduling stays a small share of the time).
 * Faults: a failing case comes back as a row with its reason.  A worker that dies (segfault, kill -9)
-  loses its running task: the client submits it once more (on a live worker), and a second death marks
-  its case(s) failed with reason ``worker-died``.  On our own LocalCluster the scheduler is told not to
+  loses its running task: the client submits its cases once more, one per task (on live workers), and a
+  second death marks that case failed with reason ``worker-died``.  On our own LocalCluster the scheduler is told not to
   retry by itself (``allowed-failures = 0``) so that "once" holds; on an existing cluster set the same for
   its scheduler (``DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=0``), otherwise its own retries come
-  first.  The client keeps only one task per worker thread in flight, so no worker holds a queued case
-  that its death would take with it.
+  first.  The client keeps only one task per worker thread in flight, so no worker holds a queued task
+  that its death would take with it (a death costs at most the cases of its current task, about
+  :data:`FMU_TASK_S` of work, which run again).
 * SIGINT/SIGTERM (:func:`orchestrator.interrupt.deferred_signals`): no new case starts, queued tasks are
   cancelled, the cluster is closed (its worker processes end) and every finished case is kept; a signal
   while the cluster starts stops the campaign as soon as it stands.  A second signal kills our
@@ -25,8 +30,10 @@
   that it is stepping, its FMUs initialised and its first step taken, or from its submission plus
   :data:`LOAD_ALLOWANCE` when none came) becomes a failed row with reason ``timeout``, and its worker
   process is killed (a process of our LocalCluster: its nanny starts a new one) or restarted through its
-  nanny; a batch of several in-process cases gets ``case_timeout`` per case from its submission and,
-  when late, is split and its cases run again one by one, so that only the hung one times out.
+  nanny.  A task of several FMU cases is late ``case_timeout`` after the latest of its cases said it is
+  stepping; a batch of several in-process cases (which say nothing) gets ``case_timeout`` per case from its
+  submission.  A late batch is split and its cases run again one by one, so that only the hung one times
+  out.
 * Under ``progress=False`` (``iqv-sweep -q``) Dask's own log lines (a worker died, a connection closed
   while the cluster stopped) are not printed: what they report is in the rows.
 * Scratch files: our LocalCluster's workers keep Dask's local directory and their temporary files (the
@@ -66,12 +73,19 @@ if TYPE_CHECKING:  # shipping imports distributed: loaded when a campaign runs, 
 #: what a client waits for a scheduler before giving up [s]
 CONNECT_TIMEOUT = 10
 #: our LocalCluster's scheduler: no retries of its own (the client retries a lost case once) and no task
-#: queued on a worker beyond the one it runs (a dying worker then loses only its current case)
+#: queued on a worker beyond the one it runs (a dying worker then loses only its current task)
 CLUSTER_CONFIG = {"distributed.scheduler.allowed-failures": 0, "distributed.scheduler.worker-saturation": 1.0}
 #: how often the driver re-reads the cluster's number of worker threads [s]
 REFRESH_S = 5.0
 #: the in-process engine aims at tasks of about this many cases (fewer when there are few cases)
 INPROCESS_BATCH = 64
+#: the FMU engine's tasks run about this long once cases have finished [s] (its cases per task follow from
+#: their median time on the worker)
+FMU_TASK_S = 0.25
+#: the FMU engine's most cases per task
+FMU_BATCH_MAX = 64
+#: the cases whose times set the FMU engine's cases per task: the latest this many
+FMU_BATCH_WINDOW = 16
 #: how long the restart of a worker that runs a hung case may take [s]
 RESTART_TIMEOUT = 30.0
 #: how long a case may take to load and initialise its FMUs and take its first step on a worker before its
@@ -88,7 +102,7 @@ class EngineSettings:
     engine: str = "fmu"
     workers: int | None = None          #: LocalCluster processes (default: the number of cores)
     scheduler: str | None = None        #: address of an existing scheduler
-    batch: int | None = None            #: cases per task (default: 1 for fmu, see INPROCESS_BATCH)
+    batch: int | None = None            #: cases per task (default: FMU_TASK_S for fmu, see INPROCESS_BATCH)
     progress: bool = True
     log_every: int = 50
     case_timeout: float | None = DEFAULT_CASE_TIMEOUT  #: wall-time limit of one case [s]; None: none
@@ -267,13 +281,18 @@ class _Driver:
 
     At most one task per worker thread is in flight (more are submitted as tasks finish; the
     count of threads is read again every :data:`REFRESH_S` seconds, so a cluster that grows is
-    used): a worker never holds a queued task, so a dying worker loses only the case it runs.
+    used): a worker never holds a queued task, so a dying worker loses only the task it runs.  With
+    ``adaptive`` (the FMU engine without a fixed ``batch``) single cases are joined into tasks of about
+    :data:`FMU_TASK_S` (:meth:`batch_size`).
     """
 
     def __init__(self, client: Any, fn: Callable[..., Any], out_root: str, writer: RowWriter,
                  progress: CampaignProgress, on_row: Callable[[dict[str, Any]], None] | None,
-                 case_timeout: float | None = None, shipment: Shipment | None = None) -> None:
+                 case_timeout: float | None = None, shipment: Shipment | None = None, adaptive: bool = False) -> None:
         self.client, self.fn, self.out_root = client, fn, out_root
+        #: join single cases into tasks of about FMU_TASK_S (the FMU engine without a fixed ``batch``)
+        self.adaptive = adaptive
+        self.case_times: collections.deque[float] = collections.deque(maxlen=FMU_BATCH_WINDOW)
         self.shipment = shipment
         self.writer, self.progress, self.on_row = writer, progress, on_row
         self.case_timeout = case_timeout
@@ -298,7 +317,22 @@ class _Driver:
         """Submit pending batches while there are free worker threads."""
         self.refresh_slots()
         while self.pending and len(self.live) < self.slots:
-            self.submit(*self.pending.popleft())
+            batch, attempt = self.pending.popleft()
+            if self.adaptive and attempt == 1 and len(batch) == 1:
+                size = self.batch_size()
+                while len(batch) < size and self.pending and self.pending[0][1] == 1 and len(self.pending[0][0]) == 1:
+                    batch = batch + self.pending.popleft()[0]
+            self.submit(batch, attempt)
+
+    def batch_size(self) -> int:
+        """Cases per task for the FMU engine: 1 until a case per worker thread has finished, then a task of about
+        FMU_TASK_S from the latest cases' median time, at most FMU_BATCH_MAX and an even share of what is left."""
+        if len(self.case_times) < min(self.slots, FMU_BATCH_WINDOW):
+            return 1
+        median = sorted(self.case_times)[(len(self.case_times) - 1) // 2]  # the lower one: a first case loads FMUs
+        size = int(FMU_TASK_S / median) if median > 0 else FMU_BATCH_MAX
+        share = -(-(len(self.pending) + 1) // self.slots)
+        return max(1, min(size, FMU_BATCH_MAX, share))
 
     def submit(self, batch: list[CampaignCase], attempt: int) -> None:
         key = f"iqv-{batch[0].key}-{len(batch)}-a{attempt}-{self.token}"
@@ -318,6 +352,8 @@ class _Driver:
             if row.get("reason") == OUTPUT_ERROR:  # the campaign's own files cannot be written: stop, unjournaled
                 raise OutputError(row.get("error") or "cannot write the case's run folder")
             row.setdefault("attempts", attempt)
+            if isinstance(row.get("wall_s"), float) and row.get("status") == "ok":
+                self.case_times.append(row["wall_s"])
             self.writer.write(row)
             self.rows.append(row)
             self.progress.update(row["status"] == "ok")
@@ -338,8 +374,10 @@ class _Driver:
         if isinstance(exc, KilledWorker) and attempt < 2:
             self.progress.note(f"a worker died running case {batch[0].index}"
                                + (f" (+{len(batch) - 1} in its batch)" if len(batch) > 1 else "")
-                               + "; submitting it again")
-            self.pending.appendleft((batch, attempt + 1))
+                               + ("; submitting them again, one per task" if len(batch) > 1
+                                  else "; submitting it again"))
+            # one per task: a second death then marks only the case that killed the worker
+            self.pending.extendleft(([case], attempt + 1) for case in reversed(batch))
         elif isinstance(exc, KilledWorker):
             self.record(_died_rows(batch, exc, attempt), attempt)
         else:
@@ -387,13 +425,18 @@ class _Driver:
             self.client.restart_workers([address], timeout=RESTART_TIMEOUT, raise_for_error=False)
 
     def _deadline(self, fut: Any, batch: list[CampaignCase]) -> float:
+        """When the task is late: ``case_timeout`` after the latest of its cases said it is stepping (the FMU
+        engine's cases say so; a later case of a batch that said nothing yet is within the earlier one's time);
+        with none announced, from the submission plus LOAD_ALLOWANCE for one case, or ``case_timeout`` per
+        case for a batch (the in-process engine's cases do not announce themselves)."""
         assert self.case_timeout is not None
+        started = self.started[fut]
+        announced = [t for c in batch if (t := self.stepping.get(c.key)) is not None and t >= started]
+        if announced:
+            return max(announced) + self.case_timeout
         if len(batch) > 1:
-            return self.started[fut] + self.case_timeout * len(batch)
-        began = self.stepping.get(batch[0].key)
-        if began is None or began < self.started[fut]:  # not announced (yet) by this attempt
-            return self.started[fut] + self.case_timeout + LOAD_ALLOWANCE
-        return began + self.case_timeout
+            return started + self.case_timeout * len(batch)
+        return started + self.case_timeout + LOAD_ALLOWANCE
 
     def on_start(self, event: tuple[float, Any]) -> None:
         """A worker's announcement that a case starts stepping (called in the client's event loop)."""
@@ -495,7 +538,8 @@ def _run_on(client: Any, cluster: Any, cases: Sequence[CampaignCase], out_dir: P
                 progress.note(f"--keep-timeseries: the workers write the run folders under {Path(out_dir).resolve()}"
                               "/cases as their own file system sees it (the FMUs travel, the outputs do not)")
         driver = _Driver(client, _task_function(settings.engine), str(Path(out_dir).resolve()), writer, progress,
-                         on_row, settings.case_timeout, shipment)
+                         on_row, settings.case_timeout, shipment,
+                         adaptive=settings.engine == "fmu" and settings.batch is None)
         signum = driver.run(batches(cases, settings, n_workers)) if cases else None
     finally:
         if shipment is not None:

@@ -231,7 +231,7 @@ def run_fmu_case(case: CampaignCase, out_root: str | None = None) -> dict[str, A
 
 
 def run_fmu_batch(cases: list[CampaignCase], out_root: str | None = None) -> list[dict[str, Any]]:
-    """Several cases in one task (the FMU engine sends one case per task; this is for the API)."""
+    """Several cases in one task, one after another on this worker's warm instances (the FMU engine's task function)."""
     return [run_fmu_case(c, out_root) for c in cases]
 
 

@@ -84,7 +84,8 @@ def parser() -> argparse.ArgumentParser:
                         "SHA-256 and kept in "
                         "each worker's local directory: auto = unless the cluster is iqv-sweep's own LocalCluster "
                         "[auto]; never: the workers share the client's files at the same paths")
-    g.add_argument("--batch", type=int, help="cases per Dask task [1 for fmu, up to 64 for inprocess]")
+    g.add_argument("--batch", type=int, help="cases per Dask task [fmu: about 0.25 s of cases a task, from their "
+                                             "times; inprocess: up to 64]")
     g.add_argument("--case-timeout", type=float, dest="case_timeout", metavar="S", default=DEFAULT_CASE_TIMEOUT,
                    help="a case running longer is stopped (its worker restarted) and becomes a failed row with "
                         f"reason timeout; inf: no limit [{DEFAULT_CASE_TIMEOUT:g}]")

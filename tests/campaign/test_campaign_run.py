@@ -186,7 +186,9 @@ def test_bad_campaign_file_is_one_line(fmus, tmp_path):
 
 def test_sigint_stops_cleanly_keeps_finished_cases_and_a_rerun_completes(fmus, tmp_path):
     out = tmp_path / "s"
-    cmd = [sys.executable, "-m", "orchestrator.cli", "sweep", "--t-final", "10", "--vary", "x0.psi=-3:3:24",
+    # 120 cases: the tasks join cases once their time is known (about 0.25 s a task), and what is left after
+    # the third row must outlast the signal
+    cmd = [sys.executable, "-m", "orchestrator.cli", "sweep", "--t-final", "10", "--vary", "x0.psi=-3:3:120",
            "--workers", "2", "--out", str(out), "-q", "--no-plots"]
     env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO,
@@ -200,11 +202,11 @@ def test_sigint_stops_cleanly_keeps_finished_cases_and_a_rerun_completes(fmus, t
     assert proc.returncode == 130, err
     assert len(err.strip().splitlines()) == 1 and "stopped by SIGINT" in err, err
     kept = load_rows(out)
-    assert 3 <= len(kept) < 24 and all(r["status"] == "ok" for r in kept.values())
+    assert 3 <= len(kept) < 120 and all(r["status"] == "ok" for r in kept.values())
     assert wait_gone(children) == [], "worker processes outlived the campaign"
     res = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=REPO, timeout=300)
     assert res.returncode == 0, res.stderr
-    assert len(load_rows(out)) == 24 and len(rows.read_text().splitlines()) == 24   # nothing ran twice
+    assert len(load_rows(out)) == 120 and len(rows.read_text().splitlines()) == 120   # nothing ran twice
 
 
 def crash_on_second_level(cases, out_root):
@@ -233,3 +235,86 @@ def test_a_case_that_kills_its_worker_twice_is_marked_failed_and_the_rest_comple
     assert rows[2]["status"] == "failed" and rows[2]["reason"] == "worker-died" and rows[2]["attempts"] == 2
     assert all(rows[i]["status"] == "ok" for i in (0, 1, 3, 4)), {i: rows[i]["error"] for i in rows}
     client.wait_for_workers(2, timeout=60)   # the nanny restarted the killed worker
+
+
+def _driver(client, fn, tmp_path, n, adaptive=False):
+    from orchestrator.campaign.engine import _Driver
+    from orchestrator.campaign.progress import CampaignProgress
+    from orchestrator.campaign.store import RowWriter
+
+    tmp_path.mkdir(exist_ok=True)
+    writer = RowWriter(tmp_path)
+    return _Driver(client, fn, str(tmp_path), writer, CampaignProgress(n, enabled=False), None,
+                   adaptive=adaptive), writer
+
+
+def test_a_batch_whose_worker_dies_runs_again_one_case_per_task_and_only_the_culprit_fails(client, tmp_path):
+    client.register_plugin(__import__("orchestrator.campaign.worker", fromlist=["WarmWorkers"]).WarmWorkers())
+    cases = expand(Campaign(base=Scenario(t_final=3.0), factors=[make_factor("x0.psi", "0:1:5")]))
+    driver, writer = _driver(client, crash_on_second_level, tmp_path, 5)
+    assert driver.run([cases[:3], cases[3:]]) is None
+    writer.close()
+    rows = {r["index"]: r for r in driver.rows}
+    # was: the batch ran again as a whole, died again, and all three of its cases were marked worker-died
+    assert rows[2]["status"] == "failed" and rows[2]["reason"] == "worker-died" and rows[2]["attempts"] == 2
+    assert [rows[i]["status"] for i in (0, 1, 3, 4)] == ["ok"] * 4, {i: rows[i].get("error") for i in rows}
+    assert [rows[i]["attempts"] for i in (0, 1, 3, 4)] == [2, 2, 1, 1]
+    client.wait_for_workers(2, timeout=60)
+
+
+def sized_batch(cases, out_root):
+    """The FMU engine's task function, each row tagged with the number of cases of its task."""
+    from orchestrator.campaign.worker import run_fmu_batch
+
+    rows = run_fmu_batch(cases, out_root)
+    for r in rows:
+        r["task_size"] = len(cases)
+    return rows
+
+
+def test_the_fmu_engine_joins_short_cases_into_tasks_once_their_time_is_known(client, tmp_path):
+    from orchestrator.campaign.engine import FMU_BATCH_MAX, FMU_TASK_S
+
+    client.register_plugin(__import__("orchestrator.campaign.worker", fromlist=["WarmWorkers"]).WarmWorkers())
+    cases = expand(Campaign(base=Scenario(t_final=1.0), factors=[make_factor("x0.psi", "0:1.5:40")]))
+    driver, writer = _driver(client, sized_batch, tmp_path, len(cases), adaptive=True)
+    assert driver.run([[c] for c in cases]) is None
+    writer.close()
+    rows = sorted(driver.rows, key=lambda r: r["index"])
+    assert [r["index"] for r in rows] == list(range(40)) and all(r["status"] == "ok" for r in rows)
+    sizes = [r["task_size"] for r in rows]
+    assert sizes[:2] == [1, 1]                      # one per task until a case per worker has finished
+    assert max(sizes) > 1 and max(sizes) <= FMU_BATCH_MAX
+    walls = sorted(r["wall_s"] for r in rows)
+    assert max(sizes) <= max(2, FMU_TASK_S / walls[0])  # about FMU_TASK_S a task, from the cases' own times
+    assert len({r["pid"] for r in rows}) == 2       # an even share: both workers took part
+
+
+def test_a_tasks_time_limit_counts_from_the_latest_of_its_cases_that_said_it_is_stepping():
+    from orchestrator.campaign.engine import LOAD_ALLOWANCE, _Driver
+    from orchestrator.campaign.progress import CampaignProgress
+
+    cases = expand(Campaign(base=Scenario(t_final=3.0), factors=[make_factor("x0.psi", "0:1:4")]))
+    driver = _Driver(None, sized_batch, "", None, CampaignProgress(4, enabled=False), None, case_timeout=30.0)
+    driver.started = {"task": 100.0, "one": 100.0, "old": 100.0}
+    driver.stepping = {cases[0].key: 101.0, cases[1].key: 140.0, cases[3].key: 90.0}  # cases[3]: an earlier try
+    # was: 100 + 30 x 3 for every batch, also when a case of it had said when it started stepping
+    assert driver._deadline("task", cases[:3]) == 170.0
+    assert driver._deadline("old", cases[2:]) == 100.0 + 30.0 * 2   # none announced in this try: per case
+    assert driver._deadline("one", cases[2:3]) == 100.0 + 30.0 + LOAD_ALLOWANCE
+
+
+def test_the_fmu_engines_cases_per_task_follow_the_cases_times_and_what_is_left():
+    from orchestrator.campaign.engine import FMU_BATCH_MAX, _Driver
+    from orchestrator.campaign.progress import CampaignProgress
+
+    driver = _Driver(None, sized_batch, "", None, CampaignProgress(4, enabled=False), None, adaptive=True)
+    driver.slots = 2
+    driver.pending.extend(([i], 1) for i in range(1000))
+    assert driver.batch_size() == 1                 # no case finished yet
+    driver.case_times.extend([1.2, 0.01])           # a worker's first case loads its FMUs
+    assert driver.batch_size() == 25                # 0.25 s / 0.01 s
+    driver.case_times.extend([0.001] * 16)
+    assert driver.batch_size() == FMU_BATCH_MAX
+    driver.pending = type(driver.pending)(list(driver.pending)[:9])
+    assert driver.batch_size() == 5                 # the 10 cases left (this one and 9), shared by 2 workers

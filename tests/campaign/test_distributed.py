@@ -72,7 +72,7 @@ def test_campaign_on_a_tcp_scheduler_with_two_workers(cluster, tmp_path):
     assert json.loads((tmp_path / "tcp" / "campaign.json").read_text())["cluster"]["local_cluster"] is False
 
 
-def test_a_worker_killed_mid_campaign_loses_only_its_case(cluster, tmp_path):
+def test_a_worker_killed_mid_campaign_loses_only_its_task(cluster, tmp_path):
     address, client = cluster
     pids = client.run(os.getpid)                                   # worker address -> process id
     killed: list[int] = []
@@ -90,9 +90,11 @@ def test_a_worker_killed_mid_campaign_loses_only_its_case(cluster, tmp_path):
     table = run_campaign(camp, tmp_path / "kill", client=client, progress=False, on_row=kill_one)
     assert killed, "no worker was killed"
     assert len(table) == 14 and (table["status"] == "ok").all(), table[["status", "error"]]
-    # only the lost case ran again: by us (attempts 2) or, when its result was computed but not yet gathered, by
-    # Dask's own rescheduling (attempts stay 1; CI saw "Couldn't gather 1 keys, rescheduling")
-    assert (table["attempts"] == 2).sum() <= 1
+    # only the lost task's cases ran again (the engine joins cases into tasks of about 0.25 s, at most an even
+    # share of what is left per worker: here at most 7): by us (attempts 2) or, when its result was computed
+    # but not yet gathered, by Dask's own rescheduling (attempts stay 1; CI saw "Couldn't gather 1 keys,
+    # rescheduling")
+    assert (table["attempts"] == 2).sum() <= 7
     assert table["key"].is_unique
     again = table[table["attempts"] == 2]
     assert killed[0] not in set(again["pid"])                       # ... on a live worker
