@@ -108,7 +108,8 @@ class IqvSlave(Fmi2Slave):
         #: value references of the inputs, per FMI type (setting only inputs in Initialization Mode
         #: recomputes the outputs, not the parameters' caches: see :meth:`_after_set`)
         self._inputs: dict[type, set[int]] = {Real: set(), Integer: set()}
-        #: a parameter (or the FMU state) was set since the last :meth:`_initialise`
+        #: the FMU state was set since the last :meth:`_initialise` (leaving Initialization Mode derives again;
+        #: parameters are derived when set in it, and on entering it)
         self._changed = True
 
     def resource_path(self, *parts: str) -> Path:
@@ -266,7 +267,8 @@ class IqvSlave(Fmi2Slave):
 
     def set_integer(self, vrs: list[int], values: list[int]) -> None:
         self._set(Integer, "fmi2SetInteger", vrs, values)
-        self._after_set(Integer, vrs)
+        if self.in_initialization:
+            self._after_set(Integer, vrs)
 
     def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
         self.fail(f"fmi2SetBoolean: this FMU has no Boolean variables (value references {list(vrs)})")
@@ -276,23 +278,21 @@ class IqvSlave(Fmi2Slave):
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
         self._set(Real, "fmi2SetReal", vrs, values)
-        self._after_set(Real, vrs)
+        if self.in_initialization:  # (the per-step path: nothing else)
+            self._after_set(Real, vrs)
 
     def _after_set(self, cls: type, vrs: list[int]) -> None:
         """In Initialization Mode the outputs follow the inputs and parameters, so that a master's initial
         fixed-point exchange (libcosim iterates it) converges to consistent values.
 
-        A parameter re-derives everything (:meth:`_initialise`; outside Initialization Mode it marks the
-        instance changed, and leaving Initialization Mode re-derives it).  Only inputs: the outputs are computed
-        again from the same caches and initial state, which depend on the parameters only (no step is taken in
+        A parameter re-derives everything (:meth:`_initialise`).  Only inputs: the outputs are computed again
+        from the same caches and initial state, which depend on the parameters only (no step is taken in
         Initialization Mode), as :meth:`_initialise` would give them, without rebuilding the caches (the
         master sets each FMU's inputs once per source).  After a failure everything is derived again.
+        (Parameters set before Initialization Mode are derived on entering it.)
         """
         inputs = self._inputs[cls]
-        only_inputs = all(vr in inputs for vr in vrs)
-        if not self.in_initialization:
-            self._changed = self._changed or not only_inputs
-        elif self.failure or not only_inputs:
+        if self.failure or not all(vr in inputs for vr in vrs):
             self.guard("initialisation", self._initialise)
         else:
             self.guard("initialisation", self.compute_outputs)
