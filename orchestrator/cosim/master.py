@@ -565,7 +565,7 @@ class CoSimulation:
         for the next run (a campaign worker's next case on warm instances); a new instance (closed and
         instantiated again) or another record plan or set of connections makes a new one."""
         key = (tuple((n, tuple(vs)) for n, vs in record.items()), tuple(connections), tuple(sources),
-               tuple((id(f), f.instantiations) for f in self.fmus.values()))
+               tuple((id(f), getattr(f, "instantiations", 0)) for f in self.fmus.values()))
         if self._kept_bus is not None and self._kept_bus[0] == key:
             bus = self._kept_bus[1]
             bus.values[:] = 0.0  # as a new bus starts (every value is read before it is used)
