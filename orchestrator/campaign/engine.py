@@ -30,10 +30,11 @@
   that it is stepping, its FMUs initialised and its first step taken, or from its submission plus
   :data:`LOAD_ALLOWANCE` when none came) becomes a failed row with reason ``timeout``, and its worker
   process is killed (a process of our LocalCluster: its nanny starts a new one) or restarted through its
-  nanny.  A task of several FMU cases is late ``case_timeout`` after the latest of its cases said it is
-  stepping; a batch of several in-process cases (which say nothing) gets ``case_timeout`` per case from its
-  submission.  A late batch is split and its cases run again one by one, so that only the hung one times
-  out.
+  nanny.  In a task of several FMU cases the running case is the one that said last that its run begins; the
+  task is late ``case_timeout`` after that case said it is stepping (or ``case_timeout`` plus
+  :data:`LOAD_ALLOWANCE` after it began, when it has not yet); a batch of several in-process cases (which say
+  nothing) gets ``case_timeout`` per case from its submission.  A late batch is split and its cases run again
+  one per task, never joined again, so that only the hung one times out.
 * Under ``progress=False`` (``iqv-sweep -q``) Dask's own log lines (a worker died, a connection closed
   while the cluster stopped) are not printed: what they report is in the rows.
 * Scratch files: our LocalCluster's workers keep Dask's local directory and their temporary files (the
@@ -300,6 +301,10 @@ class _Driver:
         self.live: dict[Any, tuple[list[CampaignCase], int]] = {}
         self.started: dict[Any, float] = {}
         self.stepping: dict[str, float] = {}  # case key -> when its worker said it starts stepping (monotonic)
+        self.loading: dict[str, float] = {}   # case key -> when its worker said its run begins (monotonic)
+        #: the cases of a task that ran late: they run one per task from then on (never joined again)
+        self.alone: set[str] = set()
+        self.submitted = 0
         self.rows: list[dict[str, Any]] = []
         self.token = uuid.uuid4().hex[:8]  # task keys unique per run (a client may run a campaign twice)
         self.pending: collections.deque[tuple[list[CampaignCase], int]] = collections.deque()
@@ -318,9 +323,10 @@ class _Driver:
         self.refresh_slots()
         while self.pending and len(self.live) < self.slots:
             batch, attempt = self.pending.popleft()
-            if self.adaptive and attempt == 1 and len(batch) == 1:
+            if self.adaptive and attempt == 1 and len(batch) == 1 and batch[0].key not in self.alone:
                 size = self.batch_size()
-                while len(batch) < size and self.pending and self.pending[0][1] == 1 and len(self.pending[0][0]) == 1:
+                while (len(batch) < size and self.pending and self.pending[0][1] == 1 and len(self.pending[0][0]) == 1
+                       and self.pending[0][0][0].key not in self.alone):
                     batch = batch + self.pending.popleft()[0]
             self.submit(batch, attempt)
 
@@ -335,7 +341,8 @@ class _Driver:
         return max(1, min(size, FMU_BATCH_MAX, share))
 
     def submit(self, batch: list[CampaignCase], attempt: int) -> None:
-        key = f"iqv-{batch[0].key}-{len(batch)}-a{attempt}-{self.token}"
+        self.submitted += 1
+        key = f"iqv-{batch[0].key}-{len(batch)}-a{attempt}-{self.token}-{self.submitted}"
         if self.shipment is None:
             fut = self.client.submit(self.fn, batch, self.out_root, pure=False, key=key)
         else:  # the worker runs the cases on its stored copies of the files
@@ -396,7 +403,8 @@ class _Driver:
         for fut in late:
             batch, attempt = self.live.pop(fut)
             self.started.pop(fut, None)
-            if len(batch) > 1:  # which case hangs is not known: each runs again on its own
+            if len(batch) > 1:  # which case hangs is not known: each runs again on its own (not joined again)
+                self.alone.update(case.key for case in batch)
                 self.pending.extendleft(([case], attempt) for case in reversed(batch))
             else:
                 self.record(_timeout_rows(batch, self.case_timeout, attempt), attempt)
@@ -425,24 +433,37 @@ class _Driver:
             self.client.restart_workers([address], timeout=RESTART_TIMEOUT, raise_for_error=False)
 
     def _deadline(self, fut: Any, batch: list[CampaignCase]) -> float:
-        """When the task is late: ``case_timeout`` after the latest of its cases said it is stepping (the FMU
-        engine's cases say so; a later case of a batch that said nothing yet is within the earlier one's time);
-        with none announced, from the submission plus LOAD_ALLOWANCE for one case, or ``case_timeout`` per
-        case for a batch (the in-process engine's cases do not announce themselves)."""
+        """When the task is late.  The FMU engine's cases say when their run begins (``loading``) and when they
+        step; the case that began last is the one running: ``case_timeout`` after it said it steps, or
+        ``case_timeout`` plus LOAD_ALLOWANCE after it began (its FMUs may load again: after a failed case, for
+        another set of FMUs).  With nothing said in this try: from the submission plus LOAD_ALLOWANCE for one
+        case, ``case_timeout`` per case for a batch (the in-process engine's cases say nothing)."""
         assert self.case_timeout is not None
         started = self.started[fut]
-        announced = [t for c in batch if (t := self.stepping.get(c.key)) is not None and t >= started]
-        if announced:
-            return max(announced) + self.case_timeout
+
+        def said(times: dict[str, float], case: CampaignCase) -> float | None:
+            t = times.get(case.key)
+            return t if t is not None and t >= started else None  # (not an earlier try's)
+        begun = [(t, i) for i, c in enumerate(batch) if (t := said(self.loading, c)) is not None]
+        if begun:
+            t_begun, i = max(begun)
+            stepping = said(self.stepping, batch[i])
+            if stepping is not None and stepping >= t_begun:
+                return stepping + self.case_timeout
+            return t_begun + self.case_timeout + LOAD_ALLOWANCE
+        stepping_times = [t for c in batch if (t := said(self.stepping, c)) is not None]
+        if stepping_times:
+            return max(stepping_times) + self.case_timeout
         if len(batch) > 1:
             return started + self.case_timeout * len(batch)
         return started + self.case_timeout + LOAD_ALLOWANCE
 
     def on_start(self, event: tuple[float, Any]) -> None:
-        """A worker's announcement that a case starts stepping (called in the client's event loop)."""
+        """A worker's announcement that a case's run begins or that it starts stepping (called in the client's
+        event loop)."""
         msg = event[1]
         if isinstance(msg, dict) and isinstance(msg.get("key"), str):
-            self.stepping[msg["key"]] = time.monotonic()
+            (self.loading if msg.get("phase") == "loading" else self.stepping)[msg["key"]] = time.monotonic()
 
     def run(self, tasks: list[list[CampaignCase]]) -> int | None:
         from .worker import CASE_STARTED

@@ -183,21 +183,27 @@ def keep_outputs(case: CampaignCase, outcome: Any, out_root: str | None) -> None
 CASE_STARTED = "iqv-case-started"
 
 
+def tell(case: CampaignCase, phase: str) -> None:
+    """Tell the client that ``case`` is ``"loading"`` (its run begins: planning, the FMUs' reset or load) or
+    ``"stepping"`` (nothing outside a Dask worker)."""
+    try:
+        from distributed import get_worker
+
+        get_worker().log_event(CASE_STARTED, {"key": case.key, "phase": phase})
+    except (ImportError, ValueError):
+        pass
+
+
 def announcer(case: CampaignCase) -> Callable[[float, float], None]:
     """A run's progress callback that tells the client, at its first call (the FMUs instantiated and
-    initialised, the first step taken), that ``case`` is stepping (nothing outside a Dask worker)."""
+    initialised, the first step taken), that ``case`` is stepping (:func:`tell`)."""
     said: list[bool] = []
 
     def progress(t: float, t_final: float) -> None:
         if said:
             return
         said.append(True)
-        try:
-            from distributed import get_worker
-
-            get_worker().log_event(CASE_STARTED, {"key": case.key})
-        except (ImportError, ValueError):
-            pass
+        tell(case, "stepping")
     return progress
 
 
@@ -206,6 +212,7 @@ def run_fmu_case(case: CampaignCase, out_root: str | None = None) -> dict[str, A
     from ..cosim.run import run_plan
 
     t0 = time.perf_counter()
+    tell(case, "loading")
     row = base_row(case)
     plan = None
     try:

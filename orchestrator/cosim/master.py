@@ -563,7 +563,12 @@ class CoSimulation:
              sources: list[Connection]) -> _Bus:
         """The run's :class:`_Bus`: made once for what the runs record and connect on these instances, and kept
         for the next run (a campaign worker's next case on warm instances); a new instance (closed and
-        instantiated again) or another record plan or set of connections makes a new one."""
+        instantiated again) or another record plan or set of connections makes a new one.
+
+        Kept only where every participant is one the compiled loop can step (co-simulation FMUs): their
+        readers and writers hold nothing of a run.  A Model Exchange participant's writer remembers the last
+        inputs it set (an input change is an event), which a new run must not inherit.
+        """
         key = (tuple((n, tuple(vs)) for n, vs in record.items()), tuple(connections), tuple(sources),
                tuple((id(f), getattr(f, "instantiations", 0)) for f in self.fmus.values()))
         if self._kept_bus is not None and self._kept_bus[0] == key:
@@ -571,7 +576,8 @@ class CoSimulation:
             bus.values[:] = 0.0  # as a new bus starts (every value is read before it is used)
             return bus
         bus = _Bus(self.fmus, connections, record, sources)
-        self._kept_bus, self._kept_loop = (key, bus), None
+        keep = fallback_reason(self.fmus, None) is None
+        self._kept_bus, self._kept_loop = ((key, bus) if keep else None), None
         return bus
 
     def partial_result(self) -> SimulationResult | None:

@@ -136,8 +136,9 @@ def _target_name(p: Path, home: Path) -> str | None:
 
 @functools.lru_cache(maxsize=16)
 def _resolved_folder(folder: str, cwd: str) -> Path:
-    """``folder`` resolved (from ``cwd`` if relative): once per folder and working folder, as a warm worker plans
-    every case with the same ``fmus/`` (a resolution is a few lstat calls a path component)."""
+    """``folder`` resolved (from ``cwd`` if relative; ``cwd`` is "" for an absolute one): once per folder and
+    working folder, as a warm worker plans every case with the same ``fmus/`` (a resolution is a few lstat calls
+    a path component; a link in it repointed while the process runs is not seen)."""
     return Path(cwd, folder).resolve()
 
 
@@ -150,7 +151,8 @@ def resolve_fmu(name: str, build_missing: bool = True) -> Path:
     """
     from ..build.fmi3 import FMI3_TARGETS
 
-    p, home = Path(name), _resolved_folder(str(fmu_dir()), os.getcwd())
+    folder = fmu_dir()
+    p, home = Path(name), _resolved_folder(str(folder), "" if folder.is_absolute() else os.getcwd())
     stem = _target_name(p, home)
     if stem in TARGETS or stem in FMI3_TARGETS or stem in TWIN_TARGETS:
         return ensure_fmu(stem) if build_missing else home / f"{stem}.fmu"

@@ -302,6 +302,63 @@ def test_a_tasks_time_limit_counts_from_the_latest_of_its_cases_that_said_it_is_
     assert driver._deadline("task", cases[:3]) == 170.0
     assert driver._deadline("old", cases[2:]) == 100.0 + 30.0 * 2   # none announced in this try: per case
     assert driver._deadline("one", cases[2:3]) == 100.0 + 30.0 + LOAD_ALLOWANCE
+    # the FMU engine's cases also say when their run begins: the one that began last is the running one
+    driver.loading = {cases[0].key: 100.5, cases[1].key: 139.0}
+    assert driver._deadline("task", cases[:3]) == 170.0             # cases[1] began at 139 and steps since 140
+    driver.loading[cases[2].key] = 150.0                             # cases[2] began, loads its FMUs again
+    assert driver._deadline("task", cases[:3]) == 150.0 + 30.0 + LOAD_ALLOWANCE
+
+
+class _Future:
+    def __init__(self, key):
+        self.key = key
+
+    def add_done_callback(self, fn):
+        pass
+
+    def done(self):
+        return False
+
+    def release(self):
+        pass
+
+
+class _Client:
+    """What the driver asks of a Dask client, for one worker that never finishes a task."""
+
+    def __init__(self):
+        self.submitted = []
+
+    def scheduler_info(self, n_workers=-1):
+        return {"workers": {"tcp://w": {"nthreads": 1}}}
+
+    def submit(self, fn, batch, out_root, pure=False, key=""):
+        self.submitted.append([c.index for c in batch])
+        return _Future(key)
+
+    def processing(self):
+        return {}
+
+
+def test_a_late_joined_task_runs_again_one_case_per_task_and_is_never_joined_again():
+    from orchestrator.campaign.engine import _Driver
+    from orchestrator.campaign.progress import CampaignProgress
+
+    cases = expand(Campaign(base=Scenario(t_final=3.0), factors=[make_factor("x0.psi", "0:1:30")]))
+    client = _Client()
+    driver = _Driver(client, sized_batch, "", None, CampaignProgress(30, enabled=False), None, case_timeout=5.0,
+                     adaptive=True)
+    driver.case_times.extend([0.01] * 4)               # cases of 10 ms: 25 a task
+    driver.pending.extend(([c], 1) for c in cases)
+    driver.fill()
+    assert client.submitted == [list(range(25))]
+    (late,) = driver.live
+    driver.started[late] -= 1000.0                       # it hangs: later than case_timeout and the allowance
+    driver.expire()
+    driver.fill()
+    # was: the same 25 cases joined again into one task, late again after every time limit, for good
+    assert client.submitted[1] == [0] and len(driver.live) == 1
+    assert [b for b, _ in driver.pending][:24] == [[c] for c in cases[1:25]]
 
 
 def test_the_fmu_engines_cases_per_task_follow_the_cases_times_and_what_is_left():

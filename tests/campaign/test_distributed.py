@@ -95,6 +95,8 @@ def test_a_worker_killed_mid_campaign_loses_only_its_task(cluster, tmp_path):
     # but not yet gathered, by Dask's own rescheduling (attempts stay 1; CI saw "Couldn't gather 1 keys,
     # rescheduling")
     assert (table["attempts"] == 2).sum() <= 7
+    lost = sorted(int(i) for i in table.loc[table["attempts"] == 2, "index"])
+    assert lost == list(range(lost[0], lost[0] + len(lost))) if lost else True  # one task: consecutive cases
     assert table["key"].is_unique
     again = table[table["attempts"] == 2]
     assert killed[0] not in set(again["pid"])                       # ... on a live worker

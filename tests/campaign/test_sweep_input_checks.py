@@ -147,7 +147,9 @@ def test_a_signal_leaves_no_scratch_files_and_marks_the_folder_incomplete(fmus, 
     tmp.mkdir()
     cwd.mkdir()
     out = cwd / "run"
-    cmd = [sys.executable, "-m", "orchestrator.cli", "sweep", "--t-final", "10", "--vary", "x0.psi=-3:3:16",
+    # 120 cases: tasks join cases once their time is known, and what is left after the third row must outlast
+    # the signal
+    cmd = [sys.executable, "-m", "orchestrator.cli", "sweep", "--t-final", "10", "--vary", "x0.psi=-3:3:120",
            "--workers", "2", "--out", str(out), "-q", "--no-plots"]
     env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg", TMPDIR=str(tmp))
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=cwd,
@@ -166,14 +168,14 @@ def test_a_signal_leaves_no_scratch_files_and_marks_the_folder_incomplete(fmus, 
     manifest = json.loads((out / "campaign.json").read_text())
     assert manifest["complete"] is False and manifest["interrupted_by"] == sig
     kept = load_rows(out)
-    assert 3 <= len(kept) < 16 and all(r["status"] == "ok" for r in kept.values())
+    assert 3 <= len(kept) < 120 and all(r["status"] == "ok" for r in kept.values())
     assert wait_gone(children) == []      # the workers and their nannies end with the campaign
     assert sorted(p.name for p in tmp.iterdir()) == []          # no iqv_fmu_*, iqv_sweep_*, dask-scratch-space
     assert sorted(p.name for p in cwd.iterdir()) == ["run"]
     res = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=cwd, timeout=300)
     assert res.returncode == 0, res.stderr
     assert not (out / "INCOMPLETE").exists() and json.loads((out / "campaign.json").read_text())["complete"] is True
-    assert len(load_rows(out)) == 16 and len((out / "cases.jsonl").read_text().splitlines()) == 16
+    assert len(load_rows(out)) == 120 and len((out / "cases.jsonl").read_text().splitlines()) == 120
     assert sorted(p.name for p in tmp.iterdir()) == [] and sorted(p.name for p in cwd.iterdir()) == ["run"]
 
 

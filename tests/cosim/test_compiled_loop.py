@@ -115,7 +115,10 @@ def test_a_warm_cosimulation_reuses_its_bus_and_compiled_loop_and_gives_a_fresh_
     a fresh CoSimulation byte for byte."""
     ours = probe("compiled_loop_probe", "rerun", {"case": {"name": "paper", "scenario": {"t_final": 20.0}}, "runs": [
         {}, {"parameters": {"plant": {"psi0": 0.3, "x0": 1.1}}, "t_final": 12.0},
-        {"parameters": {"plant": {"psi0": 0.9}}, "stop_on": "plant.x > 1.2"}]})["runs"]
+        {"parameters": {"plant": {"psi0": 0.9}}, "stop_on": "plant.x > 1.2"},
+        {"parameters": {"plant": {"psi0": 0.9}}},                      # no stop condition after one
+        {"parameters": {"plant": {"psi0": 0.5}}, "ordering": "jacobi"},
+        {"parameters": {"plant": {"psi0": 0.5}}, "record": {"plant": ["x", "y"], "controller": ["tau_u"]}}]})["runs"]
     lag, gain = str(c_fmus / "lag_fmi2_cs.fmu"), str(c_fmus / "gain_fmi3_cs.fmu")
     native = probe("compiled_loop_probe", "rerun", {"case": {
         "name": "native", "components": {"controller": gain, "plant": lag}, "t_final": 3.0, "h": 0.05,
@@ -128,6 +131,22 @@ def test_a_warm_cosimulation_reuses_its_bus_and_compiled_loop_and_gives_a_fresh_
         assert runs[1]["kept"] == runs[0]["kept"] == runs[2]["kept"], runs  # built once, re-armed twice
     assert [r["rows"] for r in native] == [61, 31, 41]
     assert ours[2]["stop_reason"] == "stop-condition" and ours[1]["rows"] == 241
+    assert ours[3]["stop_reason"] == "completed" and ours[3]["rows"] == 401 and ours[4]["kept"] == ours[0]["kept"]
+    assert ours[5]["kept"][0] != ours[0]["kept"][0]                     # another record plan: a new bus
+
+
+def test_a_warm_cosimulation_with_a_model_exchange_plant_gives_a_fresh_runs_bits_and_events(fmus):
+    """The Python loop on a kept CoSimulation with a Model Exchange plant: each run equals a fresh one, its
+    input event at t0 included (the writer of an ME participant remembers the inputs it set last)."""
+    case = {"name": "me", "components": {"disturbance": str(fmus / "disturbance.fmu"),
+                                         "plant": str(fmus / "cranger_me.fmu")},
+            "parameters": {"disturbance": {"enabled": 0}}, "t_final": 2.0, "h": 0.05, "solver": {"plant": "rk4"}}
+    runs = probe("compiled_loop_probe", "rerun", {"case": case, "runs": [{}, {}, {"t_final": 1.0}]})["runs"]
+    for r in runs:
+        # was: the warm runs kept the first run's bus, whose ME writer had the last inputs: no event at t0
+        assert r["differ"] == [] and r["events"] == r["fresh_events"], r
+        assert r["loop"].startswith("python: plant is ModelExchange"), r
+    assert runs[0]["events"]["plant"] >= 1
 
 
 @pytest.mark.skipif(REF is None, reason=NO_REFERENCE_FMUS)

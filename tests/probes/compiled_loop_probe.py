@@ -44,7 +44,12 @@ def _open(case: dict[str, Any]) -> tuple[CoSimulation, dict[str, Any]]:
         cosim, _ = build_cosimulation(sc)
         return cosim, {"t_final": sc.final_time, "h": sc.h, "ordering": sc.ordering}
     conns = [Connection(*c) for c in case["connections"]] if case.get("connections") is not None else None
-    cosim = CoSimulation(case["components"], connections=conns, parameters=case.get("parameters"))
+    solver = None
+    if case.get("solver"):  # {component: method}: run it as Model Exchange
+        from orchestrator.fmu.solvers import SolverOptions
+
+        solver = {k: SolverOptions(v) for k, v in case["solver"].items()}
+    cosim = CoSimulation(case["components"], connections=conns, parameters=case.get("parameters"), solver=solver)
     return cosim, {"t_final": case["t_final"], "h": case["h"], "ordering": case.get("ordering", "gauss-seidel"),
                    "record": case.get("record")}
 
@@ -92,6 +97,9 @@ def rerun(case: dict[str, Any], runs: list[dict[str, Any]]) -> dict[str, Any]:
     try:
         for i, r in enumerate(runs):
             kw = dict(args, t_final=r.get("t_final", args["t_final"]))
+            for k in ("ordering", "record"):
+                if k in r:
+                    kw[k] = r[k]
             stop = parse_stop_condition(r["stop_on"]) if r.get("stop_on") else None
             if r.get("parameters") is not None:
                 warm.set_parameters(r["parameters"])
@@ -103,11 +111,14 @@ def rerun(case: dict[str, Any], runs: list[dict[str, Any]]) -> dict[str, Any]:
                 if r.get("parameters") is not None:
                     fresh.set_parameters(r["parameters"])
                 want = fresh.run(**kw, stop_on=stop)
+                fresh_events = {n: getattr(f, "event_count", None) for n, f in fresh.fmus.items()}
             finally:
                 fresh.close()
             a, b = _fields(want), _fields(got)
+            events = {n: getattr(f, "event_count", None) for n, f in warm.fmus.items()}
             out.append({"run": i, "loop": got.loop, "differ": [k for k in a if a[k] != b[k]], "kept": kept,
-                        "rows": len(got.time), "stop_reason": got.stop_reason.value})
+                        "rows": len(got.time), "stop_reason": got.stop_reason.value, "events": events,
+                        "fresh_events": fresh_events})
     finally:
         warm.close()
     return {"runs": out}
