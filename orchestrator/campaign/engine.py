@@ -34,7 +34,9 @@
   task is late ``case_timeout`` after that case said it is stepping (or ``case_timeout`` plus
   :data:`LOAD_ALLOWANCE` after it began, when it has not yet); a batch of several in-process cases (which say
   nothing) gets ``case_timeout`` per case from its submission.  A late batch is split and its cases run again
-  one per task, never joined again, so that only the hung one times out.
+  one per task, never joined again, so that only the hung one times out.  Until the stopped worker has left
+  the scheduler (at most :data:`STOPPING_WAIT_S`) no task is submitted: the scheduler could give it to that
+  worker, and it would die with it.
 * Under ``progress=False`` (``iqv-sweep -q``) Dask's own log lines (a worker died, a connection closed
   while the cluster stopped) are not printed: what they report is in the rows.
 * Scratch files: our LocalCluster's workers keep Dask's local directory and their temporary files (the
@@ -89,6 +91,8 @@ FMU_BATCH_MAX = 64
 FMU_BATCH_WINDOW = 16
 #: how long the restart of a worker that runs a hung case may take [s]
 RESTART_TIMEOUT = 30.0
+#: how long no task is submitted while a stopped worker is still listed by the scheduler [s]
+STOPPING_WAIT_S = 10.0
 #: how long a case may take to load and initialise its FMUs and take its first step on a worker before its
 #: time limit counts from its submission [s] (a fresh worker: 5-10 s here, numba compiling on a cold cache)
 LOAD_ALLOWANCE = 120.0
@@ -305,6 +309,8 @@ class _Driver:
         #: the cases of a task that ran late: they run one per task from then on (never joined again)
         self.alone: set[str] = set()
         self.submitted = 0
+        #: workers being stopped (a hung case's), until they leave the scheduler: address -> when to stop waiting
+        self.stopping: dict[str, float] = {}
         self.rows: list[dict[str, Any]] = []
         self.token = uuid.uuid4().hex[:8]  # task keys unique per run (a client may run a campaign twice)
         self.pending: collections.deque[tuple[list[CampaignCase], int]] = collections.deque()
@@ -319,7 +325,10 @@ class _Driver:
             self.refreshed = now
 
     def fill(self) -> None:
-        """Submit pending batches while there are free worker threads."""
+        """Submit pending batches while there are free worker threads (none while a stopped worker is still
+        listed: the scheduler could give it the next task, which would die with it)."""
+        if self.stopping and not self._stopped():
+            return
         self.refresh_slots()
         while self.pending and len(self.live) < self.slots:
             batch, attempt = self.pending.popleft()
@@ -329,6 +338,13 @@ class _Driver:
                        and self.pending[0][0][0].key not in self.alone):
                     batch = batch + self.pending.popleft()[0]
             self.submit(batch, attempt)
+
+    def _stopped(self) -> bool:
+        """Every worker being stopped has left the scheduler (or STOPPING_WAIT_S has passed)."""
+        now = time.monotonic()
+        listed = set(self.client.scheduler_info(n_workers=-1)["workers"])
+        self.stopping = {w: t for w, t in self.stopping.items() if w in listed and now < t}
+        return not self.stopping
 
     def batch_size(self) -> int:
         """Cases per task for the FMU engine: 1 until a case per worker thread has finished, then a task of about
@@ -412,6 +428,7 @@ class _Driver:
             fut.release()
             for worker in workers:  # the only way to stop a task that does not return: its worker process goes
                 self.stop_worker(worker)
+                self.stopping[worker] = time.monotonic() + STOPPING_WAIT_S
             self.refreshed = 0.0
 
     def stop_worker(self, address: str) -> None:

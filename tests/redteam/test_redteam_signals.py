@@ -85,6 +85,24 @@ def test_a_hung_case_becomes_a_failed_row_with_reason_timeout(hostile, tmp_path)
     assert rows[0.52]["status"] == "failed" and rows[0.52]["reason"] == "timeout", rows[0.52]
 
 
+def test_a_hung_case_among_joined_tasks_times_out_alone_and_no_other_case_dies_with_its_worker(hostile_cs, tmp_path):
+    # 20 cases of a few milliseconds: after the first ones the engine joins them into tasks, so the hung case
+    # (it spins from t = 0.52 s) stops a task of several; its cases run again one by one
+    out = tmp_path / "camp"
+    spins = ["1e300"] * 7 + ["0.52"] + ["1e299"] * 12
+    levels = ",".join(f"{v[:-3]}{300 - i}" if v != "0.52" else v for i, v in enumerate(spins))
+    res = run(sweep_cmd("--plant", str(hostile_cs), "--vehicle", "cranger", "--t-final", "2", "--vary",
+                        f"plant.t_spin={levels}", "--workers", "2", "--out", str(out), "-q", "--no-plots",
+                        "--case-timeout", "3"), tmp_path, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    rows = load_rows(out).values()
+    assert len(rows) == 20
+    failed = [r for r in rows if r["status"] != "ok"]
+    assert [(r["plant.t_spin"], r["reason"]) for r in failed] == [(0.52, "timeout")], failed
+    # was: the next task after a timeout could go to the worker being stopped, and die with it (attempts 2)
+    assert all(r["attempts"] == 1 for r in rows), [(r["index"], r["attempts"]) for r in rows]
+
+
 def test_a_second_signal_while_the_campaign_is_stuck_ends_it_at_once(fmus, tmp_path):
     # two signals at the start of the cases, then the main thread stuck (as when the cluster's close waits for a
     # worker that spins in C): only the second signal's watchdog can end the process
