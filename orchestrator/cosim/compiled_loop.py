@@ -46,7 +46,7 @@ from ..fmu.base import FmuParticipant, LoopCalls
 from ..model.connections import Connection
 from .loop_library import loop_library, unavailable_reason
 
-__all__ = ["CHUNK", "LOOPS", "CompiledLoop", "fallback_reason", "requested_loop"]
+__all__ = ["CHUNK", "LOOPS", "CompiledLoop", "fallback_reason", "participant_reason", "requested_loop"]
 
 #: the loop returns to Python at least every CHUNK steps (every 64 when progress is reported)
 CHUNK = 1024
@@ -106,6 +106,17 @@ def fallback_reason(fmus: Mapping[str, FmuParticipant], typed: object | None) ->
     typed : TypedChannels or None
         The run's typed channels (None when every signal is a Real).
     """
+    why = participant_reason(fmus)
+    if why is not None:
+        return why
+    if typed is not None:
+        return "the run has signals that are not Real (typed channels step in Python)"
+    return unavailable_reason()
+
+
+def participant_reason(fmus: Mapping[str, FmuParticipant]) -> str | None:
+    """Why a participant cannot be stepped by the compiled loop (one line), or None when every one can (a
+    co-simulation FMU that offers its C calls); asks nothing of the loop's library."""
     for name, f in fmus.items():
         calls = getattr(f, "loop_calls", None)
         if calls is None or getattr(calls, "__func__", None) is FmuParticipant.loop_calls:
@@ -113,9 +124,7 @@ def fallback_reason(fmus: Mapping[str, FmuParticipant], typed: object | None) ->
             return f"{name} is {kind}, which the master steps in Python"
         if "do_step" in vars(f):
             return f"{name}'s do_step is replaced on the instance"
-    if typed is not None:
-        return "the run has signals that are not Real (typed channels step in Python)"
-    return unavailable_reason()
+    return None
 
 
 class CompiledLoop:

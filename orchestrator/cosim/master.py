@@ -71,7 +71,7 @@ from ..model.mapping import ComponentView
 from ..model.scenario import ORDERINGS
 from ..model.stop import StopCondition
 from .channels import TypedChannels, convert_value, on_real_bus
-from .compiled_loop import CompiledLoop, fallback_reason, requested_loop
+from .compiled_loop import CompiledLoop, fallback_reason, participant_reason, requested_loop
 
 __all__ = ["ORDERINGS", "Connection", "CoSimulation", "RecorderLimitError", "SimulationResult", "StopReason",
            "check_recorder", "step_count"]
@@ -576,7 +576,7 @@ class CoSimulation:
             bus.values[:] = 0.0  # as a new bus starts (every value is read before it is used)
             return bus
         bus = _Bus(self.fmus, connections, record, sources)
-        keep = fallback_reason(self.fmus, None) is None
+        keep = participant_reason(self.fmus) is None  # (the loop's library is not needed for that)
         self._kept_bus, self._kept_loop = ((key, bus) if keep else None), None
         return bus
 
